@@ -1,0 +1,31 @@
+# The onset of an object sliding on the tray, heard by the contact microphone.
+
+# stamp: the /joint_states stamp nearest the onset; frame_id: "base".
+std_msgs/Header header
+
+# The audio-derived onset time (ROS time of the first significant spectral rise).
+builtin_interfaces/Time onset_time
+
+# The joint state published at header.stamp (UR joint names; rad, rad/s).
+sensor_msgs/JointState joint_state
+
+# Linear velocity of the tray origin at the onset, in the `base` frame, m/s.
+geometry_msgs/Vector3 tray_linear_velocity
+
+# Linear acceleration of the tray origin at the onset (gravity not included), `base` frame, m/s^2.
+geometry_msgs/Vector3 tray_linear_acceleration
+
+# Norms of the two vectors above: m/s and m/s^2.
+float64 speed
+float64 acceleration
+
+# Detection score of the onset (z-score of the spectral rise over the noise model, dimensionless).
+float64 score
+
+# The sliding object: its name, material and static friction coefficient.
+string object_name
+string material
+float64 mu_s
+
+# The friction scale the onset implies: alpha = acceleration / (mu_s * 9.81) (dimensionless).
+float64 alpha
