@@ -1,0 +1,31 @@
+"""ament_python package tray_transport; installs node executables under lib/tray_transport."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tray_transport"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, PACKAGE + ".*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*")),
+        ("share/" + PACKAGE + "/launch", glob("launch/*")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="tray_transport developers",
+    maintainer_email="tray-transport@example.com",
+    description="Fast non-prehensile tray transport with acoustically learned friction constraints.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "mock_ur5e_driver_node = tray_transport.nodes.mock_ur5e_driver:main",
+            "tray-transport = tray_transport.cli:main",
+        ],
+    },
+)

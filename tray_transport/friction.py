@@ -1,0 +1,314 @@
+"""Inertial acceleration at the objects on the tray, and the friction constraints on it.
+
+For an object whose centroid c sits fixed on the tray, the tray must supply the specific
+force a = (classical acceleration of c) - g: Euler, Coriolis and centrifugal terms included,
+computed with Pinocchio's forward kinematics (the RNEA's forward pass) and its analytic
+derivative algorithms. With n the tray's outward normal, the object stays put while
+
+    mu (a . n) >= || a - (a . n) n ||          (Coulomb cone, Paper Eq. 1)
+    a . n >= eps                               (it stays pressed on the tray)
+
+with mu = mu_s (Coulomb) or mu = alpha(||v||) mu_s (learned; v the tray velocity at c).
+
+The cone is imposed exactly and smoothly as
+
+    h = ((mu s)^2 - ||t||^2) / (2 mu s) >= 0,   s = a . n,  t = a - s n,
+
+which has the same zero set as the cone for s > 0 (no inscribed pyramid, no outer
+approximation), is smooth where t = 0 (a tray at rest), is measured in m/s^2, and on the
+cone's surface has the gradient of the exact margin mu s - ||t||. The exact margin is
+reported alongside as `margin`.
+
+All vectors here are in Pinocchio's world frame, `base_link`; norms and dot products do not
+depend on it. Arrays are vectorised over N waypoints and m objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from tray_transport.robot import TrayRobot
+
+STANDARD_GRAVITY = 9.81  # m/s^2, as in the Pinocchio model and the paper
+LIFT_OFF_EPSILON = 0.5  # m/s^2, default lower bound on a . n (the object stays pressed)
+
+
+@dataclasses.dataclass(frozen=True)
+class TransportedObject:
+    """An object on the tray: centroid in the `tray` frame (m), mass (kg), static friction."""
+
+    name: str
+    centroid: tuple[float, float, float]
+    mu_s: float
+    mass: float = 0.1
+    material: str = ""
+
+
+class FrictionScale(Protocol):
+    """alpha(speed) and d alpha / d speed for speeds in m/s (any array shape)."""
+
+    def __call__(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionModel:
+    """mu = alpha(||v||) mu_s; `alpha` None is the Coulomb model (alpha = 1)."""
+
+    name: str = "coulomb"
+    alpha: FrictionScale | None = None
+
+    @classmethod
+    def coulomb(cls) -> "FrictionModel":
+        return cls("coulomb", None)
+
+    @classmethod
+    def learned(cls, name: str, alpha: FrictionScale) -> "FrictionModel":
+        return cls(name, alpha)
+
+
+@dataclasses.dataclass
+class InertialKinematics:
+    """The inertial acceleration at each object and what the constraints need beside it.
+
+    Shapes: N waypoints, m objects; derivative blocks end in the 6 joint coordinates.
+    """
+
+    acceleration: np.ndarray  # (N, m, 3) a = classical acceleration of the centroid - g, m/s^2
+    velocity: np.ndarray  # (N, m, 3) linear velocity of the centroid, m/s
+    normal: np.ndarray  # (N, 3) tray outward normal
+    da_dq: np.ndarray | None = None  # (N, m, 3, 6)
+    da_dqd: np.ndarray | None = None
+    da_dqdd: np.ndarray | None = None
+    dv_dq: np.ndarray | None = None  # (N, m, 3, 6)
+    dv_dqd: np.ndarray | None = None
+    dn_dq: np.ndarray | None = None  # (N, 3, 6)
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """Skew matrices [w]x for vectors w of shape (..., 3): [w]x @ u = w x u."""
+    out = np.zeros(w.shape + (3,))
+    out[..., 0, 1], out[..., 0, 2] = -w[..., 2], w[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = w[..., 2], -w[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -w[..., 1], w[..., 0]
+    return out
+
+
+def inertial_kinematics(
+    robot: TrayRobot,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    centroids: np.ndarray,
+    derivatives: bool = True,
+) -> InertialKinematics:
+    """Inertial acceleration, velocity and tray normal at N joint states for m centroids.
+
+    q, qd, qdd: (N, 6) in rad, rad/s, rad/s^2. centroids: (m, 3) in the tray frame, m.
+    With `derivatives`, also their Jacobians from Pinocchio's analytic derivatives.
+    """
+    model, data = robot.model, robot.data
+    q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
+    centroids = np.atleast_2d(np.asarray(centroids, dtype=float))
+    n_points, n_objects = q.shape[0], centroids.shape[0]
+    frame_id = robot.tray_frame
+    local = pin.LOCAL
+
+    # Pinocchio gives the tray frame's spatial velocity, acceleration and their analytic
+    # derivatives in the tray's LOCAL axes, where they are plain partial derivatives. A
+    # centroid c fixed in those axes moves with the motion transform X_c = [[I, -[c]x], [0, I]]
+    # (v_c = v + w x c, likewise for the spatial acceleration), applied to all of them at once.
+    # Local vectors u are then turned into base_link axes by the tray rotation R, with
+    # d(R u)/dq_k = R du/dq_k + w_k x (R u).
+    n_rows = (n_points, 6)
+    velocity6 = np.empty(n_rows)
+    spatial_acc6 = np.empty(n_rows)
+    rotation = np.empty((n_points, 3, 3))
+    if derivatives:
+        dv_dq6, da_dq6, da_dqd6, jac6 = (np.empty((n_points, 6, 6)) for _ in range(4))
+    for i in range(n_points):
+        if derivatives:
+            pin.computeForwardKinematicsDerivatives(model, data, q[i], qd[i], qdd[i])
+        else:
+            pin.forwardKinematics(model, data, q[i], qd[i], qdd[i])
+        rotation[i] = pin.updateFramePlacement(model, data, frame_id).rotation
+        velocity6[i] = pin.getFrameVelocity(model, data, frame_id, local).vector
+        spatial_acc6[i] = pin.getFrameAcceleration(model, data, frame_id, local).vector
+        if derivatives:
+            dv_dq6[i], da_dq6[i], da_dqd6[i], jac6[i] = pin.getFrameAccelerationDerivatives(
+                model, data, frame_id, local
+            )
+
+    shift = np.tile(np.eye(6), (n_objects, 1, 1))
+    shift[:, :3, 3:] = -_skew(centroids)
+
+    def at_centroids(rows: np.ndarray) -> np.ndarray:
+        """(N, 6[, 6]) tray-frame quantities -> (N, m, 6[, 6]) at every centroid."""
+        if rows.ndim == 2:
+            return np.einsum("mij,nj->nmi", shift, rows)
+        return np.einsum("mij,njk->nmik", shift, rows)
+
+    velocity6 = at_centroids(velocity6)
+    spatial_acc6 = at_centroids(spatial_acc6)
+    if derivatives:
+        dv_dq6, da_dq6, da_dqd6, jac6 = (at_centroids(x) for x in (dv_dq6, da_dq6, da_dqd6, jac6))
+
+    rot = rotation[:, None]  # (N, 1, 3, 3), broadcast over objects
+    v_local, w_local = velocity6[..., :3], velocity6[..., 3:]
+    # Classical acceleration of the point (local axes): spatial linear acceleration + w x v.
+    acc_local = spatial_acc6[..., :3] + np.cross(w_local, v_local)
+    velocity = (rot @ v_local[..., None])[..., 0]
+    acc_world = (rot @ acc_local[..., None])[..., 0]
+    kin = InertialKinematics(
+        acceleration=acc_world - model.gravity.linear,
+        velocity=velocity,
+        normal=rotation[:, :, 2].copy(),
+    )
+    if not derivatives:
+        return kin
+
+    skew_w, skew_v = _skew(w_local), _skew(v_local)
+    jac_v, jac_w = jac6[..., :3, :], jac6[..., 3:, :]
+    jac_w_world = rot @ jac_w[:, :1]  # (N, 1, 3, 6): angular Jacobian in base_link axes
+    dacc_local_dq = da_dq6[..., :3, :] + skew_w @ dv_dq6[..., :3, :] - skew_v @ dv_dq6[..., 3:, :]
+    dacc_local_dqd = da_dqd6[..., :3, :] + skew_w @ jac_v - skew_v @ jac_w
+    kin.da_dq = rot @ dacc_local_dq - _skew(acc_world) @ jac_w_world
+    kin.da_dqd = rot @ dacc_local_dqd
+    kin.da_dqdd = rot @ jac_v
+    kin.dv_dq = rot @ dv_dq6[..., :3, :] - _skew(velocity) @ jac_w_world
+    kin.dv_dqd = kin.da_dqdd.copy()
+    # dn/dq_k = w_k x n with w_k the k-th angular Jacobian column (same for every point).
+    kin.dn_dq = -_skew(kin.normal) @ jac_w_world[:, 0]
+    return kin
+
+
+@dataclasses.dataclass
+class FrictionConstraints:
+    """Friction and lift-off constraint values (>= 0 is safe) and their Jacobians.
+
+    Shapes: values (N, m); Jacobians (N, m, 6) with respect to q, qd and qdd.
+    """
+
+    cone: np.ndarray  # h, the smooth exact cone function, m/s^2
+    cone_dq: np.ndarray
+    cone_dqd: np.ndarray
+    cone_dqdd: np.ndarray
+    normal_acceleration: np.ndarray  # s = a . n, m/s^2 (lift-off constraint: s - eps >= 0)
+    normal_dq: np.ndarray
+    normal_dqd: np.ndarray
+    normal_dqdd: np.ndarray
+    margin: np.ndarray  # exact margin mu s - ||t||, m/s^2
+    mu: np.ndarray  # effective friction coefficient at each point
+
+
+def friction_constraints(
+    kin: InertialKinematics, mu_s: np.ndarray, model: FrictionModel = FrictionModel()
+) -> FrictionConstraints:
+    """The cone and lift-off constraints for objects with static coefficients mu_s (m,)."""
+    a, n = kin.acceleration, kin.normal[:, None, :]
+    mu_s = np.asarray(mu_s, dtype=float)[None, :]
+    s = np.einsum("nmk,nk->nm", a, kin.normal)
+    accel_sq = np.einsum("nmk,nmk->nm", a, a)
+    tangential_sq = np.maximum(accel_sq - s**2, 0.0)
+
+    if model.alpha is None:
+        mu = np.broadcast_to(mu_s, s.shape).copy()
+        dmu_dspeed = np.zeros_like(s)
+    else:
+        speed = np.linalg.norm(kin.velocity, axis=-1)
+        alpha, dalpha = model.alpha(speed)
+        mu = alpha * mu_s
+        dmu_dspeed = dalpha * mu_s
+
+    # s and ||a||^2 against the joint coordinates.
+    n_b = np.broadcast_to(n, a.shape)
+    ds_dq = np.einsum("nmk,nmkj->nmj", n_b, kin.da_dq) + np.einsum("nmk,nkj->nmj", a, kin.dn_dq)
+    ds_dqd = np.einsum("nmk,nmkj->nmj", n_b, kin.da_dqd)
+    ds_dqdd = np.einsum("nmk,nmkj->nmj", n_b, kin.da_dqdd)
+    da2_dq = 2.0 * np.einsum("nmk,nmkj->nmj", a, kin.da_dq)
+    da2_dqd = 2.0 * np.einsum("nmk,nmkj->nmj", a, kin.da_dqd)
+    da2_dqdd = 2.0 * np.einsum("nmk,nmkj->nmj", a, kin.da_dqdd)
+
+    # h = mu s / 2 - (|a|^2 - s^2) / (2 mu s); s is kept positive by the lift-off constraint.
+    s_safe = np.where(np.abs(s) > 1e-9, s, 1e-9)
+    cone = (mu**2 * s_safe**2 - tangential_sq) / (2.0 * mu * s_safe)
+    dh_ds = 0.5 * mu + accel_sq / (2.0 * mu * s_safe**2) + 1.0 / (2.0 * mu)
+    dh_da2 = -1.0 / (2.0 * mu * s_safe)
+    dh_dmu = 0.5 * s_safe + tangential_sq / (2.0 * mu**2 * s_safe)
+
+    cone_dq = dh_ds[..., None] * ds_dq + dh_da2[..., None] * da2_dq
+    cone_dqd = dh_ds[..., None] * ds_dqd + dh_da2[..., None] * da2_dqd
+    cone_dqdd = dh_ds[..., None] * ds_dqdd + dh_da2[..., None] * da2_dqdd
+    if model.alpha is not None:
+        speed = np.linalg.norm(kin.velocity, axis=-1)
+        unit_v = kin.velocity / np.maximum(speed, 1e-12)[..., None]
+        dspeed_dq = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dq)
+        dspeed_dqd = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dqd)
+        cone_dq += (dh_dmu * dmu_dspeed)[..., None] * dspeed_dq
+        cone_dqd += (dh_dmu * dmu_dspeed)[..., None] * dspeed_dqd
+
+    return FrictionConstraints(
+        cone=cone,
+        cone_dq=cone_dq,
+        cone_dqd=cone_dqd,
+        cone_dqdd=cone_dqdd,
+        normal_acceleration=s,
+        normal_dq=ds_dq,
+        normal_dqd=ds_dqd,
+        normal_dqdd=ds_dqdd,
+        margin=mu * s - np.sqrt(tangential_sq),
+        mu=mu,
+    )
+
+
+def friction_margin(
+    robot: TrayRobot, q, qd, qdd, centroids, mu_s, model: FrictionModel = FrictionModel()
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact friction margin mu s - ||t|| and normal acceleration s (both (N, m), m/s^2).
+
+    The values only, for checking sampled trajectories; no derivatives are formed.
+    """
+    kin = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
+    s = np.einsum("nmk,nk->nm", kin.acceleration, kin.normal)
+    tangential = np.sqrt(np.maximum(np.einsum("nmk,nmk->nm", kin.acceleration, kin.acceleration) - s**2, 0.0))
+    if model.alpha is None:
+        mu = np.asarray(mu_s, dtype=float)[None, :]
+    else:
+        mu = model.alpha(np.linalg.norm(kin.velocity, axis=-1))[0] * np.asarray(mu_s, dtype=float)[None, :]
+    return mu * s - tangential, s
+
+
+def measure_static_friction(slides_at: Callable[[float], bool], step: float = 0.01, max_tilt: float = 1.5) -> float:
+    """The paper's one-shot measurement: tilt by `step` rad until the object first slides.
+
+    `slides_at(theta)` tilts the tray statically to theta (rad) and says whether the object
+    slides. Returns mu_s = tan(theta_min); raises ValueError if nothing slides by `max_tilt`.
+    """
+    for k in range(1, int(math.floor(max_tilt / step)) + 1):
+        theta = k * step
+        if slides_at(theta):
+            return math.tan(theta)
+    raise ValueError(f"the object did not slide on a tray tilted up to {max_tilt} rad")
+
+
+def static_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedObject) -> Callable[[float], bool]:
+    """slides_at(theta) for a tray held still, tilted by theta about its x axis from q_level.
+
+    The tilt is made by the IK (tray origin fixed) and judged by the Coulomb cone at the
+    object's centroid with the arm at rest: only gravity acts.
+    """
+    level_pose = robot.tray_pose(q_level)
+    zeros = np.zeros((1, 6))
+
+    def slides_at(theta: float) -> bool:
+        tilt = np.eye(4)
+        tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
+        q = robot.ik_tray_nearest(level_pose @ tilt, seed=q_level)
+        margin, _ = friction_margin(robot, q[None, :], zeros, zeros, [obj.centroid], [obj.mu_s])
+        return bool(margin[0, 0] < 0.0)
+
+    return slides_at
