@@ -213,7 +213,8 @@ def friction_constraints(
     mu_s = np.asarray(mu_s, dtype=float)[None, :]
     s = np.einsum("nmk,nk->nm", a, kin.normal)
     accel_sq = np.einsum("nmk,nmk->nm", a, a)
-    tangential_sq = np.maximum(accel_sq - s**2, 0.0)
+    tangential = a - s[..., None] * n  # formed directly: |a|^2 - s^2 cancels badly near t = 0
+    tangential_sq = np.einsum("nmk,nmk->nm", tangential, tangential)
 
     if model.alpha is None:
         mu = np.broadcast_to(mu_s, s.shape).copy()
@@ -244,7 +245,6 @@ def friction_constraints(
     cone_dqd = dh_ds[..., None] * ds_dqd + dh_da2[..., None] * da2_dqd
     cone_dqdd = dh_ds[..., None] * ds_dqdd + dh_da2[..., None] * da2_dqdd
     if model.alpha is not None:
-        speed = np.linalg.norm(kin.velocity, axis=-1)
         unit_v = kin.velocity / np.maximum(speed, 1e-12)[..., None]
         dspeed_dq = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dq)
         dspeed_dqd = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dqd)
@@ -274,7 +274,7 @@ def friction_margin(
     """
     kin = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
     s = np.einsum("nmk,nk->nm", kin.acceleration, kin.normal)
-    tangential = np.sqrt(np.maximum(np.einsum("nmk,nmk->nm", kin.acceleration, kin.acceleration) - s**2, 0.0))
+    tangential = np.linalg.norm(kin.acceleration - s[..., None] * kin.normal[:, None, :], axis=-1)
     if model.alpha is None:
         mu = np.asarray(mu_s, dtype=float)[None, :]
     else:

@@ -1,0 +1,11 @@
+# Parameters of mock_ur5e_driver_node (the stand-in for ur_robot_driver).
+mock_ur5e_driver:
+  ros__parameters:
+    robot_config: ""            # empty: the package's config/ur5e.yaml
+    publish_rate: 500.0         # Hz, as the UR e-Series controller
+    check_joint_limits: true    # reject trajectories whose interpolation leaves the limits
+    # The paper's start pose (0.75, 0.30, 0.20) m in `base`, tray level, elbow up (rad).
+    initial_positions: [0.546285941063, -2.754598512938, -1.073191296564,
+                        -0.884599170883, -1.570796326795, -2.117082267858]
+    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory
+    joint_states_topic: /joint_states

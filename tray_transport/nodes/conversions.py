@@ -1,0 +1,74 @@
+"""Conversions between ROS messages and the core's plain types (one place for all nodes)."""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected
+
+
+def duration_to_seconds(duration: Duration) -> float:
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    nanoseconds = int(round(seconds * 1e9))
+    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def time_to_nanoseconds(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def nanoseconds_to_time(nanoseconds: int) -> Time:
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def trajectory_from_msg(msg: JointTrajectory) -> JointTrajectoryData:
+    """JointTrajectory -> JointTrajectoryData; raises TrajectoryRejected on inconsistent sizes.
+
+    Velocities (accelerations) are used only when every point carries them, as the JTC does.
+    """
+    n = len(msg.joint_names)
+    points = msg.points
+    for index, point in enumerate(points):
+        if len(point.positions) != n:
+            raise TrajectoryRejected(
+                f"point {index} has {len(point.positions)} positions for {n} joints"
+            )
+        for field in ("velocities", "accelerations"):
+            size = len(getattr(point, field))
+            if size not in (0, n):
+                raise TrajectoryRejected(f"point {index} has {size} {field} for {n} joints")
+
+    def column(field: str) -> np.ndarray | None:
+        if points and all(len(getattr(p, field)) == n for p in points):
+            return np.array([list(getattr(p, field)) for p in points], dtype=float).reshape(len(points), n)
+        return None
+
+    return JointTrajectoryData(
+        joint_names=tuple(msg.joint_names),
+        times=np.array([duration_to_seconds(p.time_from_start) for p in points], dtype=float),
+        positions=np.array([list(p.positions) for p in points], dtype=float).reshape(len(points), n),
+        velocities=column("velocities"),
+        accelerations=column("accelerations"),
+    )
+
+
+def trajectory_to_msg(trajectory: JointTrajectoryData, stamp: Time | None = None) -> JointTrajectory:
+    msg = JointTrajectory()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.joint_names = list(trajectory.joint_names)
+    for k, t in enumerate(trajectory.times):
+        point = JointTrajectoryPoint()
+        point.positions = trajectory.positions[k].tolist()
+        if trajectory.velocities is not None:
+            point.velocities = trajectory.velocities[k].tolist()
+        if trajectory.accelerations is not None:
+            point.accelerations = trajectory.accelerations[k].tolist()
+        point.time_from_start = seconds_to_duration(float(t))
+        msg.points.append(point)
+    return msg

@@ -1,0 +1,112 @@
+"""A blocking client of the ur_robot_driver topic interface (the real driver or the mock).
+
+Library-style, like nav2_simple_commander: plain methods that block, for the command-line
+tool, data collection and tests. The caller owns the node and spins it (for example with
+`spin_in_background`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from tray_transport.description import UR_JOINT_NAMES
+from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_to_msg
+from tray_transport.trajectory import JointTrajectoryData
+
+
+class JointStateRecord:
+    """Joint states received, in arrival order: stamps (ns) and positions/velocities in joint order."""
+
+    def __init__(self, joint_names=UR_JOINT_NAMES):
+        self.joint_names = tuple(joint_names)
+        self.stamps_ns: list[int] = []
+        self.positions: list[np.ndarray] = []
+        self.velocities: list[np.ndarray] = []
+        self._lock = threading.Lock()
+
+    def add(self, msg: JointState) -> None:
+        index = [list(msg.name).index(name) for name in self.joint_names]  # map by name
+        with self._lock:
+            self.stamps_ns.append(time_to_nanoseconds(msg.header.stamp))
+            self.positions.append(np.asarray(msg.position, dtype=float)[index])
+            self.velocities.append(
+                np.asarray(msg.velocity, dtype=float)[index] if len(msg.velocity) else np.zeros(len(index))
+            )
+
+    def between(self, start_ns: int, end_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(stamps_ns, positions, velocities) of the states stamped in [start_ns, end_ns]."""
+        with self._lock:
+            stamps = np.array(self.stamps_ns, dtype=np.int64)
+            keep = (stamps >= start_ns) & (stamps <= end_ns)
+            return stamps[keep], np.array(self.positions)[keep], np.array(self.velocities)[keep]
+
+    def latest(self) -> tuple[int, np.ndarray] | None:
+        with self._lock:
+            if not self.stamps_ns:
+                return None
+            return self.stamps_ns[-1], self.positions[-1].copy()
+
+
+class DriverClient:
+    def __init__(
+        self,
+        node: Node,
+        joint_states_topic: str = "/joint_states",
+        trajectory_topic: str = "/scaled_joint_trajectory_controller/joint_trajectory",
+        joint_names=UR_JOINT_NAMES,
+    ):
+        self.node = node
+        self.record = JointStateRecord(joint_names)
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, joint_states_topic, self.record.add, reliable)
+        self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
+
+    def wait_for_joint_state(self, timeout: float = 10.0) -> np.ndarray:
+        """The latest joint positions (rad); raises TimeoutError if none arrive in time."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            latest = self.record.latest()
+            if latest is not None:
+                return latest[1]
+            time.sleep(0.01)
+        raise TimeoutError(f"no /joint_states within {timeout} s: is the driver running?")
+
+    def wait_for_trajectory_subscriber(self, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while self._trajectory_pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise TimeoutError("nobody subscribes to the trajectory topic: is the driver running?")
+            time.sleep(0.01)
+
+    def send(self, trajectory: JointTrajectoryData, start_in: float = 0.3) -> int:
+        """Publish `trajectory` stamped to start `start_in` s from now; returns the start time (ns)."""
+        self.wait_for_trajectory_subscriber()
+        start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
+        self._trajectory_pub.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
+        return start_ns
+
+
+def spin_in_background(node: Node) -> tuple[SingleThreadedExecutor, threading.Thread]:
+    """Spin `node` on its own executor in a daemon thread; shut the executor down to stop."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    return executor, thread
+
+
+def wait_until(node: Node, t_ns: int) -> None:
+    """Sleep until the node's clock reaches t_ns."""
+    while node.get_clock().now().nanoseconds < t_ns:
+        time.sleep(0.005)
+
+
+__all__ = ["DriverClient", "JointStateRecord", "spin_in_background", "wait_until"]

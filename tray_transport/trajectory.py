@@ -1,0 +1,191 @@
+"""Joint trajectories as the ros2_control joint trajectory controller (JTC) sees them.
+
+`JointTrajectoryData` is the message-free form of trajectory_msgs/JointTrajectory: times in
+s from the trajectory start, positions in rad, optional velocities (rad/s) and
+accelerations (rad/s^2), columns in the order of `joint_names`. `validate` applies the
+checks the JTC applies before accepting a trajectory, plus joint limits; `sample` evaluates
+the JTC's interpolation: linear between points with positions only, cubic (Hermite) with
+velocities, quintic with velocities and accelerations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+
+
+class TrajectoryRejected(ValueError):
+    """The trajectory is not executable; the message says why."""
+
+
+@dataclasses.dataclass
+class JointTrajectoryData:
+    joint_names: tuple[str, ...]
+    times: np.ndarray  # (K,) s from the trajectory start
+    positions: np.ndarray  # (K, n) rad
+    velocities: np.ndarray | None = None  # (K, n) rad/s
+    accelerations: np.ndarray | None = None  # (K, n) rad/s^2
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def reordered(self, joint_names: Sequence[str]) -> "JointTrajectoryData":
+        """The same trajectory with its columns in the order of `joint_names`."""
+        index = [self.joint_names.index(name) for name in joint_names]
+        pick = (lambda x: None if x is None else x[:, index])
+        return JointTrajectoryData(
+            tuple(joint_names), self.times, self.positions[:, index], pick(self.velocities), pick(self.accelerations)
+        )
+
+    def with_start_state(self, positions, velocities=None, accelerations=None) -> "JointTrajectoryData":
+        """The trajectory prefixed by the state at t = 0, as the JTC does when the first point is later.
+
+        The JTC interpolates from the state it holds when the trajectory starts to the first
+        point; a first point at t = 0 replaces that state.
+        """
+        if self.times[0] <= 0.0:
+            return self
+        n = len(self.joint_names)
+        velocities = np.zeros(n) if velocities is None else np.asarray(velocities, dtype=float)
+        accelerations = np.zeros(n) if accelerations is None else np.asarray(accelerations, dtype=float)
+        stack = lambda first, rest: None if rest is None else np.vstack([first, rest])  # noqa: E731
+        return JointTrajectoryData(
+            self.joint_names,
+            np.concatenate([[0.0], self.times]),
+            np.vstack([np.asarray(positions, dtype=float), self.positions]),
+            stack(velocities, self.velocities),
+            stack(accelerations, self.accelerations),
+        )
+
+
+def validate(
+    trajectory: JointTrajectoryData,
+    expected_joints: Sequence[str],
+    lower=None,
+    upper=None,
+    velocity_limit=None,
+    check_rate: float = 500.0,
+) -> None:
+    """Raise TrajectoryRejected with the reason, as the JTC and the joint limits would.
+
+    Checks joint names (count, unknown, duplicated), an empty trajectory, non-finite values,
+    time_from_start strictly increasing, a nonzero final velocity, and — if limits are given —
+    positions (rad) and velocities (rad/s) along the interpolated motion sampled at
+    `check_rate` Hz and at every point.
+    """
+    names = list(trajectory.joint_names)
+    if len(names) != len(expected_joints):
+        raise TrajectoryRejected(
+            f"joint count mismatch: trajectory has {len(names)} joints, the controller {len(expected_joints)}"
+        )
+    unknown = sorted(set(names) - set(expected_joints))
+    if unknown:
+        raise TrajectoryRejected(f"unknown joints {unknown}; expected {list(expected_joints)}")
+    if len(set(names)) != len(names):
+        raise TrajectoryRejected(f"duplicate joint names in {names}")
+    if len(trajectory.times) == 0:
+        raise TrajectoryRejected("empty trajectory: no points")
+    for field in ("times", "positions", "velocities", "accelerations"):
+        values = getattr(trajectory, field)
+        if values is not None and not np.all(np.isfinite(values)):
+            raise TrajectoryRejected(f"non-finite {field} in the trajectory")
+    if np.any(trajectory.times < 0.0):
+        raise TrajectoryRejected("negative time_from_start")
+    if np.any(np.diff(trajectory.times) <= 0.0):
+        bad = int(np.argmax(np.diff(trajectory.times) <= 0.0)) + 1
+        raise TrajectoryRejected(f"time_from_start not strictly increasing at point {bad}")
+    if trajectory.velocities is not None and np.any(trajectory.velocities[-1] != 0.0):
+        raise TrajectoryRejected("nonzero velocity at the last point: the trajectory must end at rest")
+    if lower is None:
+        return
+    ordered = trajectory.reordered(expected_joints)
+    samples = np.append(np.arange(0.0, ordered.duration, 1.0 / check_rate), ordered.duration)
+    q, qd, _ = sample(ordered, samples)
+    q = np.vstack([q, ordered.positions])
+    over = (q < np.asarray(lower) - 1e-9) | (q > np.asarray(upper) + 1e-9)
+    if np.any(over):
+        joint = expected_joints[int(np.argmax(over.any(axis=0)))]
+        raise TrajectoryRejected(f"position limit exceeded on {joint}")
+    if velocity_limit is not None:
+        qd = qd if ordered.velocities is None else np.vstack([qd, ordered.velocities])
+        fast = np.abs(qd) > np.asarray(velocity_limit) + 1e-9
+        if np.any(fast):
+            joint = expected_joints[int(np.argmax(fast.any(axis=0)))]
+            raise TrajectoryRejected(
+                f"velocity limit exceeded on {joint}: {np.abs(qd[:, list(expected_joints).index(joint)]).max():.3f} rad/s"
+            )
+
+
+def _segment_order(trajectory: JointTrajectoryData) -> str:
+    if trajectory.velocities is None:
+        return "linear"
+    if trajectory.accelerations is None:
+        return "cubic"
+    return "quintic"
+
+
+def sample(trajectory: JointTrajectoryData, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration (each (len(t), n)) at times t (s) by the JTC's interpolation.
+
+    Before the first point the first point's state holds; after the last, the last point's
+    position with zero velocity and acceleration.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    times, p = trajectory.times, trajectory.positions
+    order = _segment_order(trajectory)
+    n = p.shape[1]
+    zeros = np.zeros_like(p)
+    v = trajectory.velocities if trajectory.velocities is not None else zeros
+    a = trajectory.accelerations if trajectory.accelerations is not None else zeros
+
+    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, max(len(times) - 2, 0))
+    if len(times) == 1:
+        q = np.repeat(p[:1], len(t), axis=0)
+        return q, np.zeros((len(t), n)), np.zeros((len(t), n))
+    t0, t1 = times[segment], times[segment + 1]
+    span = (t1 - t0)[:, None]
+    tau = np.clip(t - t0, 0.0, t1 - t0)[:, None]
+    p0, p1, v0, v1, a0, a1 = p[segment], p[segment + 1], v[segment], v[segment + 1], a[segment], a[segment + 1]
+
+    if order == "linear":
+        slope = (p1 - p0) / span
+        q, qd, qdd = p0 + slope * tau, np.broadcast_to(slope, p0.shape).copy(), np.zeros_like(p0)
+    elif order == "cubic":
+        c2 = (3 * (p1 - p0) - (2 * v0 + v1) * span) / span**2
+        c3 = (2 * (p0 - p1) + (v0 + v1) * span) / span**3
+        q = p0 + v0 * tau + c2 * tau**2 + c3 * tau**3
+        qd = v0 + 2 * c2 * tau + 3 * c3 * tau**2
+        qdd = 2 * c2 + 6 * c3 * tau
+    else:
+        T = span
+        c3 = (20 * (p1 - p0) - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
+        c4 = (30 * (p0 - p1) + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
+        c5 = (12 * (p1 - p0) - 6 * (v1 + v0) * T - (a0 - a1) * T**2) / (2 * T**5)
+        q = p0 + v0 * tau + 0.5 * a0 * tau**2 + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
+        qd = v0 + a0 * tau + 3 * c3 * tau**2 + 4 * c4 * tau**3 + 5 * c5 * tau**4
+        qdd = a0 + 6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3
+
+    before = t < times[0]
+    after = t >= times[-1]
+    q[before], qd[before], qdd[before] = p[0], v[0], a[0]
+    q[after], qd[after], qdd[after] = p[-1], 0.0, 0.0
+    return q, qd, qdd
+
+
+def minimum_jerk(joint_names: Sequence[str], start, goal, duration: float, n_points: int = 50) -> JointTrajectoryData:
+    """A rest-to-rest minimum-jerk joint move from `start` to `goal` (rad) over `duration` s.
+
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 with tau = t / duration; points at t > 0 only, so
+    the controller interpolates from its current state to the first point.
+    """
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    times = np.linspace(duration / n_points, duration, n_points)
+    tau = (times / duration)[:, None]
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    ds = (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / duration
+    dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
+    delta = goal - start
+    return JointTrajectoryData(tuple(joint_names), times, start + s * delta, ds * delta, dds * delta)
