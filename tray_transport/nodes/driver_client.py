@@ -90,8 +90,12 @@ class DriverClient:
         """Publish `trajectory` stamped to start `start_in` s from now; returns the start time (ns)."""
         self.wait_for_trajectory_subscriber()
         start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
-        self._trajectory_pub.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
+        self.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
         return start_ns
+
+    def publish(self, msg: JointTrajectory) -> None:
+        """Publish a JointTrajectory message as it is."""
+        self._trajectory_pub.publish(msg)
 
 
 def spin_in_background(node: Node) -> tuple[SingleThreadedExecutor, threading.Thread]:

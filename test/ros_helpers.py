@@ -1,0 +1,63 @@
+"""Helpers for tests that run nodes in their own processes over (loopback) DDS."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+
+class NodeProcess:
+    """A node started as `python -m module args...`, its output lines collected as they come."""
+
+    def __init__(self, module: str, *args: str):
+        test_dir = os.path.dirname(os.path.abspath(__file__))  # for helper modules under test/
+        python_path = os.pathsep.join(filter(None, [test_dir, os.environ.get("PYTHONPATH")]))
+        env = dict(os.environ, PYTHONPATH=python_path, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.process.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_for_line(self, pattern: str, timeout: float = 20.0, after: int = 0) -> str:
+        """The first output line (from index `after` on) matching `pattern`; fails the test on timeout."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in self.lines[after:]:
+                if regex.search(line):
+                    return line
+            if self.process.poll() is not None:
+                break
+            time.sleep(0.02)
+        pytest.fail(f"no output matching {pattern!r} within {timeout} s; output:\n" + "\n".join(self.lines[-40:]))
+
+    @property
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self) -> int:
+        if self.alive:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        return self.process.returncode
