@@ -14,14 +14,19 @@ import pytest
 
 
 class NodeProcess:
-    """A node started as `python -m module args...`, its output lines collected as they come."""
+    """A node process (a command line), its output lines collected as they come."""
 
-    def __init__(self, module: str, *args: str):
+    @classmethod
+    def module(cls, module: str, *args: str) -> "NodeProcess":
+        """Start `python -m module args...` with this interpreter."""
+        return cls([sys.executable, "-m", module, *args])
+
+    def __init__(self, command: list[str]):
         test_dir = os.path.dirname(os.path.abspath(__file__))  # for helper modules under test/
         python_path = os.pathsep.join(filter(None, [test_dir, os.environ.get("PYTHONPATH")]))
         env = dict(os.environ, PYTHONPATH=python_path, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
         self.process = subprocess.Popen(
-            [sys.executable, "-m", module, *args],
+            command,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

@@ -19,7 +19,7 @@ REJECTED = r"trajectory rejected: "
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess("tray_transport.nodes.mock_ur5e_driver")
+    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver")
     process.wait_for_line("mock ur5e driver up", timeout=30)
     yield process
     assert process.stop() == 0, "the driver did not exit cleanly on SIGINT"

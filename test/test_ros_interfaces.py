@@ -24,7 +24,7 @@ def node():
 
 
 def test_slip_event_published_in_one_process_arrives_in_another(node):
-    peer = NodeProcess("helpers.interface_peer", "slip-publisher")
+    peer = NodeProcess.module("helpers.interface_peer", "slip-publisher")
     received = []
     node.create_subscription(SlipEvent, "/slip_events", received.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     try:
@@ -45,7 +45,7 @@ def test_slip_event_published_in_one_process_arrives_in_another(node):
 
 
 def test_plan_transport_call_is_served_by_another_process(node):
-    peer = NodeProcess("helpers.interface_peer", "plan-server")
+    peer = NodeProcess.module("helpers.interface_peer", "plan-server")
     client = node.create_client(PlanTransport, "/plan_transport")
     try:
         assert client.wait_for_service(timeout_sec=30), "no /plan_transport server discovered"
