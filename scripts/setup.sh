@@ -38,7 +38,6 @@ fi
 req_hash=$(inputs_hash requirements.txt)
 if ! up_to_date requirements "$req_hash"; then
   say "installing requirements.txt into $venv"
-  "$venv/bin/python" -m pip install -q --upgrade pip setuptools wheel
   "$venv/bin/python" -m pip install -q -r "$repo/requirements.txt"
   mark_done requirements "$req_hash"
 fi
