@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "mock_ur5e_driver_node = tray_transport.nodes.mock_ur5e_driver:main",
+            "planner_node = tray_transport.nodes.planner_node:main",
             "tray-transport = tray_transport.cli:main",
         ],
     },

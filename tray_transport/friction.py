@@ -10,13 +10,16 @@ derivative algorithms. With n the tray's outward normal, the object stays put wh
 
 with mu = mu_s (Coulomb) or mu = alpha(||v||) mu_s (learned; v the tray velocity at c).
 
-The cone is imposed exactly and smoothly as
+The cone is imposed exactly and smoothly through the cone function (m/s^2)
 
-    h = ((mu s)^2 - ||t||^2) / (2 mu s) >= 0,   s = a . n,  t = a - s n,
+    c = ((mu s)^2 - ||t||^2) / (2 mu s)   inside the cone (||t|| <= mu s),
+    c = mu s - ||t||                      outside it,      s = a . n,  t = a - s n.
 
-which has the same zero set as the cone for s > 0 (no inscribed pyramid, no outer
-approximation), is smooth where t = 0 (a tray at rest), is measured in m/s^2, and on the
-cone's surface has the gradient of the exact margin mu s - ||t||. The exact margin is
+Both pieces vanish on the cone's surface with the same gradient, so c is continuously
+differentiable; it has exactly the cone's zero set (no inscribed pyramid, no outer
+approximation); it is smooth where t = 0 (a tray at rest), where the exact margin
+mu s - ||t|| has a kink; and outside the cone it is the exact margin, which grows linearly
+with the violation (the inner piece alone blows up as s -> 0). The exact margin is
 reported alongside as `margin`.
 
 All vectors here are in Pinocchio's world frame, `base_link`; norms and dot products do not
@@ -234,12 +237,17 @@ def friction_constraints(
     da2_dqd = 2.0 * np.einsum("nmk,nmkj->nmj", a, kin.da_dqd)
     da2_dqdd = 2.0 * np.einsum("nmk,nmkj->nmj", a, kin.da_dqdd)
 
-    # h = mu s / 2 - (|a|^2 - s^2) / (2 mu s); s is kept positive by the lift-off constraint.
-    s_safe = np.where(np.abs(s) > 1e-9, s, 1e-9)
-    cone = (mu**2 * s_safe**2 - tangential_sq) / (2.0 * mu * s_safe)
-    dh_ds = 0.5 * mu + accel_sq / (2.0 * mu * s_safe**2) + 1.0 / (2.0 * mu)
-    dh_da2 = -1.0 / (2.0 * mu * s_safe)
-    dh_dmu = 0.5 * s_safe + tangential_sq / (2.0 * mu**2 * s_safe)
+    # Partial derivatives of c with respect to s, |a|^2 and mu, piece by piece.
+    cone = cone_function(s, tangential_sq, mu)
+    inside = _inside_cone(s, tangential_sq, mu)
+    s_safe = np.where(inside, s, 1.0)
+    tangential = np.sqrt(tangential_sq)
+    t_safe = np.where(inside, 1.0, np.maximum(tangential, 1e-12))
+    # inside: c = mu s / 2 - (|a|^2 - s^2) / (2 mu s)
+    # outside: c = mu s - sqrt(|a|^2 - s^2)
+    dh_ds = np.where(inside, 0.5 * mu + accel_sq / (2.0 * mu * s_safe**2) + 1.0 / (2.0 * mu), mu + s / t_safe)
+    dh_da2 = np.where(inside, -1.0 / (2.0 * mu * s_safe), -0.5 / t_safe)
+    dh_dmu = np.where(inside, 0.5 * s_safe + tangential_sq / (2.0 * mu**2 * s_safe), s)
 
     cone_dq = dh_ds[..., None] * ds_dq + dh_da2[..., None] * da2_dq
     cone_dqd = dh_ds[..., None] * ds_dqd + dh_da2[..., None] * da2_dqd
@@ -260,9 +268,21 @@ def friction_constraints(
         normal_dq=ds_dq,
         normal_dqd=ds_dqd,
         normal_dqdd=ds_dqdd,
-        margin=mu * s - np.sqrt(tangential_sq),
+        margin=mu * s - tangential,
         mu=mu,
     )
+
+
+def _inside_cone(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    return (s > 0.0) & (tangential_sq <= (mu * s) ** 2)
+
+
+def cone_function(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """The C^1 cone function c (m/s^2) from s = a . n, ||t||^2 and mu; c >= 0 iff in the cone."""
+    inside = _inside_cone(s, tangential_sq, mu)
+    s_safe = np.where(inside, s, 1.0)
+    inner = (mu**2 * s_safe**2 - tangential_sq) / (2.0 * mu * s_safe)
+    return np.where(inside, inner, mu * s - np.sqrt(tangential_sq))
 
 
 def friction_margin(
@@ -312,3 +332,33 @@ def static_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedOb
         return bool(margin[0, 0] < 0.0)
 
     return slides_at
+
+
+class SampledFrictionScale:
+    """alpha(speed) from a sampled curve (speeds in m/s increasing, alphas), C^1 via PCHIP.
+
+    Held constant beyond the sampled speeds (derivative 0), so the planner never
+    extrapolates a trend it was not trained on.
+    """
+
+    def __init__(self, speeds, alphas):
+        from scipy.interpolate import PchipInterpolator
+
+        speeds, alphas = np.asarray(speeds, dtype=float), np.asarray(alphas, dtype=float)
+        if speeds.ndim != 1 or speeds.shape != alphas.shape or len(speeds) < 2:
+            raise ValueError("a sampled friction curve needs >= 2 speeds and as many alphas")
+        if not (np.all(np.isfinite(speeds)) and np.all(np.isfinite(alphas))):
+            raise ValueError("a sampled friction curve must be finite")
+        if np.any(np.diff(speeds) <= 0.0) or speeds[0] < 0.0:
+            raise ValueError("speeds of a friction curve must be >= 0 and strictly increasing")
+        if np.any(alphas <= 0.0):
+            raise ValueError("alphas of a friction curve must be > 0")
+        self.speeds, self.alphas = speeds, alphas
+        self._curve = PchipInterpolator(speeds, alphas, extrapolate=False)
+        self._slope = self._curve.derivative()
+
+    def __call__(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        speed = np.asarray(speed, dtype=float)
+        clipped = np.clip(speed, self.speeds[0], self.speeds[-1])
+        inside = (speed >= self.speeds[0]) & (speed <= self.speeds[-1])
+        return self._curve(clipped), np.where(inside, self._slope(clipped), 0.0)

@@ -97,7 +97,8 @@ def validate(
     if np.any(np.diff(trajectory.times) <= 0.0):
         bad = int(np.argmax(np.diff(trajectory.times) <= 0.0)) + 1
         raise TrajectoryRejected(f"time_from_start not strictly increasing at point {bad}")
-    if trajectory.velocities is not None and np.any(trajectory.velocities[-1] != 0.0):
+    # The JTC allows |v| up to machine epsilon at the end.
+    if trajectory.velocities is not None and np.any(np.abs(trajectory.velocities[-1]) > np.finfo(float).eps):
         raise TrajectoryRejected("nonzero velocity at the last point: the trajectory must end at rest")
     if lower is None:
         return

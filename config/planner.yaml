@@ -1,0 +1,27 @@
+# Parameters of planner_node (/plan_transport). Defaults in tray_transport/planner.py.
+planner:
+  ros__parameters:
+    robot_config: ""            # empty: the package's config/ur5e.yaml
+    joint_states_topic: /joint_states
+    # Start IK preference before any /joint_states: the paper's start pose, elbow up (rad).
+    ik_seed: [0.546285941063, -2.754598512938, -1.073191296564,
+              -0.884599170883, -1.570796326795, -2.117082267858]
+    horizon: 32                 # H (the paper: 32)
+    initial_t_step: 0.25        # s, upper end of the t_step search (the paper: 0.25)
+    t_step_tolerance: 5.0e-05   # s, the search stops below this change (the paper: 50 us)
+    acceleration_limit: 10.0    # rad/s^2; UR publishes none, MoveIt's UR config uses 5.0
+    jerk_limit: 100.0           # rad/s^3
+    velocity_scale: 1.0         # of the URDF limits (pi rad/s on every UR5e joint)
+    interior_points: 1          # friction constraint points inside each step
+    friction_buffer: 0.02       # m/s^2 asked of the linearised cone
+    lift_off_epsilon: 0.5       # m/s^2, lower bound on a.n
+    penalty: 100.0              # exact-penalty weight per m/s^2 of friction violation
+    proximal_weight: 1.0
+    max_sqp_iterations: 25
+    search_jerk_weight: 1.0
+    polish_iterations: 8
+    max_verification_rounds: 4
+    check_rate: 500.0           # Hz: the controller's rate, at which the result is verified
+    max_planning_time: 10.0     # s
+    working_band: 0.3
+    friction_band_unit: 10.0    # m/s^2

@@ -1,0 +1,229 @@
+"""planner_node: serves /plan_transport (tray_transport_interfaces/srv/PlanTransport).
+
+Plans the fastest trajectory that keeps every object on the tray from sliding, with the
+SQP of tray_transport.planner. Listens to /joint_states (for "start from the current
+state") and to /friction_model (transient local) for learned friction models, which take
+effect for the next request without a restart.
+
+Callback groups: the service runs in its own mutually exclusive group (one plan at a time),
+the subscriptions in another, on a multi-threaded executor, so a long plan never delays
+joint states or a newly trained model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
+from tray_transport_interfaces.srv import PlanTransport
+
+from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
+from tray_transport.friction import FrictionModel, SampledFrictionScale, TransportedObject
+from tray_transport.nodes.conversions import trajectory_to_msg
+from tray_transport.nodes.mock_ur5e_driver import DEFAULT_INITIAL_POSITIONS
+from tray_transport.planner import PlannerSettings, TransportPlanner
+from tray_transport.robot import TrayRobot
+from tray_transport.transport_request import (
+    RequestError,
+    TransportRequest,
+    build_problem,
+    pose_from_position_quaternion,
+)
+
+SETTING_DESCRIPTIONS = {
+    "horizon": "H, steps of the trajectory",
+    "initial_t_step": "Upper end of the t_step search, s (the paper: 0.25)",
+    "t_step_tolerance": "The search stops when t_step changes by less than this, s",
+    "acceleration_limit": "Joint acceleration limit, rad/s^2 (every joint)",
+    "jerk_limit": "Joint jerk limit, rad/s^3 (every joint)",
+    "velocity_scale": "Fraction of the URDF joint velocity limits used",
+    "interior_points": "Friction constraint points inside every step",
+    "friction_buffer": "The linearised cone asks for at least this margin, m/s^2",
+    "lift_off_epsilon": "Lower bound on the normal acceleration a.n, m/s^2",
+    "penalty": "Exact-penalty weight on the friction slack, per m/s^2",
+    "proximal_weight": "Weight of the proximal step term (accelerations scaled by their limit)",
+    "max_sqp_iterations": "SQP iterations allowed at one t_step",
+    "search_jerk_weight": "Jerk cost weight during the t_step search",
+    "polish_iterations": "Jerk-minimising SQP iterations at the final t_step",
+    "max_verification_rounds": "500 Hz checks that may add constraint points, per t_step",
+    "check_rate": "Rate of the final check of the executed motion, Hz (the controller's)",
+    "max_planning_time": "A plan gives up after this long, s",
+    "working_band": "QP rows this close to their bound (in their unit) enter the working set",
+    "friction_band_unit": "Unit of the friction rows' slack for the working band, m/s^2",
+}
+
+
+class PlannerNode(Node):
+    def __init__(self):
+        super().__init__("planner")
+        defaults = PlannerSettings()
+        for field in dataclasses.fields(PlannerSettings):
+            if field.name in SETTING_DESCRIPTIONS:
+                self.declare_parameter(
+                    field.name,
+                    getattr(defaults, field.name),
+                    ParameterDescriptor(description=SETTING_DESCRIPTIONS[field.name], read_only=True),
+                )
+        self.declare_parameter(
+            "robot_config", "", ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True)
+        )
+        self.declare_parameter(
+            "ik_seed",
+            DEFAULT_INITIAL_POSITIONS,
+            ParameterDescriptor(description="Joint angles (rad) the start IK prefers before any /joint_states", read_only=True),
+        )
+        self.declare_parameter(
+            "joint_states_topic", "/joint_states", ParameterDescriptor(description="Joint state topic", read_only=True)
+        )
+        settings = PlannerSettings(
+            **{name: self.get_parameter(name).value for name in SETTING_DESCRIPTIONS}
+        )
+        config = RobotConfig.load(self.get_parameter("robot_config").value or DEFAULT_ROBOT_CONFIG)
+        self.robot = TrayRobot(config)
+        self.planner = TransportPlanner(self.robot, settings)
+        self.seed = np.array(self.get_parameter("ik_seed").value, dtype=float)
+
+        self._lock = threading.Lock()  # guards the joint state and the model table
+        self._joint_state: np.ndarray | None = None
+        self._models: dict[str, FrictionModel] = {}
+        self._current_model: str | None = None
+
+        topics = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(
+            JointState,
+            self.get_parameter("joint_states_topic").value,
+            self._on_joint_state,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+            callback_group=topics,
+        )
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(FrictionModelMsg, "/friction_model", self._on_friction_model, latched, callback_group=topics)
+        self.create_service(
+            PlanTransport, "/plan_transport", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
+        )
+        self.get_logger().info(
+            f"serving /plan_transport (H = {settings.horizon}, a_max = {settings.acceleration_limit} rad/s^2, "
+            f"j_max = {settings.jerk_limit} rad/s^3)"
+        )
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            index = [list(msg.name).index(name) for name in self.robot.joint_names]
+            q = np.asarray(msg.position, dtype=float)[index]
+        except (ValueError, IndexError):
+            self.get_logger().warn(
+                f"ignoring a joint state without all UR joints: {list(msg.name)}", throttle_duration_sec=5.0
+            )
+            return
+        if not np.all(np.isfinite(q)):
+            self.get_logger().warn("ignoring a joint state with non-finite positions", throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._joint_state = q
+
+    def _on_friction_model(self, msg: FrictionModelMsg) -> None:
+        try:
+            alpha = SampledFrictionScale(msg.speeds, msg.alphas)
+        except ValueError as error:
+            self.get_logger().error(f"ignoring friction model '{msg.name}': {error}")
+            return
+        if not msg.name or msg.name in ("none", "coulomb", "learned"):
+            self.get_logger().error(f"ignoring a friction model named '{msg.name}': the name is reserved")
+            return
+        with self._lock:
+            self._models[msg.name] = FrictionModel.learned(msg.name, alpha)
+            self._current_model = msg.name
+        self.get_logger().info(
+            f"friction model '{msg.name}' v{msg.version} ({msg.material}, mu_s {msg.mu_s}) in force: "
+            f"alpha from {min(msg.alphas):.3f} to {max(msg.alphas):.3f} over {msg.speeds[0]:.2f}-{msg.speeds[-1]:.2f} m/s"
+        )
+
+    def _request_from_msg(self, request: PlanTransport.Request) -> TransportRequest:
+        def pose(stamped, what):
+            p, o = stamped.pose.position, stamped.pose.orientation
+            return pose_from_position_quaternion((p.x, p.y, p.z), (o.x, o.y, o.z, o.w), what)
+
+        objects = [
+            TransportedObject(
+                name=o.name,
+                centroid=(o.centroid.x, o.centroid.y, o.centroid.z),
+                mu_s=o.mu_s,
+                mass=o.mass,
+                material=o.material,
+            )
+            for o in request.objects
+        ]
+        return TransportRequest(
+            goal_pose=pose(request.goal, "goal"),
+            goal_frame=request.goal.header.frame_id,
+            objects=objects,
+            friction_model=request.friction_model,
+            duration=request.duration,
+            start_pose=None if request.start_from_current_state else pose(request.start, "start"),
+            start_frame=request.start.header.frame_id,
+        )
+
+    def _on_plan(self, request: PlanTransport.Request, response: PlanTransport.Response) -> PlanTransport.Response:
+        with self._lock:
+            current_q = None if self._joint_state is None else self._joint_state.copy()
+            models, current_model = dict(self._models), self._current_model
+        try:
+            problem = build_problem(
+                self._request_from_msg(request), self.robot, current_q, self.seed, models, current_model
+            )
+        except RequestError as error:
+            response.success, response.message = False, str(error)
+            self.get_logger().warn(f"plan request refused: {error}")
+            return response
+        result = self.planner.plan(problem)
+        response.success = result.success
+        response.planning_time = result.planning_time
+        response.sqp_iterations = result.sqp_iterations
+        response.qp_solves = result.qp_solves
+        response.search_steps = result.search_steps
+        if result.success:
+            response.trajectory = trajectory_to_msg(result.trajectory(self.robot.joint_names))
+            response.duration = result.duration
+            response.t_step = result.t_step
+            response.min_friction_margin = result.min_friction_margin if math.isfinite(result.min_friction_margin) else 0.0
+            response.message = (
+                f"{result.message}: {result.duration:.4f} s in {result.planning_time:.3f} s planning, "
+                f"{result.sqp_iterations} SQP iterations, {result.search_steps} search steps, "
+                f"min friction margin at {self.planner.settings.check_rate:.0f} Hz "
+                f"{result.min_friction_margin:.4f} m/s^2"
+            )
+            self.get_logger().info(f"planned '{request.friction_model}' with {len(problem.objects)} objects: {response.message}")
+        else:
+            response.message = result.message
+            self.get_logger().warn(f"planning failed: {result.message}")
+        return response
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,640 @@
+"""Time-optimal transport planning: a GOMP-FIT-style SQP on ProxSuite inside a t_step search.
+
+The trajectory has H+1 waypoints x_i = [q_i, qd_i, qdd_i] a step t apart (H = 32). Between
+waypoints the jerk is constant, so
+
+    qdd_{i+1} = qdd_i + t j_i,      j_i = (qdd_{i+1} - qdd_i) / t
+    qd_{i+1}  = qd_i + t (qdd_i + qdd_{i+1}) / 2
+    q_{i+1}   = q_i + t qd_i + t^2 (qdd_i / 3 + qdd_{i+1} / 6).
+
+This is the paper's state and jerk definition with the integration made exact for the
+motion between waypoints: the joint trajectory controller's quintic through consecutive
+(q, qd, qdd) points reproduces exactly this piecewise cubic, so what the planner checks is
+what the robot executes. (The paper's q_{i+1} = q_i + t qd_i + t^2 qdd_i / 2 with
+qd_{i+1} = qd_i + t qdd_i is not the motion any interpolation of its points executes; the
+quintic then overshoots the waypoint accelerations and about half of the 500 Hz samples
+broke the friction cone in a first implementation.)
+
+Condensing: the robot starts and ends at rest (qd_0 = qdd_0 = qd_H = qdd_H = 0), so the free
+variables are u = (qdd_1 ... qdd_{H-1}) and every state is an affine map of u. Each QP is
+dense in its 6(H-1) + 1 variables, solved by ProxSuite with native box constraints for the
+acceleration limits and warm-started from the previous iterate.
+
+Nonlinear constraints (friction cone and lift-off of every object) are linearised at the
+iterate and made elastic with one shared slack sigma >= 0 under an exact l-infinity penalty
+rho * sigma, so every QP stays feasible when the linearisations conflict; joint-space
+constraints (limits, goal, rest) stay hard, so an infeasible QP proves the t_step
+infeasible at once. A proximal term keeps steps where the linearisation holds; a step is
+accepted when it lowers the merit f + rho * (max violation), else the proximal weight grows.
+
+Friction is enforced at the waypoints and at `interior_points` evenly spaced points in every
+step, and the accepted trajectory is verified at the controller's 500 Hz: a violating sample
+becomes a constraint point of its own and the SQP continues, so a returned trajectory has no
+violation at 500 Hz by construction.
+
+Time search: t_step is bisected between 0 and `initial_t_step` (0.25 s) until it changes by
+less than 50 us; the smallest feasible t_step wins. A t_step below the joint-limit bound
+(Ruckig's time-optimal rest-to-rest time of the slowest joint under the acceleration and
+jerk limits, divided by H) is known infeasible without running the SQP, which gives the same
+answer as the plain bisection with fewer SQPs. Each SQP starts from the last feasible
+solution rescaled in time (same path, accelerations times (t_old / t_new)^2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import proxsuite
+import ruckig
+
+from tray_transport.friction import (
+    LIFT_OFF_EPSILON,
+    FrictionModel,
+    TransportedObject,
+    cone_function,
+    friction_constraints,
+    friction_margin,
+    inertial_kinematics,
+)
+from tray_transport.robot import TrayRobot
+from tray_transport.trajectory import JointTrajectoryData
+
+_ONE_SIDED = 1e6  # the upper bound of one-sided rows (ProxSuite wants finite bounds)
+
+
+@dataclasses.dataclass
+class PlannerSettings:
+    """Planner parameters (config/planner.yaml carries the node's copy)."""
+
+    horizon: int = 32  # H: steps of the trajectory
+    initial_t_step: float = 0.25  # s, the search's upper end
+    t_step_tolerance: float = 50e-6  # s, stop when the bracket is narrower
+    acceleration_limit: float = 10.0  # rad/s^2, every joint
+    jerk_limit: float = 100.0  # rad/s^3, every joint
+    velocity_scale: float = 1.0  # fraction of the URDF velocity limits (pi rad/s)
+    interior_points: int = 1  # friction constraint points inside each step
+    friction_buffer: float = 0.02  # m/s^2, the linearised cone asks h >= this
+    lift_off_epsilon: float = LIFT_OFF_EPSILON  # m/s^2, a . n >= this
+    penalty: float = 1e2  # rho of the l-infinity penalty on the shared slack (per m/s^2)
+    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2
+    max_sqp_iterations: int = 25
+    search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
+    polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
+    line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
+    max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
+    check_rate: float = 500.0  # Hz, the controller rate of the final check
+    max_planning_time: float = 10.0  # s
+    working_band: float = 0.3  # rows this close to a bound (in their unit) enter the QP
+    friction_band_unit: float = 10.0  # m/s^2: the unit of the friction rows' slack for the band
+
+
+@dataclasses.dataclass
+class TransportProblem:
+    """A transport from q_start (at rest) to q_goal (at rest) with objects on the tray.
+
+    friction None means no friction constraint ('none').
+    """
+
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    objects: list[TransportedObject]
+    friction: FrictionModel | None = FrictionModel.coulomb()
+    duration: float = 0.0  # s; > 0 plans exactly this duration instead of the fastest
+
+
+@dataclasses.dataclass
+class PlanResult:
+    success: bool
+    message: str
+    t_step: float = math.nan
+    positions: np.ndarray | None = None  # (H+1, 6) rad
+    velocities: np.ndarray | None = None  # (H+1, 6) rad/s
+    accelerations: np.ndarray | None = None  # (H+1, 6) rad/s^2
+    planning_time: float = 0.0  # s
+    sqp_iterations: int = 0
+    qp_solves: int = 0
+    search_steps: int = 0  # t_step values tried with the SQP
+    min_friction_margin: float = math.inf  # m/s^2 over the 500 Hz samples (inf: no objects)
+    min_normal_acceleration: float = math.inf  # m/s^2 over the 500 Hz samples
+
+    @property
+    def duration(self) -> float:
+        return self.t_step * (len(self.positions) - 1) if self.positions is not None else math.nan
+
+    def trajectory(self, joint_names) -> JointTrajectoryData:
+        """Points 1..H (the controller interpolates from the start state at rest to point 1)."""
+        times = self.t_step * np.arange(1, len(self.positions))
+        return JointTrajectoryData(
+            tuple(joint_names), times, self.positions[1:], self.velocities[1:], self.accelerations[1:]
+        )
+
+
+class _Grid:
+    """Affine maps from u (K = H-1 free accelerations of one joint) to states at times s * t.
+
+    For points s (in steps), q(s) = q0 + Eq[s] @ U, qd = Ev @ U, qdd = Ea @ U, with U (K, 6).
+    """
+
+    def __init__(self, horizon: int, t_step: float):
+        self.horizon, self.t = horizon, t_step
+        k = horizon - 1
+        self.acc = np.zeros((horizon + 1, k))
+        self.acc[1:horizon] = np.eye(k)
+        self.vel = np.zeros((horizon + 1, k))
+        self.pos = np.zeros((horizon + 1, k))
+        for i in range(horizon):
+            a0, a1 = self.acc[i], self.acc[i + 1]
+            self.vel[i + 1] = self.vel[i] + t_step * (a0 + a1) / 2
+            self.pos[i + 1] = self.pos[i] + t_step * self.vel[i] + t_step**2 * (a0 / 3 + a1 / 6)
+        self.jerk = (self.acc[1:] - self.acc[:-1]) / t_step
+
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Eq, Ev, Ea) rows for points s (in steps, 0 <= s <= H)."""
+        s = np.asarray(s, dtype=float)
+        i = np.minimum(np.floor(s).astype(int), self.horizon - 1)
+        tau = ((s - i) * self.t)[:, None]
+        a0, a1, v0, q0 = self.acc[i], self.acc[i + 1], self.vel[i], self.pos[i]
+        slope = (a1 - a0) / self.t
+        eq = q0 + tau * v0 + tau**2 / 2 * a0 + tau**3 / 6 * slope
+        ev = v0 + tau * a0 + tau**2 / 2 * slope
+        ea = a0 + tau * slope
+        return eq, ev, ea
+
+
+@dataclasses.dataclass
+class _Outcome:
+    feasible: bool
+    u: np.ndarray | None
+    reason: str
+    iterations: int
+    qp_solves: int
+    min_margin: float = math.inf
+    min_normal: float = math.inf
+
+
+class TransportPlanner:
+    def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None):
+        self.robot = robot or TrayRobot()
+        self.settings = settings or PlannerSettings()
+        self.n_joints = len(self.robot.joint_names)
+
+    # Public API ----------------------------------------------------------------------------
+    def plan(self, problem: TransportProblem) -> PlanResult:
+        """The fastest (or the requested-duration) trajectory; never raises for infeasibility."""
+        settings = self.settings
+        clock_start = time.perf_counter()
+        deadline = clock_start + settings.max_planning_time
+        q_start = np.asarray(problem.q_start, dtype=float)
+        q_goal = np.asarray(problem.q_goal, dtype=float)
+        for name, q in (("start", q_start), ("goal", q_goal)):
+            if q.shape != (self.n_joints,) or not np.all(np.isfinite(q)):
+                return PlanResult(False, f"{name} configuration must be {self.n_joints} finite joint angles")
+            if np.any(q < self.robot.lower) or np.any(q > self.robot.upper):
+                return PlanResult(False, f"{name} configuration is outside the joint limits")
+        extra_points: list[float] = []
+        totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
+
+        def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
+            outcome = self._solve_at(problem, q_start, q_goal, t_step, warm, extra_points, deadline)
+            totals["iterations"] += outcome.iterations
+            totals["qp_solves"] += outcome.qp_solves
+            totals["steps"] += 1
+            return outcome
+
+        def result(success: bool, message: str, t_step=math.nan, outcome: _Outcome | None = None) -> PlanResult:
+            plan = PlanResult(
+                success,
+                message,
+                planning_time=time.perf_counter() - clock_start,
+                sqp_iterations=totals["iterations"],
+                qp_solves=totals["qp_solves"],
+                search_steps=totals["steps"],
+            )
+            if outcome is not None and outcome.u is not None:
+                plan.t_step = t_step
+                plan.positions, plan.velocities, plan.accelerations = self.states(q_start, outcome.u, t_step)
+                # The QP meets the goal to ~1e-9; the controller wants an exact stop at the end.
+                plan.positions[-1], plan.velocities[-1], plan.accelerations[-1] = q_goal, 0.0, 0.0
+                plan.min_friction_margin, plan.min_normal_acceleration = outcome.min_margin, outcome.min_normal
+            return plan
+
+        if problem.duration < 0 or not math.isfinite(problem.duration):
+            return result(False, f"duration must be >= 0 s (0: time-optimal), got {problem.duration}")
+        if problem.duration > 0:
+            t_step = problem.duration / settings.horizon
+            outcome = attempt(t_step, self._initial_guess(q_start, q_goal, t_step))
+            if outcome.feasible:
+                return result(True, f"planned the requested {problem.duration:.4f} s", t_step, outcome)
+            return result(False, f"no trajectory of {problem.duration:.4f} s satisfies the constraints: {outcome.reason}")
+
+        high = settings.initial_t_step
+        best = attempt(high, self._initial_guess(q_start, q_goal, high))
+        if not best.feasible:
+            return result(False, f"no feasible trajectory even at t_step = {high} s: {best.reason}")
+        best_t, low = high, 0.0
+        bound = self.joint_limit_bound(q_start, q_goal) / settings.horizon
+        while high - low >= settings.t_step_tolerance:
+            mid = 0.5 * (low + high)
+            if mid < bound:  # provably infeasible: no SQP needed
+                low = mid
+                continue
+            if time.perf_counter() > deadline:
+                return result(
+                    True, f"planning time limit reached; t_step {best_t * 1e3:.3f} ms not fully shrunk", best_t, best
+                )
+            outcome = attempt(mid, best.u * (best_t / mid) ** 2)
+            if outcome.feasible:
+                best, best_t, high = outcome, mid, mid
+            else:
+                if outcome.reason == "planning time limit reached":
+                    return result(
+                        True, f"planning time limit reached; t_step {best_t * 1e3:.3f} ms not fully shrunk", best_t, best
+                    )
+                low = mid
+        polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
+        if polished is not None:
+            best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
+        return result(True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best)
+
+    def states(self, q_start: np.ndarray, u: np.ndarray, t_step: float):
+        """(q, qd, qdd) at the H+1 waypoints for the free accelerations u (K, 6)."""
+        grid = _Grid(self.settings.horizon, t_step)
+        return q_start + grid.pos @ u, grid.vel @ u, grid.acc @ u
+
+    def sample(self, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float):
+        """The executed motion (q, qd, qdd) at `rate` Hz from 0 to the end, and the sample times."""
+        duration = t_step * self.settings.horizon
+        times = np.append(np.arange(0.0, duration, 1.0 / rate), duration)
+        grid = _Grid(self.settings.horizon, t_step)
+        eq, ev, ea = grid.at(times / t_step)
+        return times, q_start + eq @ u, ev @ u, ea @ u
+
+    def joint_limit_bound(self, q_start: np.ndarray, q_goal: np.ndarray) -> float:
+        """A lower bound on the duration (s): the slowest joint's rest-to-rest time-optimal move.
+
+        Ruckig under the acceleration and jerk limits, and 1.05 times the velocity limit (our
+        velocity rows hold at constraint points and 500 Hz samples, not in between).
+        """
+        n = self.n_joints
+        otg, trajectory, params = ruckig.Ruckig(n), ruckig.Trajectory(n), ruckig.InputParameter(n)
+        params.current_position, params.target_position = q_start.tolist(), q_goal.tolist()
+        params.max_velocity = (1.05 * self.settings.velocity_scale * self.robot.velocity_limit).tolist()
+        params.max_acceleration = [self.settings.acceleration_limit] * n
+        params.max_jerk = [self.settings.jerk_limit] * n
+        params.synchronization = ruckig.Synchronization.No
+        if otg.calculate(params, trajectory) not in (ruckig.Result.Working, ruckig.Result.Finished):
+            return 0.0
+        return float(max(trajectory.independent_min_durations))
+
+    # One SQP at a fixed t_step ---------------------------------------------------------------
+    def _initial_guess(self, q_start, q_goal, t_step) -> np.ndarray:
+        """Accelerations of a minimum-jerk joint move over the horizon at the waypoints."""
+        horizon = self.settings.horizon
+        tau = np.arange(1, horizon) / horizon
+        duration = horizon * t_step
+        dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
+        return dds[:, None] * (q_goal - q_start)[None, :]
+
+    def _solve_at(self, problem, q_start, q_goal, t_step, warm, extra_points, deadline) -> _Outcome:
+        sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
+        return sqp.run(warm, deadline)
+
+    @staticmethod
+    def _mu(friction: FrictionModel, kin, mu_s) -> np.ndarray:
+        if friction.alpha is None:
+            return np.broadcast_to(mu_s[None, :], kin.acceleration.shape[:2])
+        return friction.alpha(np.linalg.norm(kin.velocity, axis=-1))[0] * mu_s[None, :]
+
+    def _verify(self, problem, q_start, u, t_step, v_max, lower, upper):
+        """Check the executed motion at the controller rate.
+
+        Returns (ok, min friction margin, min normal acceleration, points to add in steps).
+        """
+        times, q, qd, qdd = self.sample(q_start, u, t_step, self.settings.check_rate)
+        bad = np.any(np.abs(qd) > v_max + 1e-9, axis=1) | np.any((q < lower) | (q > upper), axis=1)
+        margin_min, normal_min = math.inf, math.inf
+        margins = None
+        if len(problem.objects):
+            # With 'none' the Coulomb margin is still reported (it says how far the motion slips).
+            friction = problem.friction or FrictionModel.coulomb()
+            centroids = np.array([o.centroid for o in problem.objects], dtype=float)
+            mu_s = np.array([o.mu_s for o in problem.objects], dtype=float)
+            margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, friction)
+            margin_min, normal_min = float(margins.min()), float(normals.min())
+            if problem.friction is not None:
+                bad |= np.any(margins < 0.0, axis=1) | np.any(normals < self.settings.lift_off_epsilon, axis=1)
+        if not np.any(bad):
+            return True, margin_min, normal_min, np.empty(0)
+        # Add the worst sample of every run of consecutive violating samples.
+        index = np.flatnonzero(bad)
+        runs = np.split(index, np.flatnonzero(np.diff(index) > 1) + 1)
+        score = margins.min(axis=1) if margins is not None else np.zeros(len(times))
+        worst = [run[np.argmin(score[run])] for run in runs]
+        return False, margin_min, normal_min, times[worst] / t_step
+
+
+class _FixedStepSQP:
+    """The SQP at one t_step: linearise, solve one warm-started QP, accept or shrink the step.
+
+    Variables are scaled, w = u / a_max (each in [-1, 1]), plus the shared slack sigma.
+    Constraint points are the waypoints 1..H-1, `interior_points` per step, and the points
+    the 500 Hz check added (the end points are fixed states at rest).
+
+    Each QP holds only a working set of its rows: those within `working_band` of their
+    bounds, those with a nonzero multiplier in the last solve, and any that the last QP
+    solution violated (found by checking every row, then re-solving). The QP is convex, so
+    the working-set solution that satisfies every row is the full QP's solution. ProxSuite's
+    warm start needs the multipliers of every inequality; box constraints cannot be warm
+    started in proxsuite 0.8, so the acceleration limits are ordinary rows.
+    """
+
+    def __init__(self, planner: "TransportPlanner", problem, q_start, q_goal, t_step, extra_points):
+        self.planner, self.problem, self.settings = planner, problem, planner.settings
+        self.robot = planner.robot
+        settings = self.settings
+        self.n, self.horizon = planner.n_joints, settings.horizon
+        self.k = self.horizon - 1
+        self.n_u = self.k * self.n
+        self.q_start, self.q_goal, self.t = q_start, q_goal, t_step
+        self.grid = _Grid(self.horizon, t_step)
+        n, eye = self.n, np.eye(self.n)
+        self.a_max = settings.acceleration_limit * np.ones(n)
+        self.j_max = settings.jerk_limit * np.ones(n)
+        self.v_max = settings.velocity_scale * self.robot.velocity_limit * (1 - 1e-3)
+        self.lower, self.upper = self.robot.lower + 1e-3, self.robot.upper - 1e-3
+        self.scale = np.tile(self.a_max, self.k)  # u = scale * w
+
+        self.jerk_rows = np.kron(self.grid.jerk, eye) * self.scale  # (H n, K n) in w
+        jerk_weight = np.tile(1.0 / self.j_max**2, self.horizon)
+        self.hessian_jerk = 2.0 * self.jerk_rows.T @ (jerk_weight[:, None] * self.jerk_rows)
+        self.equality = np.zeros((2 * n, self.n_u + 1))
+        self.equality[:n, : self.n_u] = np.kron(self.grid.pos[self.horizon], eye) * self.scale
+        self.equality[n:, : self.n_u] = np.kron(self.grid.vel[self.horizon], eye) * self.scale
+        self.equality_rhs = np.concatenate([q_goal - q_start, np.zeros(n)])
+
+        self.objects = problem.objects if problem.friction is not None else []
+        self.centroids = np.array([o.centroid for o in self.objects], dtype=float).reshape(-1, 3)
+        self.mu_s = np.array([o.mu_s for o in self.objects], dtype=float)
+        interior = np.arange(1, settings.interior_points + 1) / (settings.interior_points + 1)
+        self.base_points = np.concatenate(
+            [np.arange(1.0, self.horizon), (np.arange(self.horizon)[:, None] + interior).ravel()]
+        )
+        self.extra_points = extra_points
+        self.jerk_weight = settings.search_jerk_weight
+        self._set_points()
+
+    def _set_points(self) -> None:
+        """Constraint points (in steps) and the linear rows that depend on them."""
+        points = np.unique(np.concatenate([self.base_points, self.extra_points]))
+        self.points = points[(points > 0.0) & (points < self.horizon)]
+        eye, count = np.eye(self.n), len(self.points)
+        self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
+        # Linear rows in w, with bounds and the unit their slack is measured in:
+        # jerk, velocity, position (relative to q_start) and acceleration limits.
+        self.linear_rows = np.vstack(
+            [
+                self.jerk_rows,
+                np.kron(self.ev_map, eye) * self.scale,
+                np.kron(self.eq_map, eye) * self.scale,
+                np.eye(self.n_u),
+            ]
+        )
+        self.linear_low = np.concatenate(
+            [
+                np.tile(-self.j_max, self.horizon),
+                np.tile(-self.v_max, count),
+                np.tile(self.lower - self.q_start, count),
+                -np.ones(self.n_u),
+            ]
+        )
+        self.linear_high = np.concatenate(
+            [
+                np.tile(self.j_max, self.horizon),
+                np.tile(self.v_max, count),
+                np.tile(self.upper - self.q_start, count),
+                np.ones(self.n_u),
+            ]
+        )
+        self.linear_unit = np.concatenate(
+            [
+                np.tile(self.j_max, self.horizon),
+                np.tile(self.v_max, count),
+                np.full(count * self.n, 1.0),
+                np.ones(self.n_u),
+            ]
+        )
+        self.duals = None  # multipliers of every row, kept between QPs of this point set
+
+    # Evaluation -------------------------------------------------------------------------------
+    def _states(self, u):
+        return self.q_start + self.eq_map @ u, self.ev_map @ u, self.ea_map @ u
+
+    def _values(self, u):
+        """(cone h, normal s) at the points, each (P, m); None without objects."""
+        if not self.objects:
+            return None
+        kin = inertial_kinematics(self.robot, *self._states(u), self.centroids, derivatives=False)
+        a, n = kin.acceleration, kin.normal
+        s = np.einsum("nmk,nk->nm", a, n)
+        tangential = a - s[..., None] * n[:, None, :]
+        tangential_sq = np.einsum("nmk,nmk->nm", tangential, tangential)
+        return cone_function(s, tangential_sq, TransportPlanner._mu(self.problem.friction, kin, self.mu_s)), s
+
+    def _violation(self, values) -> float:
+        if values is None:
+            return 0.0
+        cone, normal = values
+        return float(max(0.0, -cone.min(), (self.settings.lift_off_epsilon - normal).max()))
+
+    def _jerk_cost(self, u) -> float:
+        return float(np.sum(((self.grid.jerk @ u) / self.j_max) ** 2))
+
+    def _merit(self, u, values) -> float:
+        return self.jerk_weight * self._jerk_cost(u) + self.settings.penalty * self._violation(values)
+
+    def _rows(self, u):
+        """All inequality rows in (w, sigma), their bounds and slack units, linearised at u."""
+        settings = self.settings
+        rows, lows, highs, units = [self.linear_rows], [self.linear_low], [self.linear_high], [self.linear_unit]
+        n_linear = self.linear_rows.shape[0]
+        if self.objects:
+            kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
+            cons = friction_constraints(kin, self.mu_s, self.problem.friction)
+            for value, d_q, d_qd, d_qdd, target in (
+                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
+                (cons.normal_acceleration, cons.normal_dq, cons.normal_dqd, cons.normal_dqdd, settings.lift_off_epsilon),
+            ):
+                jacobian = (
+                    np.einsum("pmj,pk->pmkj", d_q, self.eq_map)
+                    + np.einsum("pmj,pk->pmkj", d_qd, self.ev_map)
+                    + np.einsum("pmj,pk->pmkj", d_qdd, self.ea_map)
+                ).reshape(-1, self.n_u)
+                rows.append(jacobian * self.scale)
+                low = target - value.ravel() + jacobian @ u.ravel()
+                lows.append(low)
+                highs.append(low + _ONE_SIDED)
+                units.append(np.full(len(low), settings.friction_band_unit))
+        matrix = np.zeros((sum(r.shape[0] for r in rows), self.n_u + 1))
+        matrix[:, : self.n_u] = np.vstack(rows)
+        matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
+        return matrix, np.concatenate(lows), np.concatenate(highs), np.concatenate(units)
+
+    # The QP on a working set of rows -----------------------------------------------------------
+    def _solve_qp(self, u, values, proximal, rows, low, high, unit):
+        """Solve the linearised QP; returns (status, w, sigma, qp solves)."""
+        n_u = self.n_u
+        w = u.ravel() / self.scale
+        hessian = np.zeros((n_u + 1, n_u + 1))
+        hessian[:n_u, :n_u] = self.jerk_weight * self.hessian_jerk + proximal * np.eye(n_u)
+        hessian[n_u, n_u] = 1e-6
+        gradient = np.zeros(n_u + 1)
+        gradient[:n_u] = -proximal * w
+        gradient[n_u] = self.settings.penalty if self.objects else 0.0
+        # sigma >= 0 is the last row, always in the working set.
+        sigma_row = np.zeros((1, n_u + 1))
+        sigma_row[0, n_u] = 1.0
+        rows = np.vstack([rows, sigma_row])
+        low, high = np.append(low, 0.0), np.append(high, _ONE_SIDED)
+        unit = np.append(unit, 1.0)
+        if self.duals is None or len(self.duals[2]) != len(low):
+            self.duals = (np.append(w, self._violation(values)), np.zeros(2 * self.n), np.zeros(len(low)))
+            cold = True
+        else:
+            cold = False
+        x_guess, y_guess, z_full = self.duals
+        activity = rows @ x_guess
+        slack = np.minimum(activity - low, high - activity) / unit
+        working = (slack < self.settings.working_band) | (z_full != 0.0)
+        working[-1] = True
+        solves = 0
+        for _ in range(6):
+            qp = proxsuite.proxqp.dense.QP(n_u + 1, 2 * self.n, int(working.sum()), False)
+            qp.settings.eps_abs = 1e-7
+            qp.settings.max_iter = 1000
+            qp.init(hessian, gradient, self.equality, self.equality_rhs, rows[working], low[working], high[working])
+            if cold:
+                qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+                qp.solve()
+            else:
+                qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+                qp.solve(x_guess, y_guess, z_full[working])
+            solves += 1
+            status = qp.results.info.status
+            if status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                self.duals = None
+                return status, None, None, solves
+            x = qp.results.x
+            activity = rows @ x
+            violated = ((activity < low - 1e-6 * unit) | (activity > high + 1e-6 * unit)) & ~working
+            z_full = np.zeros(len(low))
+            z_full[working] = qp.results.z
+            x_guess, y_guess, cold = x.copy(), qp.results.y.copy(), False
+            if not np.any(violated):
+                self.duals = (x_guess, y_guess, z_full)
+                return status, x[:n_u], x[n_u], solves
+            working |= violated
+        self.duals = None
+        return proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED, None, None, solves
+
+    def run(self, warm, deadline) -> _Outcome:
+        settings = self.settings
+        u = np.clip(np.asarray(warm, dtype=float).reshape(self.k, self.n), -self.a_max, self.a_max)
+        values = self._values(u)
+        proximal = settings.proximal_weight
+        iterations = qp_solves = verification_rounds = 0
+        history: list[float] = []
+        while iterations < settings.max_sqp_iterations:
+            if time.perf_counter() > deadline:
+                return _Outcome(False, None, "planning time limit reached", iterations, qp_solves)
+            iterations += 1
+            rows, low, high, unit = self._rows(u)
+            accepted = False
+            for _ in range(3):
+                status, w_new, _, solves = self._solve_qp(u, values, proximal, rows, low, high, unit)
+                qp_solves += solves
+                if status == proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
+                    return _Outcome(False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves)
+                if w_new is None:
+                    proximal *= 10.0
+                    continue
+                # Backtracking along the QP step on the merit f + rho * violation. Every point
+                # of the segment satisfies the (linear) joint-space constraints.
+                step = (w_new * self.scale).reshape(self.k, self.n) - u
+                merit_now = self._merit(u, values)
+                for fraction in settings.line_search_fractions:
+                    u_try = u + fraction * step
+                    values_try = self._values(u_try)
+                    if self._merit(u_try, values_try) < merit_now - 1e-9 or (
+                        fraction == 1.0 and self._violation(values_try) == 0.0
+                    ):
+                        u, values, accepted = u_try, values_try, True
+                        break
+                if accepted:
+                    proximal = max(settings.proximal_weight, proximal * 0.3)
+                    break
+                proximal *= 10.0
+            if not accepted:
+                return _Outcome(False, None, "no step lowers the constraint violation", iterations, qp_solves)
+
+            current = self._violation(values)
+            if current == 0.0:
+                ok, margin, normal, worst = self.planner._verify(
+                    self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
+                )
+                if ok:
+                    return _Outcome(True, u, "feasible", iterations, qp_solves, margin, normal)
+                verification_rounds += 1
+                if verification_rounds > settings.max_verification_rounds:
+                    return _Outcome(
+                        False, None, "the 500 Hz check still fails after added constraint points", iterations, qp_solves
+                    )
+                self.extra_points.extend(worst.tolist())
+                self._set_points()
+                values = self._values(u)
+                history.clear()
+                continue
+            history.append(current)
+            if len(history) >= 5 and current > 0.9 * history[-5]:
+                return _Outcome(False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves)
+        return _Outcome(
+            False, None, f"no feasible point in {settings.max_sqp_iterations} SQP iterations", iterations, qp_solves
+        )
+
+    def polish(self, u, deadline) -> tuple[np.ndarray, float, float] | None:
+        """Lower the jerk of a feasible u at this t_step, keeping it feasible (the paper's cost).
+
+        Returns (u, min margin, min normal) verified at 500 Hz, or None if nothing improved.
+        """
+        settings = self.settings
+        self.jerk_weight = 1.0
+        values = self._values(u)
+        start_cost = cost = self._jerk_cost(u)
+        proximal = settings.proximal_weight
+        for _ in range(settings.polish_iterations):
+            if time.perf_counter() > deadline:
+                break
+            rows, low, high, unit = self._rows(u)
+            status, w_new, _, _ = self._solve_qp(u, values, proximal, rows, low, high, unit)
+            if w_new is None:
+                break
+            step = (w_new * self.scale).reshape(self.k, self.n) - u
+            for fraction in settings.line_search_fractions:
+                u_try = u + fraction * step
+                values_try = self._values(u_try)
+                if self._violation(values_try) == 0.0 and self._jerk_cost(u_try) < cost:
+                    break
+            else:
+                break
+            improvement = cost - self._jerk_cost(u_try)
+            u, values, cost = u_try, values_try, self._jerk_cost(u_try)
+            if improvement < 1e-3 * start_cost:
+                break
+        if cost >= start_cost:
+            return None
+        ok, margin, normal, _ = self.planner._verify(
+            self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
+        )
+        return (u, margin, normal) if ok else None

@@ -1,0 +1,151 @@
+"""A transport request in plain types, checked, and turned into a planner problem.
+
+Everything a /plan_transport caller can get wrong is caught here with a message that says
+what was wrong: non-finite numbers, bad quaternions, unknown frames, unreachable poses,
+implausible objects, unknown friction models, bad durations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+import numpy as np
+
+from tray_transport.friction import (
+    FrictionModel,
+    TransportedObject,
+    friction_margin,
+)
+from tray_transport.planner import TransportProblem
+from tray_transport.robot import FRAMES, TrayRobot, UnreachablePose
+
+MAX_OBJECTS = 32  # each object adds 2 constraints per point; more is not a tray of objects
+MAX_DURATION = 60.0  # s
+QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | allowed
+
+
+class RequestError(ValueError):
+    """The request cannot be planned as given; the message says why."""
+
+
+@dataclasses.dataclass
+class TransportRequest:
+    """start_pose None: start from the current joint state. Poses are 4x4 in `frame`."""
+
+    goal_pose: np.ndarray
+    goal_frame: str
+    objects: list[TransportedObject]
+    friction_model: str
+    duration: float = 0.0
+    start_pose: np.ndarray | None = None
+    start_frame: str = "base"
+
+
+def pose_from_position_quaternion(position, quaternion_xyzw, what: str) -> np.ndarray:
+    """A 4x4 pose from a position (m) and quaternion (x, y, z, w); RequestError if malformed."""
+    position = np.asarray(position, dtype=float)
+    quaternion = np.asarray(quaternion_xyzw, dtype=float)
+    if not np.all(np.isfinite(position)):
+        raise RequestError(f"{what} position is not finite: {position.tolist()}")
+    if not np.all(np.isfinite(quaternion)):
+        raise RequestError(f"{what} orientation is not finite: {quaternion.tolist()}")
+    norm = float(np.linalg.norm(quaternion))
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise RequestError(f"{what} orientation quaternion has norm {norm:.6g}; it must be a unit quaternion")
+    x, y, z, w = quaternion / norm
+    pose = np.eye(4)
+    pose[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
+    pose[:3, 3] = position
+    return pose
+
+
+def check_objects(objects: list[TransportedObject], tray_radius: float) -> None:
+    if len(objects) > MAX_OBJECTS:
+        raise RequestError(f"{len(objects)} objects requested; at most {MAX_OBJECTS} are supported")
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        raise RequestError(f"object names must be unique, got {names}")
+    for obj in objects:
+        centroid = np.asarray(obj.centroid, dtype=float)
+        label = f"object '{obj.name}'"
+        if not np.all(np.isfinite(centroid)):
+            raise RequestError(f"{label}: centroid is not finite")
+        if not (math.isfinite(obj.mu_s) and 0.0 < obj.mu_s <= 2.0):
+            raise RequestError(f"{label}: mu_s must be in (0, 2], got {obj.mu_s}")
+        if not (math.isfinite(obj.mass) and obj.mass > 0.0):
+            raise RequestError(f"{label}: mass must be > 0 kg, got {obj.mass}")
+        if math.hypot(centroid[0], centroid[1]) > tray_radius:
+            raise RequestError(
+                f"{label}: centroid ({centroid[0]:.3f}, {centroid[1]:.3f}) m is off the tray of radius {tray_radius:.3f} m"
+            )
+        if not 0.0 <= centroid[2] <= 1.0:
+            raise RequestError(f"{label}: centroid height must be in [0, 1] m above the tray, got {centroid[2]}")
+
+
+def resolve_friction(name: str, learned: Mapping[str, FrictionModel], current: str | None) -> FrictionModel | None:
+    """'none' -> None, 'coulomb', 'learned' (the current learned model) or a trained model's name."""
+    if name == "none":
+        return None
+    if name == "coulomb":
+        return FrictionModel.coulomb()
+    if name == "learned":
+        if current is None:
+            raise RequestError("friction_model 'learned' asked for, but no learned model has been received yet")
+        return learned[current]
+    if name in learned:
+        return learned[name]
+    known = ["none", "coulomb", "learned"] + sorted(learned)
+    raise RequestError(f"unknown friction_model '{name}'; known: {known}")
+
+
+def build_problem(
+    request: TransportRequest,
+    robot: TrayRobot,
+    current_q: np.ndarray | None,
+    seed: np.ndarray,
+    learned: Mapping[str, FrictionModel],
+    current_model: str | None,
+) -> TransportProblem:
+    """Check the request and make the planner's problem; RequestError says what is wrong."""
+    if not math.isfinite(request.duration) or request.duration < 0.0:
+        raise RequestError(f"duration must be >= 0 s (0: time-optimal), got {request.duration}")
+    if request.duration > MAX_DURATION:
+        raise RequestError(f"duration {request.duration} s exceeds the {MAX_DURATION} s limit")
+    for what, frame in (("goal", request.goal_frame), ("start", request.start_frame)):
+        if (what == "goal" or request.start_pose is not None) and frame not in FRAMES:
+            raise RequestError(f"unknown {what} frame '{frame}': use one of {FRAMES}")
+    check_objects(request.objects, robot.tray_radius)
+    friction = resolve_friction(request.friction_model, learned, current_model)
+
+    if request.start_pose is None:
+        if current_q is None:
+            raise RequestError("start from the current state asked for, but no /joint_states has arrived")
+        q_start = np.asarray(current_q, dtype=float)
+    else:
+        try:
+            q_start = robot.ik_tray_nearest(request.start_pose, request.start_frame, current_q if current_q is not None else seed)
+        except UnreachablePose as error:
+            raise RequestError(f"start pose: {error}") from None
+    try:
+        q_goal = robot.ik_tray_nearest(request.goal_pose, request.goal_frame, q_start)
+    except UnreachablePose as error:
+        raise RequestError(f"goal pose: {error}") from None
+
+    if friction is not None and request.objects:
+        # At rest at either end only gravity acts: a tray tilted past mu_s cannot hold the objects.
+        centroids = np.array([o.centroid for o in request.objects], dtype=float)
+        mu_s = np.array([o.mu_s for o in request.objects])
+        rest = np.zeros((2, 6))
+        margins, _ = friction_margin(robot, np.vstack([q_start, q_goal]), rest, rest, centroids, mu_s, friction)
+        for end, row in zip(("start", "goal"), margins):
+            if np.any(row < 0.0):
+                name = request.objects[int(np.argmin(row))].name
+                raise RequestError(f"object '{name}' slides at the {end} pose even at rest: the tray is tilted too far")
+    return TransportProblem(q_start, q_goal, list(request.objects), friction, request.duration)
+
