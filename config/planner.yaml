@@ -17,7 +17,7 @@ planner:
     lift_off_epsilon: 0.5       # m/s^2, lower bound on a.n
     penalty: 100.0              # exact-penalty weight per m/s^2 of friction violation
     proximal_weight: 1.0
-    max_sqp_iterations: 25
+    max_sqp_iterations: 15
     search_jerk_weight: 1.0
     polish_iterations: 8
     max_verification_rounds: 4

@@ -79,14 +79,16 @@ class PlannerSettings:
     friction_buffer: float = 0.02  # m/s^2, the linearised cone asks h >= this
     lift_off_epsilon: float = LIFT_OFF_EPSILON  # m/s^2, a . n >= this
     penalty: float = 1e2  # rho of the l-infinity penalty on the shared slack (per m/s^2)
-    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2
-    max_sqp_iterations: int = 25
+    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2 + kappa ||q - q_k||^2
+    position_proximal_weight: float = 10.0  # kappa, per rad^2 of waypoint position change
+    max_sqp_iterations: int = 15  # 25 finds up to 2 % shorter durations at 1.5-3x the planning time
     search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
     polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
     line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
     max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
+    qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
     working_band: float = 0.3  # rows this close to a bound (in their unit) enter the QP
     friction_band_unit: float = 10.0  # m/s^2: the unit of the friction rows' slack for the band
 
@@ -180,6 +182,7 @@ class TransportPlanner:
         self.robot = robot or TrayRobot()
         self.settings = settings or PlannerSettings()
         self.n_joints = len(self.robot.joint_names)
+        self._multipliers = None  # (equality, inequality) multipliers of the last QP solved
 
     # Public API ----------------------------------------------------------------------------
     def plan(self, problem: TransportProblem) -> PlanResult:
@@ -195,6 +198,7 @@ class TransportPlanner:
             if np.any(q < self.robot.lower) or np.any(q > self.robot.upper):
                 return PlanResult(False, f"{name} configuration is outside the joint limits")
         extra_points: list[float] = []
+        self._multipliers = None
         totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
 
         def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
@@ -370,6 +374,13 @@ class _FixedStepSQP:
         self.jerk_rows = np.kron(self.grid.jerk, eye) * self.scale  # (H n, K n) in w
         jerk_weight = np.tile(1.0 / self.j_max**2, self.horizon)
         self.hessian_jerk = 2.0 * self.jerk_rows.T @ (jerk_weight[:, None] * self.jerk_rows)
+        # Proximal metric: step length in scaled accelerations plus, weighted, in joint positions
+        # at the waypoints; position changes tilt the tray, and that is where the
+        # linearisation of the friction cone fails first.
+        waypoint_positions = np.kron(self.grid.pos[1 : self.horizon], eye) * self.scale
+        self.proximal_metric = np.eye(self.n_u) + settings.position_proximal_weight * (
+            waypoint_positions.T @ waypoint_positions
+        )
         self.equality = np.zeros((2 * n, self.n_u + 1))
         self.equality[:n, : self.n_u] = np.kron(self.grid.pos[self.horizon], eye) * self.scale
         self.equality[n:, : self.n_u] = np.kron(self.grid.vel[self.horizon], eye) * self.scale
@@ -488,10 +499,10 @@ class _FixedStepSQP:
         n_u = self.n_u
         w = u.ravel() / self.scale
         hessian = np.zeros((n_u + 1, n_u + 1))
-        hessian[:n_u, :n_u] = self.jerk_weight * self.hessian_jerk + proximal * np.eye(n_u)
+        hessian[:n_u, :n_u] = self.jerk_weight * self.hessian_jerk + proximal * self.proximal_metric
         hessian[n_u, n_u] = 1e-6
         gradient = np.zeros(n_u + 1)
-        gradient[:n_u] = -proximal * w
+        gradient[:n_u] = -proximal * (self.proximal_metric @ w)
         gradient[n_u] = self.settings.penalty if self.objects else 0.0
         # sigma >= 0 is the last row, always in the working set.
         sigma_row = np.zeros((1, n_u + 1))
@@ -500,8 +511,14 @@ class _FixedStepSQP:
         low, high = np.append(low, 0.0), np.append(high, _ONE_SIDED)
         unit = np.append(unit, 1.0)
         if self.duals is None or len(self.duals[2]) != len(low):
-            self.duals = (np.append(w, self._violation(values)), np.zeros(2 * self.n), np.zeros(len(low)))
-            cold = True
+            inherited = self.planner._multipliers
+            if inherited is not None and len(inherited[1]) == len(low):
+                # Multipliers of the last t_step's QP, where the rows are the same constraints.
+                self.duals = (np.append(w, self._violation(values)), inherited[0], inherited[1])
+                cold = False
+            else:
+                self.duals = (np.append(w, self._violation(values)), np.zeros(2 * self.n), np.zeros(len(low)))
+                cold = True
         else:
             cold = False
         x_guess, y_guess, z_full = self.duals
@@ -512,7 +529,7 @@ class _FixedStepSQP:
         solves = 0
         for _ in range(6):
             qp = proxsuite.proxqp.dense.QP(n_u + 1, 2 * self.n, int(working.sum()), False)
-            qp.settings.eps_abs = 1e-7
+            qp.settings.eps_abs = self.settings.qp_eps_abs
             qp.settings.max_iter = 1000
             qp.init(hessian, gradient, self.equality, self.equality_rhs, rows[working], low[working], high[working])
             if cold:
@@ -534,6 +551,7 @@ class _FixedStepSQP:
             x_guess, y_guess, cold = x.copy(), qp.results.y.copy(), False
             if not np.any(violated):
                 self.duals = (x_guess, y_guess, z_full)
+                self.planner._multipliers = (y_guess, z_full)
                 return status, x[:n_u], x[n_u], solves
             working |= violated
         self.duals = None

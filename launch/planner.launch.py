@@ -1,0 +1,14 @@
+"""Launch planner_node with config/planner.yaml (full ROS 2 installs)."""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    params = os.path.join(get_package_share_directory("tray_transport"), "config", "planner.yaml")
+    return LaunchDescription(
+        [Node(package="tray_transport", executable="planner_node", name="planner", parameters=[params], output="screen")]
+    )
