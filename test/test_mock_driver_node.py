@@ -8,10 +8,9 @@ import rclpy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_helpers import NodeProcess
-from tray_transport.description import UR_JOINT_NAMES
+from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
 from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg, trajectory_to_msg
 from tray_transport.nodes.driver_client import DriverClient, spin_in_background, wait_until
-from tray_transport.nodes.mock_ur5e_driver import DEFAULT_INITIAL_POSITIONS
 from tray_transport.trajectory import JointTrajectoryData, minimum_jerk, sample
 
 REJECTED = r"trajectory rejected: "
@@ -61,7 +60,7 @@ def test_joint_states_are_published_at_500_hz_with_ur_names(client):
     stamps, positions, _ = client.record.between(latest_ns - int(0.4e9), latest_ns)
     rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
     assert rate == pytest.approx(500.0, rel=0.02)
-    np.testing.assert_allclose(positions[-1], DEFAULT_INITIAL_POSITIONS, atol=1e-12)
+    np.testing.assert_allclose(positions[-1], PAPER_START_POSITIONS, atol=1e-12)
 
 
 def test_valid_trajectory_is_executed_as_the_controller_interpolates_it(client):

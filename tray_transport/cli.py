@@ -36,6 +36,56 @@ def _cmd_ik(args) -> int:
     return 0
 
 
+def _cmd_plan(args) -> int:
+    """Plan offline with the core planner (no ROS), as planner_node would."""
+    from tray_transport.description import PAPER_START_POSITIONS
+    from tray_transport.friction import FrictionModel, TransportedObject
+    from tray_transport.planner import TransportPlanner
+    from tray_transport.robot import TrayRobot, level_tray_pose
+    from tray_transport.transport_request import RequestError, TransportRequest, build_problem
+
+    robot = TrayRobot.from_config_file(args.config)
+    objects = [TransportedObject(f"object{i}", tuple(args.centroid), mu) for i, mu in enumerate(args.mu_s)]
+    learned = {}
+    if args.alpha_quadratic is not None:
+        c = args.alpha_quadratic
+        learned["quadratic"] = FrictionModel.learned("quadratic", lambda v: (1.0 - c * v**2, -2.0 * c * v))
+    request = TransportRequest(
+        goal_pose=level_tray_pose(args.goal), goal_frame="base", objects=objects,
+        friction_model=args.friction_model, duration=args.duration, start_pose=level_tray_pose(args.start),
+    )
+    try:
+        problem = build_problem(request, robot, None, np.array(PAPER_START_POSITIONS), learned, None)
+    except RequestError as error:
+        print(f"refused: {error}", file=sys.stderr)
+        return 2
+    result = TransportPlanner(robot).plan(problem)
+    summary = {
+        "success": result.success,
+        "message": result.message,
+        "duration_s": round(result.duration, 4),
+        "planning_time_s": round(result.planning_time, 3),
+        "sqp_iterations": result.sqp_iterations,
+        "search_steps": result.search_steps,
+        "min_friction_margin_m_s2": round(result.min_friction_margin, 5),
+    }
+    print(json.dumps(summary, indent=2))
+    if args.output and result.success:
+        trajectory = result.trajectory(robot.joint_names)
+        with open(args.output, "w", encoding="utf-8") as stream:
+            json.dump(
+                {
+                    "joint_names": list(trajectory.joint_names),
+                    "time_from_start": trajectory.times.tolist(),
+                    "positions": trajectory.positions.tolist(),
+                    "velocities": trajectory.velocities.tolist(),
+                    "accelerations": trajectory.accelerations.tolist(),
+                },
+                stream,
+            )
+    return 0 if result.success else 1
+
+
 def _cmd_sample_run(args) -> int:
     from tray_transport.nodes.sample_run import run_sample
 
@@ -61,6 +111,18 @@ def main(argv=None) -> int:
     ik.add_argument("--seed", type=float, nargs=6, help="joint angles to be nearest to, rad")
     ik.add_argument("--config", default=str(DEFAULT_ROBOT_CONFIG))
     ik.set_defaults(run=_cmd_ik)
+
+    plan = commands.add_parser("plan", help="plan a transport offline (no ROS) and print its diagnostics")
+    plan.add_argument("--start", type=float, nargs=3, default=[0.75, 0.30, 0.20], help="level tray start, m in base")
+    plan.add_argument("--goal", type=float, nargs=3, default=[0.15, 0.80, 0.20], help="level tray goal, m in base")
+    plan.add_argument("--mu-s", type=float, nargs="+", default=[0.21], help="one object per value")
+    plan.add_argument("--centroid", type=float, nargs=3, default=[0.0, 0.0, 0.025], help="tray frame, m")
+    plan.add_argument("--friction-model", default="coulomb", help="none, coulomb or quadratic")
+    plan.add_argument("--alpha-quadratic", type=float, help="c of the test model alpha = 1 - c v^2 ('quadratic')")
+    plan.add_argument("--duration", type=float, default=0.0, help="s; 0: time-optimal")
+    plan.add_argument("--output", help="write the trajectory as JSON here")
+    plan.add_argument("--config", default=str(DEFAULT_ROBOT_CONFIG))
+    plan.set_defaults(run=_cmd_plan)
 
     sample_run = commands.add_parser(
         "sample-run", help="start the mock driver and check it executing a sample trajectory"

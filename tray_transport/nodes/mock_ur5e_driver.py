@@ -16,13 +16,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from tray_transport.description import RobotConfig, DEFAULT_ROBOT_CONFIG
+from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.mock_arm import MockArm
 from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.trajectory import TrajectoryRejected
 
-# The paper's start pose, (0.75, 0.30, 0.20) m in `base` with the tray level, elbow up.
-DEFAULT_INITIAL_POSITIONS = [0.546285941063, -2.754598512938, -1.073191296564, -0.884599170883, -1.570796326795, -2.117082267858]
 
 
 class MockUR5eDriver(Node):
@@ -33,7 +31,7 @@ class MockUR5eDriver(Node):
         )
         self.declare_parameter(
             "initial_positions",
-            DEFAULT_INITIAL_POSITIONS,
+            list(PAPER_START_POSITIONS),
             ParameterDescriptor(description="Joint positions at start-up, rad, in joint_names order", read_only=True),
         )
         self.declare_parameter(

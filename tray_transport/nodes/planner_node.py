@@ -27,10 +27,9 @@ from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
+from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.friction import FrictionModel, SampledFrictionScale, TransportedObject
 from tray_transport.nodes.conversions import trajectory_to_msg
-from tray_transport.nodes.mock_ur5e_driver import DEFAULT_INITIAL_POSITIONS
 from tray_transport.planner import PlannerSettings, TransportPlanner
 from tray_transport.robot import TrayRobot
 from tray_transport.transport_request import (
@@ -79,7 +78,7 @@ class PlannerNode(Node):
         )
         self.declare_parameter(
             "ik_seed",
-            DEFAULT_INITIAL_POSITIONS,
+            list(PAPER_START_POSITIONS),
             ParameterDescriptor(description="Joint angles (rad) the start IK prefers before any /joint_states", read_only=True),
         )
         self.declare_parameter(

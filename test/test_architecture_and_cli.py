@@ -1,0 +1,56 @@
+"""The core imports no rclpy; the command-line tool's offline subcommands work."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from tray_transport.robot import TrayRobot, level_tray_pose
+
+CORE_MODULES = [
+    "tray_transport.description",
+    "tray_transport.ur_ik",
+    "tray_transport.robot",
+    "tray_transport.friction",
+    "tray_transport.trajectory",
+    "tray_transport.mock_arm",
+    "tray_transport.planner",
+    "tray_transport.transport_request",
+    "tray_transport.ros_env",
+    "tray_transport.cli",
+]
+
+
+def test_core_modules_import_no_rclpy():
+    code = "import sys\n" + "".join(f"import {m}\n" for m in CORE_MODULES) + "print('rclpy' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "False"
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "tray_transport.cli", *args], capture_output=True, text=True)
+
+
+def test_ik_subcommand_prints_solutions_that_reach_the_pose():
+    result = run_cli("ik", "0.75", "0.30", "0.20")
+    assert result.returncode == 0, result.stderr
+    robot = TrayRobot()
+    solutions = [json.loads(line) for line in result.stdout.splitlines()]
+    assert len(solutions) >= 2
+    for q in solutions:
+        np.testing.assert_allclose(robot.tray_pose(q), level_tray_pose((0.75, 0.30, 0.20)), atol=1e-8)
+    assert run_cli("ik", "3.0", "0", "0.2").returncode == 1
+
+
+def test_plan_subcommand_plans_offline_and_refuses_bad_input(tmp_path):
+    output = tmp_path / "trajectory.json"
+    result = run_cli("plan", "--mu-s", "0.30", "--output", str(output))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["success"] and summary["min_friction_margin_m_s2"] >= 0.0
+    trajectory = json.loads(output.read_text())
+    assert len(trajectory["positions"]) == 32
+    assert abs(trajectory["time_from_start"][-1] - summary["duration_s"]) < 1e-4  # printed to 4 decimals
+    refused = run_cli("plan", "--mu-s", "2.5")
+    assert refused.returncode == 2 and "mu_s must be in (0, 2]" in refused.stderr
