@@ -6,8 +6,26 @@ This runs before any test module imports rclpy; processes the tests start inheri
 import sys
 from pathlib import Path
 
+import pytest
+
 from tray_transport.ros_env import isolated_ros_environment
 
 isolated_ros_environment()  # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a free ROS_DOMAIN_ID
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture(scope="module")
+def ros_node(request):
+    """An rclpy node of this test module, spinning in the background; rclpy shut down after."""
+    import rclpy
+
+    from tray_transport.nodes.driver_client import spin_in_background
+
+    rclpy.init()
+    node = rclpy.create_node("test_" + request.module.__name__.rsplit(".", 1)[-1])
+    executor, _ = spin_in_background(node)
+    yield node
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()

@@ -4,13 +4,12 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_helpers import NodeProcess
 from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
 from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg, trajectory_to_msg
-from tray_transport.nodes.driver_client import DriverClient, spin_in_background, wait_until
+from tray_transport.nodes.driver_client import DriverClient, wait_until
 from tray_transport.trajectory import JointTrajectoryData, minimum_jerk, sample
 
 REJECTED = r"trajectory rejected: "
@@ -25,16 +24,10 @@ def driver():
 
 
 @pytest.fixture(scope="module")
-def client(driver):
-    rclpy.init()
-    node = rclpy.create_node("mock_driver_test_client")
-    executor, _ = spin_in_background(node)
-    client = DriverClient(node)
+def client(driver, ros_node):
+    client = DriverClient(ros_node)
     client.wait_for_joint_state(timeout=30)
-    yield client
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown()
+    return client
 
 
 def execute_and_compare(client, trajectory_msg, start_in=0.4):

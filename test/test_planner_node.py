@@ -5,7 +5,6 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import TransportObject
@@ -13,7 +12,6 @@ from tray_transport_interfaces.srv import PlanTransport
 
 from ros_helpers import NodeProcess
 from tray_transport.description import CONFIG_DIR, UR_JOINT_NAMES
-from tray_transport.nodes.driver_client import spin_in_background
 
 
 @pytest.fixture(scope="module")
@@ -27,14 +25,8 @@ def planner_process():
 
 
 @pytest.fixture(scope="module")
-def node(planner_process):
-    rclpy.init()
-    node = rclpy.create_node("planner_test_client")
-    executor, _ = spin_in_background(node)
-    yield node
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown()
+def node(planner_process, ros_node):
+    return ros_node
 
 
 @pytest.fixture(scope="module")

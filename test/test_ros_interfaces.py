@@ -3,24 +3,16 @@
 import time
 
 import pytest
-import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import SlipEvent, TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
 from ros_helpers import NodeProcess
-from tray_transport.nodes.driver_client import spin_in_background
 
 
 @pytest.fixture(scope="module")
-def node():
-    rclpy.init()
-    node = rclpy.create_node("interface_test_client")
-    executor, _ = spin_in_background(node)
-    yield node
-    executor.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown()
+def node(ros_node):
+    return ros_node
 
 
 def test_slip_event_published_in_one_process_arrives_in_another(node):

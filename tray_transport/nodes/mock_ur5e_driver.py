@@ -8,9 +8,7 @@ checks and interpolation. A rejected trajectory is logged with its reason; the a
 
 from __future__ import annotations
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -19,6 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.mock_arm import MockArm
 from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.nodes.runner import run_node
 from tray_transport.trajectory import TrajectoryRejected
 
 
@@ -102,17 +101,7 @@ class MockUR5eDriver(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MockUR5eDriver()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(MockUR5eDriver, args)
 
 
 if __name__ == "__main__":
