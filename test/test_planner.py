@@ -132,4 +132,4 @@ def test_a_plan_past_its_time_limit_fails_on_time(robot, endpoints):
     plan = planner.plan(TransportProblem(*endpoints, [CUBE], FrictionModel.coulomb()))
     elapsed = time.perf_counter() - start
     assert elapsed < 0.5
-    assert "time limit" in plan.message
+    assert not plan.success and "time limit" in plan.message

@@ -24,8 +24,11 @@ Nonlinear constraints (friction cone and lift-off of every object) are linearise
 iterate and made elastic with one shared slack sigma >= 0 under an exact l-infinity penalty
 rho * sigma, so every QP stays feasible when the linearisations conflict; joint-space
 constraints (limits, goal, rest) stay hard, so an infeasible QP proves the t_step
-infeasible at once. A proximal term keeps steps where the linearisation holds; a step is
-accepted when it lowers the merit f + rho * (max violation), else the proximal weight grows.
+infeasible at once. A proximal term (on accelerations and waypoint positions) and a
+backtracking line search on the merit f + rho * (max violation) keep steps where the
+linearisation holds; when no fraction of the QP step lowers the merit, the proximal weight
+grows. The search itself minimises jerk only as much as `search_jerk_weight` says; at the
+chosen t_step the jerk is then lowered further while the trajectory stays feasible.
 
 Friction is enforced at the waypoints and at `interior_points` evenly spaced points in every
 step, and the accepted trajectory is verified at the controller's 500 Hz: a violating sample
@@ -62,6 +65,7 @@ from tray_transport.friction import (
 from tray_transport.robot import TrayRobot
 from tray_transport.trajectory import JointTrajectoryData
 
+_TIME_LIMIT = "planning time limit reached"
 _ONE_SIDED = 1e6  # the upper bound of one-sided rows (ProxSuite wants finite bounds)
 
 
@@ -202,7 +206,7 @@ class TransportPlanner:
         totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
 
         def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
-            outcome = self._solve_at(problem, q_start, q_goal, t_step, warm, extra_points, deadline)
+            outcome = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points).run(warm, deadline)
             totals["iterations"] += outcome.iterations
             totals["qp_solves"] += outcome.qp_solves
             totals["steps"] += 1
@@ -245,18 +249,16 @@ class TransportPlanner:
             if mid < bound:  # provably infeasible: no SQP needed
                 low = mid
                 continue
-            if time.perf_counter() > deadline:
+            outcome = attempt(mid, best.u * (best_t / mid) ** 2) if time.perf_counter() < deadline else None
+            if outcome is None or outcome.reason == _TIME_LIMIT:
                 return result(
-                    True, f"planning time limit reached; t_step {best_t * 1e3:.3f} ms not fully shrunk", best_t, best
+                    False,
+                    f"{_TIME_LIMIT} ({settings.max_planning_time} s) before the search converged; "
+                    f"the best so far took {best_t * settings.horizon:.4f} s",
                 )
-            outcome = attempt(mid, best.u * (best_t / mid) ** 2)
             if outcome.feasible:
                 best, best_t, high = outcome, mid, mid
             else:
-                if outcome.reason == "planning time limit reached":
-                    return result(
-                        True, f"planning time limit reached; t_step {best_t * 1e3:.3f} ms not fully shrunk", best_t, best
-                    )
                 low = mid
         polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
         if polished is not None:
@@ -301,10 +303,6 @@ class TransportPlanner:
         duration = horizon * t_step
         dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
         return dds[:, None] * (q_goal - q_start)[None, :]
-
-    def _solve_at(self, problem, q_start, q_goal, t_step, warm, extra_points, deadline) -> _Outcome:
-        sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
-        return sqp.run(warm, deadline)
 
     @staticmethod
     def _mu(friction: FrictionModel, kin, mu_s) -> np.ndarray:
@@ -566,7 +564,7 @@ class _FixedStepSQP:
         history: list[float] = []
         while iterations < settings.max_sqp_iterations:
             if time.perf_counter() > deadline:
-                return _Outcome(False, None, "planning time limit reached", iterations, qp_solves)
+                return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
             iterations += 1
             rows, low, high, unit = self._rows(u)
             accepted = False
