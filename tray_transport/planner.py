@@ -89,6 +89,7 @@ class PlannerSettings:
     search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
     polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
     line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
+    infeasible_slack_iterations: int = 3  # QPs in a row needing slack > 2 buffers: infeasible
     max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
@@ -562,6 +563,7 @@ class _FixedStepSQP:
         proximal = settings.proximal_weight
         iterations = qp_solves = verification_rounds = 0
         history: list[float] = []
+        slack_history: list[float] = []
         while iterations < settings.max_sqp_iterations:
             if time.perf_counter() > deadline:
                 return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
@@ -569,7 +571,7 @@ class _FixedStepSQP:
             rows, low, high, unit = self._rows(u)
             accepted = False
             for _ in range(3):
-                status, w_new, _, solves = self._solve_qp(u, values, proximal, rows, low, high, unit)
+                status, w_new, sigma, solves = self._solve_qp(u, values, proximal, rows, low, high, unit)
                 qp_solves += solves
                 if status == proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
                     return _Outcome(False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves)
@@ -611,10 +613,20 @@ class _FixedStepSQP:
                 self._set_points()
                 values = self._values(u)
                 history.clear()
+                slack_history.clear()
                 continue
             history.append(current)
             if len(history) >= 5 and current > 0.9 * history[-5]:
                 return _Outcome(False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves)
+            # Even the linearised constraints cannot be met, iteration after iteration: the
+            # slack the QP needs stays above the margin it was asked for.
+            slack_history.append(sigma)
+            if len(slack_history) >= settings.infeasible_slack_iterations and min(
+                slack_history[-settings.infeasible_slack_iterations :]
+            ) > 2.0 * settings.friction_buffer:
+                return _Outcome(
+                    False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2", iterations, qp_solves
+                )
         return _Outcome(
             False, None, f"no feasible point in {settings.max_sqp_iterations} SQP iterations", iterations, qp_solves
         )
