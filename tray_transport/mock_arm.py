@@ -52,12 +52,13 @@ class MockArm:
                 f"trajectory already over: it starts {now - start_time:.3f} s ago and lasts {trajectory.duration:.3f} s"
             )
         ordered = trajectory.reordered(self.joint_names)
-        q, qd, qdd = self._sample(start_time)
+        q, qd, qdd = self.sample_at(start_time)
         # A trajectory replaces whatever would run from its start time on.
         self._plans = [(t0, plan) for t0, plan in self._plans if t0 < start_time]
         self._plans.append((start_time, ordered.with_start_state(q, qd, qdd)))
 
-    def _sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sample_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The state at time t without advancing the arm (any t, for sub-stepping physics)."""
         running = [(t0, plan) for t0, plan in self._plans if t0 <= t]
         if not running:
             zeros = np.zeros_like(self._hold)
@@ -72,7 +73,7 @@ class MockArm:
         Times must not decrease between calls: once the last trajectory is over, the arm
         holds its final position and forgets the trajectory.
         """
-        q, qd, qdd = self._sample(t)
+        q, qd, qdd = self.sample_at(t)
         if self._plans and t >= self._plans[-1][0] + self._plans[-1][1].duration:
             self._hold = q
             self._plans = []
@@ -82,8 +83,12 @@ class MockArm:
         return any(t0 <= t < t0 + plan.duration for t0, plan in self._plans[-1:])
 
     def report(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The state at t, passed on to every observer (call once per published sample)."""
-        q, qd, qdd = self.state(t)
+        """The state at t, passed on to every observer (call once per published sample).
+
+        Observers run before a finished trajectory is forgotten, so they may sample the
+        motion between the previous report and t (sample_at) to sub-step their own models.
+        """
+        q, qd, qdd = self.sample_at(t)
         for observer in self._observers:
             observer(t, q, qd, qdd)
-        return q, qd, qdd
+        return self.state(t)

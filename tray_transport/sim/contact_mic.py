@@ -1,8 +1,8 @@
 """A synthetic contact microphone on the tray: what a piezo pickup would hear, at 44.1 kHz.
 
 Sources, summed, then high-passed (the piezo) and quantised to int16:
-- tray structure: modal resonators (second-order band-passes, normalised to unit gain for
-  white noise) excited by noise in proportion to the tray's speed and jerk, present with or
+- tray structure: modal resonators (narrow 4th-order band-passes, normalised to unit gain
+  for white noise) excited by noise in proportion to the tray's speed and jerk, present with or
   without objects;
 - motor/gear tone: a sine whose frequency and amplitude rise with the fastest joint's speed;
 - sliding friction: noise band-limited to `friction_band` (1-12 kHz) with amplitude
@@ -70,11 +70,13 @@ class ContactMic:
         nyquist = fs / 2
         self._modes = []
         for frequency, quality, gain in zip(config.mode_frequencies, config.mode_quality, config.mode_gains):
-            b, a = signal.iirpeak(frequency, quality, fs=fs)
-            # White noise of unit RMS through a peak filter of bandwidth f/Q keeps ~ (f/Q)/nyquist
-            # of its power; scale back to unit RMS so the gains read as RMS levels.
-            normalise = gain * np.sqrt(nyquist / (frequency / quality) / (np.pi / 2))
-            self._modes.append((b * normalise, a, np.zeros(max(len(a), len(b)) - 1)))
+            # A mode: a 4th-order band-pass of bandwidth f/Q (steep skirts: the structure stays
+            # below the friction band). White noise of unit RMS keeps (f/Q)/nyquist of its power
+            # through it; scaled back to unit RMS so the gains read as RMS levels.
+            half = 0.5 * frequency / quality
+            sos = signal.butter(2, [frequency - half, frequency + half], btype="bandpass", fs=fs, output="sos")
+            sos[0, :3] *= gain * np.sqrt(nyquist / (2 * half))
+            self._modes.append((sos, np.zeros((sos.shape[0], 2))))
         low, high = config.friction_band
         self._friction_sos = signal.butter(4, [low, min(high, 0.95 * nyquist)], btype="bandpass", fs=fs, output="sos")
         self._friction_zi = np.zeros((self._friction_sos.shape[0], 2))
@@ -101,10 +103,10 @@ class ContactMic:
             config.speed_gain * np.abs(drive.tray_speed) + config.jerk_gain * np.abs(drive.tray_jerk)
         )
         structure = np.zeros(n)
-        for k, (b, a, zi) in enumerate(self._modes):
-            out, zi_new = signal.lfilter(b, a, excitation, zi=zi)
+        for k, (sos, zi) in enumerate(self._modes):
+            out, zi_new = signal.sosfilt(sos, excitation, zi=zi)
             structure += out
-            self._modes[k] = (b, a, zi_new)
+            self._modes[k] = (sos, zi_new)
         frequency = config.motor_base_hz + config.motor_hz_per_rad_s * np.abs(drive.joint_speed)
         phase = self._motor_phase + 2 * np.pi * np.cumsum(frequency) / fs
         self._motor_phase = float(phase[-1] % (2 * np.pi)) if n else self._motor_phase

@@ -1,0 +1,129 @@
+"""The simulated workcell: the mock arm's executed motion drives the tray physics and the
+contact microphone, in step.
+
+`WorkcellSimulation` observes the MockArm: at every reported state it sub-steps the tray
+physics at `physics_rate` along the executed motion (MockArm.sample_at), collects what drives
+the microphone (tray speed and jerk, the fastest joint's speed, sum N |v_slip|^0.75, clicks at
+slip onsets and arrests), and renders the audio up to the reported time, to be taken in
+whole chunks. Times are seconds
+on the driver's clock; audio sample k is at time `audio_start + k / sample_rate`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+from tray_transport.friction import TransportedObject
+from tray_transport.mock_arm import MockArm
+from tray_transport.robot import TrayRobot
+from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
+from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel, robot_tray_motion
+
+
+@dataclasses.dataclass
+class AudioBlock:
+    first_sample_index: int  # since the simulation's audio start
+    stamp: float  # s, time of the first sample on the driver's clock
+    samples: np.ndarray  # int16
+
+
+class WorkcellSimulation:
+    def __init__(
+        self,
+        robot: TrayRobot,
+        arm: MockArm,
+        start_time: float,
+        vibration: VibrationModel = NO_VIBRATION,
+        kinetic_ratio: float = 0.8,
+        physics_rate: float = 2000.0,
+        mic_config: ContactMicConfig = ContactMicConfig(),
+        seed: int = 0,
+    ):
+        self.robot, self.arm = robot, arm
+        self.vibration, self.kinetic_ratio, self.physics_rate = vibration, kinetic_ratio, physics_rate
+        self.mic = ContactMic(mic_config, seed)
+        self.sample_rate = mic_config.sample_rate
+        self.audio_start = start_time
+        self._time = start_time
+        self._drive_times = [start_time]
+        self._drive = [np.zeros(4)]  # tray speed, jerk, joint speed, friction drive
+        self._last_acceleration = None
+        self._pending = np.zeros(0, dtype=np.int16)  # rendered, not yet taken
+        self._pending_index = 0  # sample index of _pending[0]
+        self.physics: TrayPhysics | None = None
+        self.objects: list[TransportedObject] = []
+        self.set_objects([])
+        arm.add_observer(self._on_state)
+
+    def set_objects(self, objects: Sequence[TransportedObject]) -> None:
+        """Place objects on the tray (at their centroids, at rest); [] clears the tray."""
+        self.objects = list(objects)
+        self.physics = TrayPhysics(
+            self.objects, self.robot.tray_radius, self.vibration, self.kinetic_ratio, self.physics_rate
+        )
+        self.physics.step(robot_tray_motion(self.robot, *self.arm.sample_at(self._time)), self._time)
+
+    def truth(self) -> list[ObjectTruth]:
+        return self.physics.truth()
+
+    def _on_state(self, t: float, q, qd, qdd) -> None:
+        self.advance(t)
+
+    def pop_chunks(self, frames: int) -> list[AudioBlock]:
+        """The rendered audio in whole chunks of `frames` samples, oldest first."""
+        chunks = []
+        while len(self._pending) >= frames:
+            index = self._pending_index
+            chunks.append(AudioBlock(index, self.audio_start + index / self.sample_rate, self._pending[:frames].copy()))
+            self._pending = self._pending[frames:]
+            self._pending_index += frames
+        return chunks
+
+    def advance(self, t: float) -> None:
+        """Run physics and microphone up to t (s); the audio waits for pop_chunks."""
+        if t <= self._time:
+            return
+        steps = max(1, int(math.ceil((t - self._time) * self.physics_rate - 1e-9)))
+        masses = np.array([o.mass for o in self.objects])
+        for k in range(1, steps + 1):
+            tau = self._time + (t - self._time) * k / steps
+            q, qd, qdd = self.arm.sample_at(tau)
+            motion = robot_tray_motion(self.robot, q, qd, qdd)
+            was_sliding = self.physics.sliding.copy()
+            self.physics.step(motion, tau)
+            _, normal = self.physics.demand(motion, tau)
+            pressed = masses * np.maximum(normal, 0.0)  # N
+            started = self.physics.sliding & ~was_sliding
+            stopped = was_sliding & ~self.physics.sliding
+            for j in np.flatnonzero(started | stopped):
+                self.mic.add_burst(int(round((tau - self.audio_start) * self.sample_rate)), float(pressed[j]))
+            speeds = np.linalg.norm(self.physics.velocity, axis=1)
+            friction = float(np.sum(pressed * speeds**self.mic.config.slip_exponent * self.physics.sliding))
+            acceleration = motion.acceleration
+            jerk = 0.0
+            if self._last_acceleration is not None:
+                jerk = float(np.linalg.norm(acceleration - self._last_acceleration) * steps / (t - self._time))
+            self._last_acceleration = acceleration
+            self._drive_times.append(tau)
+            self._drive.append(np.array([np.linalg.norm(motion.velocity), jerk, np.abs(qd).max(), friction]))
+        self._time = t
+        self._render_until(t)
+
+    def _render_until(self, t: float) -> None:
+        first = self.mic.samples_rendered
+        last = int(math.floor((t - self.audio_start) * self.sample_rate))
+        if last <= first:
+            return
+        sample_times = self.audio_start + np.arange(first, last) / self.sample_rate
+        times = np.array(self._drive_times)
+        drive = np.array(self._drive)
+        values = [np.interp(sample_times, times, drive[:, i]) for i in range(4)]
+        samples = self.mic.render(MicDrive(*values))
+        # Keep only the drive history the next block can still need.
+        keep = max(0, int(np.searchsorted(times, sample_times[-1])) - 1)
+        self._drive_times, self._drive = self._drive_times[keep:], self._drive[keep:]
+        self._pending = np.concatenate([self._pending, samples])
