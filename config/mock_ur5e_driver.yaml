@@ -9,3 +9,14 @@ mock_ur5e_driver:
                         -0.884599170883, -1.570796326795, -2.117082267858]
     trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory
     joint_states_topic: /joint_states
+    # The simulated workcell (tray physics and synthetic contact microphone)
+    simulate_workcell: true
+    audio_topic: /mock/contact_mic
+    audio_chunk_frames: 1024
+    audio_seed: 0
+    physics_rate: 2000.0        # Hz
+    kinetic_ratio: 0.8          # mu_k / mu_s
+    vibration_normal_gain: 0.35 # g at 1 m/s: alpha_true(1 m/s) = 0.65
+    vibration_tangential_gain: 0.0
+    vibration_exponent: 1.5
+    truth_rate: 50.0            # Hz of /mock/object_truth

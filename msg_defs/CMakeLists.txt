@@ -14,7 +14,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AudioChunk.msg"
   "msg/SlipEvent.msg"
   "msg/FrictionModel.msg"
+  "msg/ObjectTruth.msg"
   "srv/PlanTransport.srv"
+  "srv/SetObjects.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs sensor_msgs std_msgs trajectory_msgs
 )
 

@@ -6,6 +6,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from tray_transport.friction import TransportedObject
 from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected
 
 
@@ -72,3 +73,14 @@ def trajectory_to_msg(trajectory: JointTrajectoryData, stamp: Time | None = None
         point.time_from_start = seconds_to_duration(float(t))
         msg.points.append(point)
     return msg
+
+
+def transport_object_from_msg(msg) -> TransportedObject:
+    """tray_transport_interfaces/TransportObject -> TransportedObject (values unchecked)."""
+    return TransportedObject(
+        name=msg.name,
+        centroid=(msg.centroid.x, msg.centroid.y, msg.centroid.z),
+        mu_s=msg.mu_s,
+        mass=msg.mass,
+        material=msg.material,
+    )

@@ -4,75 +4,113 @@ Speaks the driver's topic interface: publishes sensor_msgs/JointState on /joint_
 controller rate (500 Hz) and executes trajectory_msgs/JointTrajectory received on
 /scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
+
+With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
+objects set through /mock/set_objects slide under the tray physics, a synthetic contact
+microphone streams AudioChunk on `audio_topic` (stamped on the /joint_states clock), and the
+ground truth is published under /mock/ (object_truth, slip_onsets).
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+from geometry_msgs.msg import Point
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
+from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
+from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
+from tray_transport.friction import STANDARD_GRAVITY
 from tray_transport.mock_arm import MockArm
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.nodes.conversions import (
+    nanoseconds_to_time,
+    time_to_nanoseconds,
+    trajectory_from_msg,
+    transport_object_from_msg,
+)
 from tray_transport.nodes.runner import run_node
+from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot
+from tray_transport.sim.tray_physics import VibrationModel, robot_tray_motion
+from tray_transport.sim.workcell import WorkcellSimulation
 from tray_transport.trajectory import TrajectoryRejected
-
+from tray_transport.transport_request import RequestError, check_objects
 
 
 class MockUR5eDriver(Node):
     def __init__(self):
         super().__init__("mock_ur5e_driver")
-        self.declare_parameter(
-            "robot_config", "", ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True)
+        param = self._parameter
+        config_path = param("robot_config", "", "Robot config YAML; empty: the package's ur5e.yaml")
+        initial = param("initial_positions", list(PAPER_START_POSITIONS), "Joint positions at start-up, rad")
+        rate = param("publish_rate", 500.0, "/joint_states rate, Hz (UR e-Series: 500)")
+        check_limits = param("check_joint_limits", True, "Reject trajectories whose interpolation leaves the limits")
+        trajectory_topic = param(
+            "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Trajectories, as ur_robot_driver"
         )
-        self.declare_parameter(
-            "initial_positions",
-            list(PAPER_START_POSITIONS),
-            ParameterDescriptor(description="Joint positions at start-up, rad, in joint_names order", read_only=True),
-        )
-        self.declare_parameter(
-            "publish_rate", 500.0, ParameterDescriptor(description="/joint_states rate, Hz (UR e-Series: 500)", read_only=True)
-        )
-        self.declare_parameter(
-            "check_joint_limits",
-            True,
-            ParameterDescriptor(description="Reject trajectories whose interpolation leaves the joint limits", read_only=True),
-        )
-        self.declare_parameter(
-            "trajectory_topic",
-            "/scaled_joint_trajectory_controller/joint_trajectory",
-            ParameterDescriptor(description="Topic of fire-and-forget trajectories, as ur_robot_driver", read_only=True),
-        )
-        self.declare_parameter(
-            "joint_states_topic", "/joint_states", ParameterDescriptor(description="Joint state topic", read_only=True)
-        )
+        joint_states_topic = param("joint_states_topic", "/joint_states", "Joint state topic")
 
-        config_path = self.get_parameter("robot_config").value or DEFAULT_ROBOT_CONFIG
-        config = RobotConfig.load(config_path)
-        limits = (config.position_lower, config.position_upper, config.velocity_limit)
-        if not self.get_parameter("check_joint_limits").value:
-            limits = (None, None, None)
-        self.arm = MockArm(config.joint_names, self.get_parameter("initial_positions").value, *limits)
-
+        config = RobotConfig.load(config_path or DEFAULT_ROBOT_CONFIG)
+        limits = (config.position_lower, config.position_upper, config.velocity_limit) if check_limits else (None,) * 3
+        self.arm = MockArm(config.joint_names, initial, *limits)
         # Times handed to the arm are seconds since this epoch, so float64 keeps ns resolution.
         self._epoch_ns = self.get_clock().now().nanoseconds
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._state_pub = self.create_publisher(JointState, self.get_parameter("joint_states_topic").value, reliable)
-        self.create_subscription(
-            JointTrajectory, self.get_parameter("trajectory_topic").value, self._on_trajectory, reliable
-        )
-        period = 1.0 / float(self.get_parameter("publish_rate").value)
-        self.create_timer(period, self._publish_state)
+        self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
+        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
+
+        self.workcell = None
+        if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
+            self._start_workcell(config, param, reliable)
+        self.create_timer(1.0 / rate, self._publish_state)
         self.get_logger().info(
-            f"mock {config.name} driver up: /joint_states at {1.0 / period:.0f} Hz, "
-            f"trajectories on {self.get_parameter('trajectory_topic').value}"
+            f"mock {config.name} driver up: /joint_states at {rate:.0f} Hz, trajectories on {trajectory_topic}"
+            + (", simulated workcell on" if self.workcell else "")
         )
 
+    def _parameter(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    def _start_workcell(self, config, param, reliable) -> None:
+        vibration = VibrationModel(
+            normal_gain=param("vibration_normal_gain", 0.35, "Normal vibration amplitude at 1 m/s, in g"),
+            tangential_gain=param("vibration_tangential_gain", 0.0, "Tangential vibration amplitude at 1 m/s, in g"),
+            exponent=param("vibration_exponent", 1.5, "Vibration amplitude ~ speed^exponent"),
+        )
+        self.robot = TrayRobot(config)
+        self.workcell = WorkcellSimulation(
+            self.robot,
+            self.arm,
+            start_time=0.0,
+            vibration=vibration,
+            kinetic_ratio=param("kinetic_ratio", 0.8, "mu_k / mu_s of every object"),
+            physics_rate=param("physics_rate", 2000.0, "Tray physics rate, Hz (>= 1000)"),
+            seed=param("audio_seed", 0, "Seed of the synthetic microphone's noise"),
+            history_rate=100.0,
+        )
+        self._chunk_frames = param("audio_chunk_frames", 1024, "Frames per AudioChunk (512-2048)")
+        self._audio_pub = self.create_publisher(
+            AudioChunk, param("audio_topic", "/mock/contact_mic", "Synthetic microphone topic"), qos_profile_sensor_data
+        )
+        self._truth_pub = self.create_publisher(ObjectTruth, "/mock/object_truth", reliable)
+        self._onset_pub = self.create_publisher(SlipEvent, "/mock/slip_onsets", reliable)
+        self._onsets_sent: list[int] = []  # slip onsets already published, per object
+        self.create_service(SetObjects, "/mock/set_objects", self._on_set_objects)
+        self.create_service(Trigger, "/mock/reset_objects", self._on_reset_objects)
+        self.create_timer(1.0 / param("truth_rate", 50.0, "/mock/object_truth rate, Hz"), self._publish_truth)
+
+    # Driver interface ---------------------------------------------------------------------------
     def _seconds(self, nanoseconds: int) -> float:
         return (nanoseconds - self._epoch_ns) * 1e-9
+
+    def _stamp(self, seconds: float):
+        return nanoseconds_to_time(self._epoch_ns + int(round(seconds * 1e9)))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         now_ns = self.get_clock().now().nanoseconds
@@ -91,13 +129,88 @@ class MockUR5eDriver(Node):
 
     def _publish_state(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        q, qd, _ = self.arm.report(self._seconds(now_ns))
+        q, qd, _ = self.arm.report(self._seconds(now_ns))  # advances the workcell too
         msg = JointState()
         msg.header.stamp = nanoseconds_to_time(now_ns)
         msg.name = list(self.arm.joint_names)
         msg.position = q.tolist()
         msg.velocity = qd.tolist()
         self._state_pub.publish(msg)
+        if self.workcell is not None:
+            self._publish_audio()
+            self._publish_new_onsets()
+
+    # Simulated workcell -------------------------------------------------------------------------
+    def _publish_audio(self) -> None:
+        for block in self.workcell.pop_chunks(self._chunk_frames):
+            chunk = AudioChunk()
+            chunk.header.stamp = self._stamp(block.stamp)
+            chunk.header.frame_id = "tray"
+            chunk.sample_rate = self.workcell.sample_rate
+            chunk.channels = 1
+            chunk.first_sample_index = block.first_sample_index
+            chunk.data = (block.samples.astype(np.float32) / 32768.0).tolist()
+            self._audio_pub.publish(chunk)
+
+    def _publish_new_onsets(self) -> None:
+        for j, onsets in enumerate(self.workcell.physics.slip_onsets):
+            for t in onsets[self._onsets_sent[j] :]:
+                self._onset_pub.publish(self._slip_event(j, t))
+            self._onsets_sent[j] = len(onsets)
+
+    def _slip_event(self, index: int, t: float) -> SlipEvent:
+        """A ground-truth slip onset: the arm's state and the tray's motion at that instant."""
+        obj = self.workcell.objects[index]
+        q, qd, qdd = self.arm.sample_at(t)
+        motion = robot_tray_motion(self.robot, q, qd, qdd)
+        velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
+        event = SlipEvent()
+        event.header.stamp = event.onset_time = self._stamp(t)
+        event.header.frame_id = "base"
+        event.joint_state = JointState(name=list(self.arm.joint_names), position=q.tolist(), velocity=qd.tolist())
+        event.joint_state.header.stamp = event.header.stamp
+        event.tray_linear_velocity.x, event.tray_linear_velocity.y, event.tray_linear_velocity.z = velocity.tolist()
+        event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = acceleration.tolist()
+        event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
+        event.score = math.inf  # ground truth, not a detection
+        event.object_name, event.material, event.mu_s = obj.name, obj.material, obj.mu_s
+        event.alpha = event.acceleration / (obj.mu_s * STANDARD_GRAVITY)
+        return event
+
+    def _publish_truth(self) -> None:
+        physics = self.workcell.physics
+        msg = ObjectTruth()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "tray"
+        msg.names = [o.name for o in self.workcell.objects]
+        msg.positions = [
+            Point(x=float(p[0]), y=float(p[1]), z=float(h)) for p, h in zip(physics.position, physics.height)
+        ]
+        start = np.array([o.centroid[:2] for o in self.workcell.objects]).reshape(-1, 2)
+        msg.displacement_mm = (1e3 * np.linalg.norm(physics.position - start, axis=1)).tolist()
+        msg.sliding = [bool(s) for s in physics.sliding]
+        msg.fell_off = [bool(f) for f in physics.fallen]
+        msg.slip_count = [len(o) for o in physics.slip_onsets]
+        self._truth_pub.publish(msg)
+
+    def _on_set_objects(self, request: SetObjects.Request, response: SetObjects.Response) -> SetObjects.Response:
+        objects = [transport_object_from_msg(o) for o in request.objects]
+        try:
+            check_objects(objects, self.robot.tray_radius)
+        except RequestError as error:
+            response.success, response.message = False, str(error)
+            return response
+        self.workcell.set_objects(objects)
+        self._onsets_sent = [0] * len(objects)
+        response.success, response.message = True, f"{len(objects)} objects on the tray"
+        self.get_logger().info(response.message + ": " + ", ".join(o.name for o in objects))
+        return response
+
+    def _on_reset_objects(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.workcell.set_objects(self.workcell.objects)
+        self._onsets_sent = [0] * len(self.workcell.objects)
+        response.success, response.message = True, "objects back at their set positions, at rest"
+        return response
 
 
 def main(args=None):

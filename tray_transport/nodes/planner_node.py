@@ -27,8 +27,8 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
-from tray_transport.friction import FrictionModel, SampledFrictionScale, TransportedObject
-from tray_transport.nodes.conversions import trajectory_to_msg
+from tray_transport.friction import FrictionModel, SampledFrictionScale
+from tray_transport.nodes.conversions import trajectory_to_msg, transport_object_from_msg
 from tray_transport.nodes.runner import run_node
 from tray_transport.planner import PlannerSettings, TransportPlanner
 from tray_transport.robot import TrayRobot
@@ -152,16 +152,7 @@ class PlannerNode(Node):
             p, o = stamped.pose.position, stamped.pose.orientation
             return pose_from_position_quaternion((p.x, p.y, p.z), (o.x, o.y, o.z, o.w), what)
 
-        objects = [
-            TransportedObject(
-                name=o.name,
-                centroid=(o.centroid.x, o.centroid.y, o.centroid.z),
-                mu_s=o.mu_s,
-                mass=o.mass,
-                material=o.material,
-            )
-            for o in request.objects
-        ]
+        objects = [transport_object_from_msg(o) for o in request.objects]
         return TransportRequest(
             goal_pose=pose(request.goal, "goal"),
             goal_frame=request.goal.header.frame_id,

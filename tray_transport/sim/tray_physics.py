@@ -126,6 +126,7 @@ class TrayPhysics:
         vibration: VibrationModel = NO_VIBRATION,
         kinetic_ratio: float = 0.8,
         rate: float = 2000.0,
+        history_rate: float | None = None,
     ):
         if rate < 1000.0:
             raise ValueError(f"the tray physics integrates at >= 1 kHz, got {rate} Hz")
@@ -148,6 +149,8 @@ class TrayPhysics:
         self._times: list[float] = []
         self._positions: list[np.ndarray] = []
         self._time: float | None = None
+        # Positions are kept at every step, or at history_rate Hz (a long-running simulation).
+        self._history_period = 0.0 if history_rate is None else 1.0 / history_rate
 
     # The contact -------------------------------------------------------------------------------
     def demand(self, motion: TrayMotionSample, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -222,13 +225,23 @@ class TrayPhysics:
         self._record(t)
 
     def _record(self, t: float) -> None:
+        if self._times and t - self._times[-1] < self._history_period - 1e-12:
+            return
         self._times.append(t)
         self._positions.append(self.position.copy())
 
+    @property
+    def slip_onsets(self) -> list[list[float]]:
+        """Slip onset times (s) of each object so far."""
+        return self._onsets
+
     def truth(self) -> list[ObjectTruth]:
         """Ground truth so far; an object still sliding has its interval closed at the last time."""
-        times = np.array(self._times)
-        positions = np.array(self._positions)
+        times, positions = list(self._times), list(self._positions)
+        if self._time is not None and times[-1] != self._time:  # the current state closes the record
+            times.append(self._time)
+            positions.append(self.position.copy())
+        times, positions = np.array(times), np.array(positions)
         result = []
         for j, obj in enumerate(self.objects):
             intervals = list(self._intervals[j])

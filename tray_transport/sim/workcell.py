@@ -42,9 +42,11 @@ class WorkcellSimulation:
         physics_rate: float = 2000.0,
         mic_config: ContactMicConfig = ContactMicConfig(),
         seed: int = 0,
+        history_rate: float | None = None,
     ):
         self.robot, self.arm = robot, arm
         self.vibration, self.kinetic_ratio, self.physics_rate = vibration, kinetic_ratio, physics_rate
+        self.history_rate = history_rate
         self.mic = ContactMic(mic_config, seed)
         self.sample_rate = mic_config.sample_rate
         self.audio_start = start_time
@@ -63,7 +65,7 @@ class WorkcellSimulation:
         """Place objects on the tray (at their centroids, at rest); [] clears the tray."""
         self.objects = list(objects)
         self.physics = TrayPhysics(
-            self.objects, self.robot.tray_radius, self.vibration, self.kinetic_ratio, self.physics_rate
+            self.objects, self.robot.tray_radius, self.vibration, self.kinetic_ratio, self.physics_rate, self.history_rate
         )
         self.physics.step(robot_tray_motion(self.robot, *self.arm.sample_at(self._time)), self._time)
 
