@@ -20,3 +20,6 @@ mock_ur5e_driver:
     vibration_tangential_gain: 0.0
     vibration_exponent: 1.5
     truth_rate: 50.0            # Hz of /mock/object_truth
+    # Simulated time: publish /clock and run faster than real time (other nodes: use_sim_time)
+    fast_mode: false
+    fast_mode_steps_per_tick: 10  # controller periods (2 ms) per 2 ms of wall time, at most

@@ -5,6 +5,10 @@ controller rate (500 Hz) and executes trajectory_msgs/JointTrajectory received o
 /scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
 
+Fast mode (`fast_mode: true`) runs on simulated time: the driver publishes /clock and
+advances it by one controller period per step, `fast_mode_steps_per_tick` steps every 2 ms
+of wall time, as fast as the machine allows; the other nodes run with use_sim_time.
+
 With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
 objects set through /mock/set_objects slide under the tray physics, a synthetic contact
 microphone streams AudioChunk on `audio_topic` (stamped on the /joint_states clock), and the
@@ -20,6 +24,7 @@ from geometry_msgs.msg import Point
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -59,8 +64,13 @@ class MockUR5eDriver(Node):
         config = RobotConfig.load(config_path or DEFAULT_ROBOT_CONFIG)
         limits = (config.position_lower, config.position_upper, config.velocity_limit) if check_limits else (None,) * 3
         self.arm = MockArm(config.joint_names, initial, *limits)
+        self._period_ns = int(round(1e9 / rate))
+        self._fast = param("fast_mode", False, "Run on simulated time, publishing /clock, faster than real time")
+        steps_per_tick = param("fast_mode_steps_per_tick", 10, "Fast mode: controller periods per 2 ms of wall time")
+        # Simulated time starts at 1000 s (0 reads as 'unset' to ROS time users).
+        self._sim_ns = 1_000_000_000_000
         # Times handed to the arm are seconds since this epoch, so float64 keeps ns resolution.
-        self._epoch_ns = self.get_clock().now().nanoseconds
+        self._epoch_ns = self._now_ns()
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
@@ -68,11 +78,25 @@ class MockUR5eDriver(Node):
         self.workcell = None
         if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
             self._start_workcell(config, param, reliable)
-        self.create_timer(1.0 / rate, self._publish_state)
+        if self._fast:
+            self._clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+            self.create_timer(0.002, lambda: [self._fast_step() for _ in range(steps_per_tick)])
+        else:
+            self.create_timer(1.0 / rate, self._publish_state)
         self.get_logger().info(
             f"mock {config.name} driver up: /joint_states at {rate:.0f} Hz, trajectories on {trajectory_topic}"
             + (", simulated workcell on" if self.workcell else "")
+            + (", fast mode on simulated time (/clock)" if self._fast else "")
         )
+
+    def _now_ns(self) -> int:
+        """The driver's clock: wall (ROS) time, or the simulated time in fast mode."""
+        return self._sim_ns if self._fast else self.get_clock().now().nanoseconds
+
+    def _fast_step(self) -> None:
+        self._sim_ns += self._period_ns
+        self._clock_pub.publish(Clock(clock=nanoseconds_to_time(self._sim_ns)))
+        self._publish_state()
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
@@ -113,7 +137,7 @@ class MockUR5eDriver(Node):
         return nanoseconds_to_time(self._epoch_ns + int(round(seconds * 1e9)))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         stamp_ns = time_to_nanoseconds(msg.header.stamp)
         start_ns = stamp_ns if stamp_ns > 0 else now_ns
         try:
@@ -128,7 +152,7 @@ class MockUR5eDriver(Node):
         )
 
     def _publish_state(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         q, qd, _ = self.arm.report(self._seconds(now_ns))  # advances the workcell too
         msg = JointState()
         msg.header.stamp = nanoseconds_to_time(now_ns)
@@ -180,7 +204,7 @@ class MockUR5eDriver(Node):
     def _publish_truth(self) -> None:
         physics = self.workcell.physics
         msg = ObjectTruth()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = nanoseconds_to_time(self._now_ns())
         msg.header.frame_id = "tray"
         msg.names = [o.name for o in self.workcell.objects]
         msg.positions = [
