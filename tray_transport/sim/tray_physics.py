@@ -36,6 +36,16 @@ import numpy as np
 from tray_transport.friction import STANDARD_GRAVITY, TransportedObject
 
 GRAVITY = np.array([0.0, 0.0, -STANDARD_GRAVITY])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (numpy.cross costs ~30 us a call on arrays this small)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 _STOPPED = 1e-9  # m/s: relative speeds below this count as at rest
 
 
@@ -142,6 +152,7 @@ class TrayPhysics:
         self.velocity = np.zeros((m, 2))
         self.sliding = np.zeros(m, dtype=bool)
         self.fallen = np.zeros(m, dtype=bool)
+        self.pressed = np.zeros(m)  # normal force per unit mass in the last step, m/s^2
         self._onsets: list[list[float]] = [[] for _ in range(m)]
         self._intervals: list[list[tuple[float, float]]] = [[] for _ in range(m)]
         self._slide_start = [None] * m
@@ -164,11 +175,7 @@ class TrayPhysics:
         w, dw = motion.angular_velocity, motion.angular_acceleration
         relative_velocity = np.column_stack([self.velocity, np.zeros(len(self.objects))]) @ rotation.T
         specific = (
-            motion.acceleration
-            + np.cross(dw, r)
-            + np.cross(w, np.cross(w, r))
-            + 2.0 * np.cross(w, relative_velocity)
-            - GRAVITY
+            motion.acceleration + _cross(dw, r) + _cross(w, _cross(w, r)) + 2.0 * _cross(w, relative_velocity) - GRAVITY
         )
         in_tray = specific @ rotation  # tray frame
         normal = in_tray[:, 2].copy()
@@ -191,6 +198,7 @@ class TrayPhysics:
             raise ValueError(f"tray physics times must increase, got {t} after {self._time}")
         tangential, normal = self.demand(motion, t)
         pressed = np.maximum(normal, 0.0)
+        self.pressed = pressed  # per unit mass, m/s^2, of this step
         for j in range(len(self.objects)):
             if self.fallen[j]:
                 continue

@@ -43,10 +43,12 @@ class WorkcellSimulation:
         mic_config: ContactMicConfig = ContactMicConfig(),
         seed: int = 0,
         history_rate: float | None = None,
+        render_block: int = 512,
     ):
         self.robot, self.arm = robot, arm
         self.vibration, self.kinetic_ratio, self.physics_rate = vibration, kinetic_ratio, physics_rate
         self.history_rate = history_rate
+        self.render_block = render_block  # audio is rendered once this many samples are due
         self.mic = ContactMic(mic_config, seed)
         self.sample_rate = mic_config.sample_rate
         self.audio_start = start_time
@@ -97,8 +99,7 @@ class WorkcellSimulation:
             motion = robot_tray_motion(self.robot, q, qd, qdd)
             was_sliding = self.physics.sliding.copy()
             self.physics.step(motion, tau)
-            _, normal = self.physics.demand(motion, tau)
-            pressed = masses * np.maximum(normal, 0.0)  # N
+            pressed = masses * self.physics.pressed  # N
             started = self.physics.sliding & ~was_sliding
             stopped = was_sliding & ~self.physics.sliding
             for j in np.flatnonzero(started | stopped):
@@ -118,7 +119,7 @@ class WorkcellSimulation:
     def _render_until(self, t: float) -> None:
         first = self.mic.samples_rendered
         last = int(math.floor((t - self.audio_start) * self.sample_rate))
-        if last <= first:
+        if last - first < self.render_block:  # render in blocks: per-call filter overhead dominates
             return
         sample_times = self.audio_start + np.arange(first, last) / self.sample_rate
         times = np.array(self._drive_times)
