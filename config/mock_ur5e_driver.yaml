@@ -14,6 +14,7 @@ mock_ur5e_driver:
     audio_topic: /mock/contact_mic
     audio_chunk_frames: 1024
     audio_seed: 0
+    contact_mic_config: ""      # empty: the package's config/contact_mic.yaml
     physics_rate: 2000.0        # Hz
     kinetic_ratio: 0.8          # mu_k / mu_s
     vibration_normal_gain: 0.35 # g at 1 m/s: alpha_true(1 m/s) = 0.65

@@ -118,3 +118,9 @@ def test_a_burst_is_a_short_click():
     window = samples[FS // 2 : FS // 2 + 441]
     assert np.abs(window).max() > 100 * 10 ** (-70 / 20)
     assert rms(samples[FS // 2 + 4410 :] * 32767) < 2 * 10 ** (-70 / 20)
+
+
+def test_the_shipped_config_file_is_the_default():
+    from tray_transport.description import CONFIG_DIR
+
+    assert ContactMicConfig.load(CONFIG_DIR / "contact_mic.yaml") == ContactMicConfig()

@@ -31,7 +31,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
+from tray_transport.description import CONFIG_DIR, DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.friction import STANDARD_GRAVITY
 from tray_transport.mock_arm import MockArm
 from tray_transport.nodes.conversions import (
@@ -42,6 +42,7 @@ from tray_transport.nodes.conversions import (
 )
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot
+from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.tray_physics import VibrationModel, robot_tray_motion
 from tray_transport.sim.workcell import WorkcellSimulation
 from tray_transport.trajectory import TrajectoryRejected
@@ -115,6 +116,10 @@ class MockUR5eDriver(Node):
             vibration=vibration,
             kinetic_ratio=param("kinetic_ratio", 0.8, "mu_k / mu_s of every object"),
             physics_rate=param("physics_rate", 2000.0, "Tray physics rate, Hz (>= 1000)"),
+            mic_config=ContactMicConfig.load(
+                param("contact_mic_config", "", "Contact microphone YAML; empty: the package's contact_mic.yaml")
+                or CONFIG_DIR / "contact_mic.yaml"
+            ),
             seed=param("audio_seed", 0, "Seed of the synthetic microphone's noise"),
             history_rate=100.0,
         )

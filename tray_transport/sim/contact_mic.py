@@ -44,6 +44,18 @@ class ContactMicConfig:
     highpass_hz: float = 30.0  # piezo
     noise_floor_dbfs: float = -70.0  # RMS
 
+    @classmethod
+    def load(cls, path) -> "ContactMicConfig":
+        """From a YAML file of these fields (config/contact_mic.yaml); missing fields keep defaults."""
+        import yaml
+
+        with open(path, encoding="utf-8") as stream:
+            raw = yaml.safe_load(stream) or {}
+        unknown = set(raw) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown contact microphone settings {sorted(unknown)} in {path}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+
 
 @dataclasses.dataclass
 class MicDrive:
