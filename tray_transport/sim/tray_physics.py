@@ -64,6 +64,11 @@ class VibrationModel:
         if not (len(self.frequencies) == len(self.weights) == len(self.phases)):
             raise ValueError("vibration frequencies, weights and phases need one entry per tone")
 
+    def with_random_phases(self, seed: int) -> "VibrationModel":
+        """The same vibration with tone phases drawn from the seed (one execution of many)."""
+        rng = np.random.default_rng(seed)
+        return dataclasses.replace(self, phases=tuple(rng.uniform(0.0, 2 * np.pi, len(self.frequencies))))
+
     def amplitudes(self, speed) -> tuple[np.ndarray, np.ndarray]:
         """(A_z, A_t) in m/s^2 at tray speeds (m/s)."""
         scale = STANDARD_GRAVITY * np.abs(np.asarray(speed, dtype=float)) ** self.exponent

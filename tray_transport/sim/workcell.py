@@ -130,3 +130,54 @@ class WorkcellSimulation:
         keep = max(0, int(np.searchsorted(times, sample_times[-1])) - 1)
         self._drive_times, self._drive = self._drive_times[keep:], self._drive[keep:]
         self._pending = np.concatenate([self._pending, samples])
+
+
+@dataclasses.dataclass
+class Trial:
+    """One simulated execution, audio aligned to the motion start (t = 0)."""
+
+    audio: np.ndarray  # int16 samples
+    audio_start: float  # s, time of audio[0] relative to the motion start (negative: before)
+    sample_rate: int
+    truth: list[ObjectTruth]  # times relative to the motion start
+
+
+def run_trial(
+    robot: TrayRobot,
+    trajectory,
+    q_start,
+    objects: Sequence[TransportedObject],
+    seed: int,
+    vibration: VibrationModel = NO_VIBRATION,
+    lead: float = 0.2,
+    tail: float = 0.3,
+    mic_config: ContactMicConfig = ContactMicConfig(),
+) -> Trial:
+    """Execute a joint trajectory on the simulated workcell without ROS, at the controller's 500 Hz.
+
+    The arm rests `lead` s before the motion and `tail` s after it; times in the result are
+    relative to the motion start. The seed draws the microphone's noise and the phases of
+    the tray's vibration.
+    """
+    arm = MockArm(robot.joint_names, q_start)
+    workcell = WorkcellSimulation(
+        robot, arm, 0.0, vibration=vibration.with_random_phases(seed), mic_config=mic_config, seed=seed
+    )
+    workcell.set_objects(objects)
+    arm.submit(trajectory, start_time=lead, now=0.0)
+    chunks = []
+    for t in np.arange(0.002, lead + trajectory.duration + tail, 0.002):
+        arm.report(float(t))
+        chunks += workcell.pop_chunks(1024)
+    truth = [
+        dataclasses.replace(
+            item,
+            slip_onsets=[t - lead for t in item.slip_onsets],
+            sliding_intervals=[(a - lead, b - lead) for a, b in item.sliding_intervals],
+            times=item.times - lead,
+            fell_off_time=None if item.fell_off_time is None else item.fell_off_time - lead,
+        )
+        for item in workcell.truth()
+    ]
+    audio = np.concatenate([c.samples for c in chunks]) if chunks else np.zeros(0, dtype=np.int16)
+    return Trial(audio, -lead, workcell.sample_rate, truth)

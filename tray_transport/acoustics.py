@@ -1,0 +1,202 @@
+"""Hearing the slide offline: binned spectrograms, noise references and the slip onset.
+
+The paper's pipeline for one trajectory setting: object-free trials are the noise, object
+trials the signal; a binned spectrogram (after Clarke et al. 2018) with 100 Hz frequency bins
+and time bins of one controller step; the first significant rise gives t_sliding, and the
+planned trajectory at t_sliding gives v_sliding, a_sliding and alpha = |a| / (mu_s g).
+
+Two ways to let the object-free trials in (noisereduce 3.x ignores y_noise in its
+non-stationary mode, so the paper's wording cannot be taken literally):
+- 'profile': a per-(time, frequency) noise profile of our own — the mean and spread of the
+  object-free trials' binned spectrograms, aligned to the motion start — and a z-score of
+  each object trial against it. The arm's vibration is non-stationary (it follows the
+  speed), and the profile follows it bin by bin.
+- 'stationary': noisereduce's stationary spectral gating with the object-free trials
+  concatenated in 1-D as y_noise, then the binned spectrogram z-scored against the
+  object-free trials processed the same way.
+
+Times are seconds from the motion start; audio is int16 or float, mono.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+from scipy import signal
+
+FREQUENCY_BIN = 100.0  # Hz
+SLIDING_BAND = (2000.0, 12000.0)  # Hz: where sliding friction is heard over the arm
+
+
+@dataclasses.dataclass
+class BinnedSpectrogram:
+    times: np.ndarray  # (T,) s, bin centres (controller steps)
+    frequencies: np.ndarray  # (F,) Hz, bin centres
+    log_magnitude: np.ndarray  # (T, F) log(1 + |X|) of magnitudes summed into 100 Hz bins
+
+    def band(self, low: float, high: float) -> np.ndarray:
+        return (self.frequencies >= low) & (self.frequencies <= high)
+
+
+def _as_float(audio: np.ndarray) -> np.ndarray:
+    audio = np.asarray(audio)
+    return audio.astype(float) / 32768.0 if audio.dtype == np.int16 else audio.astype(float)
+
+
+def binned_spectrogram(
+    audio: np.ndarray,
+    sample_rate: int,
+    audio_start: float,
+    bin_times: np.ndarray,
+    frequency_bin: float = FREQUENCY_BIN,
+    look_ahead: float = 0.002,
+) -> BinnedSpectrogram:
+    """Magnitude spectra of Hann windows n_fft = sample_rate / frequency_bin long (441 at 44.1 kHz)
+    ending `look_ahead` s after each bin time (one 2 ms controller step: what an online
+    detector can have heard by the end of the bin). Times in s from the motion start;
+    audio[0] is at `audio_start`. Frames are placed by timestamp, since a 2 ms bin is a
+    fractional number of samples (88.2)."""
+    x = _as_float(audio)
+    n_fft = int(round(sample_rate / frequency_bin))
+    padded = np.concatenate([np.zeros(n_fft), x])
+    ends = np.round((np.asarray(bin_times) + look_ahead - audio_start) * sample_rate).astype(int)
+    # padded[end : end + n_fft] is x[end - n_fft : end], zeros before the audio starts.
+    windows = np.lib.stride_tricks.sliding_window_view(padded, n_fft)[np.clip(ends, 0, len(x))]
+    spectrum = np.abs(np.fft.rfft(windows * signal.get_window("hann", n_fft), axis=1))
+    frequencies = np.fft.rfftfreq(n_fft, 1.0 / sample_rate)
+    return BinnedSpectrogram(np.asarray(bin_times, dtype=float), frequencies, np.log1p(spectrum))
+
+
+@dataclasses.dataclass
+class NoiseProfile:
+    """Mean and spread of object-free binned spectrograms, per (time, frequency) bin."""
+
+    mean: np.ndarray  # (T, F)
+    spread: np.ndarray  # (T, F), floored
+
+    @classmethod
+    def from_spectrograms(cls, spectrograms: Sequence[BinnedSpectrogram], floor: float = 1e-3) -> "NoiseProfile":
+        stack = np.stack([s.log_magnitude for s in spectrograms])
+        spread = stack.std(axis=0, ddof=1) if len(stack) > 1 else np.zeros(stack.shape[1:])
+        # The spread of a few trials is noisy: never below the median spread of its frequency.
+        spread = np.maximum(spread, np.median(spread, axis=0, keepdims=True))
+        return cls(stack.mean(axis=0), np.maximum(spread, floor))
+
+    def zscore(self, spectrogram: BinnedSpectrogram) -> np.ndarray:
+        return (spectrogram.log_magnitude - self.mean) / self.spread
+
+
+def band_score(z: np.ndarray, spectrogram: BinnedSpectrogram, band=SLIDING_BAND) -> np.ndarray:
+    """Per time bin: the mean z-score over the sliding band."""
+    return z[:, spectrogram.band(*band)].mean(axis=1)
+
+
+def first_rise(score: np.ndarray, times: np.ndarray, threshold: float, until: float, persistence: int = 2) -> float | None:
+    """The first time (s) where the score exceeds the threshold for `persistence` bins, before `until`."""
+    above = (score > threshold) & (times <= until)
+    for i in range(len(above) - persistence + 1):
+        if above[i : i + persistence].all():
+            return float(times[i])
+    return None
+
+
+def trial_spectrogram(
+    method: str, audio: np.ndarray, audio_start: float, sample_rate: int, bin_times: np.ndarray, noise_audio=None
+) -> BinnedSpectrogram:
+    """The binned spectrogram of a trial as a method sees it ('stationary': after noisereduce)."""
+    x = _as_float(audio)
+    if method == "stationary":
+        import noisereduce
+
+        x = noisereduce.reduce_noise(y=x, sr=sample_rate, y_noise=noise_audio, stationary=True)
+    return binned_spectrogram(x, sample_rate, audio_start, bin_times)
+
+
+@dataclasses.dataclass
+class OnsetDetector:
+    """One trajectory setting: noise reference, threshold calibrated on held-out object-free trials."""
+
+    method: str  # 'profile' or 'stationary'
+    bin_times: np.ndarray  # s from the motion start
+    sample_rate: int
+    profile: NoiseProfile
+    threshold: float
+    noise_audio: np.ndarray | None = None  # 'stationary': the concatenated object-free trials
+
+    @classmethod
+    def calibrate(
+        cls,
+        method: str,
+        noise_trials: Sequence[tuple[np.ndarray, float]],
+        held_out: Sequence[tuple[np.ndarray, float]],
+        sample_rate: int,
+        bin_times: np.ndarray,
+        until: float,
+        margin: float = 1.0,
+    ) -> "OnsetDetector":
+        """noise_trials, held_out: (audio, audio_start) pairs of object-free executions.
+
+        The threshold is the held-out trials' largest band score before `until`, plus `margin`.
+        """
+        if method not in ("profile", "stationary"):
+            raise ValueError(f"unknown noise method '{method}': use 'profile' or 'stationary'")
+        bin_times = np.asarray(bin_times, dtype=float)
+        noise_audio = np.concatenate([_as_float(a) for a, _ in noise_trials]) if method == "stationary" else None
+        profile = NoiseProfile.from_spectrograms(
+            [trial_spectrogram(method, a, s, sample_rate, bin_times, noise_audio) for a, s in noise_trials]
+        )
+        detector = cls(method, bin_times, sample_rate, profile, 0.0, noise_audio)
+        mask = bin_times <= until
+        detector.threshold = max(float(detector.score(a, s)[mask].max()) for a, s in held_out) + margin
+        return detector
+
+    def score(self, audio: np.ndarray, audio_start: float) -> np.ndarray:
+        """Per bin: the mean z-score over the sliding band against the noise profile."""
+        spectrogram = trial_spectrogram(self.method, audio, audio_start, self.sample_rate, self.bin_times, self.noise_audio)
+        return band_score(self.profile.zscore(spectrogram), spectrogram)
+
+    def onset(self, audio: np.ndarray, audio_start: float, until: float) -> float | None:
+        """t_sliding (s from motion start), or None if nothing rises before `until`."""
+        return first_rise(self.score(audio, audio_start), self.bin_times, self.threshold, until)
+
+
+@dataclasses.dataclass
+class SlidingFeatures:
+    time: float  # s from the motion start
+    velocity: np.ndarray  # planned tray velocity at t_sliding, base frame, m/s
+    acceleration: np.ndarray  # planned tray acceleration at t_sliding, base frame, m/s^2
+    alpha: float  # |a| / (mu_s g)
+
+
+def sliding_features(profile, t_sliding: float, mu_s: float, gravity: float = 9.81) -> SlidingFeatures:
+    """v_sliding, a_sliding from the planned line profile at t_sliding, and alpha (the paper)."""
+    velocity, acceleration = profile.at(t_sliding)
+    return SlidingFeatures(t_sliding, velocity, acceleration, float(np.linalg.norm(acceleration) / (mu_s * gravity)))
+
+
+def plot_onset(spectrogram: BinnedSpectrogram, profile, t_sliding: float | None, path, title: str = "") -> None:
+    """A figure like the paper's Fig. 3: binned spectrogram, planned speed over it, t_sliding marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(8, 4.5), dpi=120)
+    extent = (spectrogram.times[0], spectrogram.times[-1], spectrogram.frequencies[0] / 1e3, spectrogram.frequencies[-1] / 1e3)
+    image = axis.imshow(spectrogram.log_magnitude.T, origin="lower", aspect="auto", extent=extent, cmap="magma")
+    axis.set_xlabel("time from motion start (s)")
+    axis.set_ylabel("frequency (kHz)")
+    figure.colorbar(image, ax=axis, pad=0.12, label="log(1 + |X|)")
+    speed_axis = axis.twinx()
+    speed_axis.plot(profile.times, profile.speed(), color="cyan", linewidth=1.5, label="planned speed")
+    speed_axis.set_ylabel("planned tray speed (m/s)")
+    if t_sliding is not None:
+        axis.axvline(t_sliding, color="lime", linestyle="--", linewidth=1.5)
+        speed_axis.annotate(f"t_sliding = {t_sliding:.3f} s", (t_sliding, profile.speed().max() * 0.9), color="lime",
+                            xytext=(5, 0), textcoords="offset points")
+    axis.set_title(title or "binned spectrogram (100 Hz x 2 ms bins)")
+    figure.tight_layout()
+    figure.savefig(path)
+    plt.close(figure)

@@ -1,0 +1,102 @@
+"""Data-collection motions: time-optimal straight horizontal tray moves with Ruckig.
+
+As in the paper (after GOMP-ST): the tray moves level along a straight line between two
+points, velocity and acceleration along the line, time-optimal under an acceleration and a
+jerk limit. Ruckig plans the path coordinate s in [0, L] with the limits applied to it
+(which is the limit projected on the line direction); the tray pose follows by the analytic
+IK, and joint velocities and accelerations come from the tray Jacobian, so the controller's
+quintic through the points follows the line.
+
+Positions in `base` (m), velocities m/s, accelerations m/s^2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import ruckig
+
+from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot, level_tray_pose
+from tray_transport.trajectory import JointTrajectoryData
+
+
+@dataclasses.dataclass
+class LineProfile:
+    """A planned straight tray move sampled at the controller rate, in `base`."""
+
+    times: np.ndarray  # (N,) s from motion start
+    positions: np.ndarray  # (N, 3) m
+    velocities: np.ndarray  # (N, 3) m/s
+    accelerations: np.ndarray  # (N, 3) m/s^2
+    acceleration_limit: float
+    jerk_limit: float
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def speed(self) -> np.ndarray:
+        return np.linalg.norm(self.velocities, axis=1)
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Planned velocity and acceleration (base frame) at time t (s), interpolated."""
+        velocity = np.array([np.interp(t, self.times, self.velocities[:, i]) for i in range(3)])
+        acceleration = np.array([np.interp(t, self.times, self.accelerations[:, i]) for i in range(3)])
+        return velocity, acceleration
+
+
+def straight_line_profile(
+    start, goal, acceleration_limit: float, jerk_limit: float, velocity_limit: float = 3.0, rate: float = 500.0
+) -> LineProfile:
+    """The time-optimal rest-to-rest move along the line from start to goal (m, base)."""
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    length = float(np.linalg.norm(goal - start))
+    if length <= 0.0:
+        raise ValueError("start and goal of a line must differ")
+    direction = (goal - start) / length
+    params = ruckig.InputParameter(1)
+    params.current_position, params.target_position = [0.0], [length]
+    params.max_velocity, params.max_acceleration, params.max_jerk = [velocity_limit], [acceleration_limit], [jerk_limit]
+    trajectory = ruckig.Trajectory(1)
+    if ruckig.Ruckig(1).calculate(params, trajectory) not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise ValueError(f"Ruckig found no profile for a {length:.3f} m line")
+    times = np.append(np.arange(0.0, trajectory.duration, 1.0 / rate), trajectory.duration)
+    path = np.array([trajectory.at_time(t)[:3] for t in times])[:, :, 0]  # s, s', s''
+    return LineProfile(
+        times,
+        start + np.outer(path[:, 0], direction),
+        np.outer(path[:, 1], direction),
+        np.outer(path[:, 2], direction),
+        acceleration_limit,
+        jerk_limit,
+    )
+
+
+def line_joint_trajectory(robot: TrayRobot, profile: LineProfile, seed, yaw: float = 0.0) -> JointTrajectoryData:
+    """The profile as a joint trajectory for the controller, tray level at `yaw` (rad).
+
+    Points at every profile time after 0 (the controller starts from the arm at rest at the
+    first pose); positions by IK nearest the previous point, velocities J^-1 [v; 0] and
+    accelerations J^-1 ([a; 0] - Jdot qd), the tray's twist in Pinocchio's world frame.
+    """
+    model, data, frame = robot.model, robot.data, robot.tray_frame
+    q = robot.ik_tray_nearest(level_tray_pose(profile.positions[0], yaw), seed=seed)
+    positions, velocities, accelerations = [], [], []
+    zeros3 = np.zeros(3)
+    for position, velocity, acceleration in zip(profile.positions, profile.velocities, profile.accelerations):
+        q = robot.ik_tray_nearest(level_tray_pose(position, yaw), seed=q)
+        jacobian = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+        qd = np.linalg.solve(jacobian, np.concatenate([BASE_FROM_BASE_LINK @ velocity, zeros3]))
+        pin.forwardKinematics(model, data, q, qd, np.zeros(6))
+        drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+        qdd = np.linalg.solve(jacobian, np.concatenate([BASE_FROM_BASE_LINK @ acceleration, zeros3]) - drift)
+        positions.append(q)
+        velocities.append(qd)
+        accelerations.append(qdd)
+    positions, velocities, accelerations = (np.array(x) for x in (positions, velocities, accelerations))
+    velocities[-1] = 0.0  # the controller wants an exact stop; Ruckig ends at rest
+    return JointTrajectoryData(
+        robot.joint_names, profile.times[1:], positions[1:], velocities[1:], accelerations[1:]
+    )
