@@ -14,7 +14,7 @@ from tray_transport.friction import (
     friction_margin,
     inertial_kinematics,
     measure_static_friction,
-    static_tilt_slides,
+    cone_tilt_slides,
 )
 from tray_transport.robot import TrayRobot, level_tray_pose
 
@@ -239,7 +239,7 @@ def test_inertial_acceleration_matches_second_difference_of_the_centroid_positio
 
 @pytest.mark.parametrize("mu_s", [0.17, 0.18, 0.21, 0.25, 0.30])
 def test_tilt_measurement_returns_tan_of_the_first_sliding_step(robot, q_level, mu_s):
-    measured = measure_static_friction(static_tilt_slides(robot, q_level, TransportedObject("cube", (0.0, 0.0, 0.03), mu_s)))
+    measured = measure_static_friction(cone_tilt_slides(robot, q_level, TransportedObject("cube", (0.0, 0.0, 0.03), mu_s)))
     theta_min = 0.01 * math.ceil(math.atan(mu_s) / 0.01)
     assert measured == pytest.approx(math.tan(theta_min), rel=1e-12)
     assert 0.0 < measured - mu_s <= math.tan(math.atan(mu_s) + 0.01) - mu_s

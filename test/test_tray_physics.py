@@ -14,7 +14,7 @@ from tray_transport.sim.tray_physics import (
     VibrationModel,
     robot_tray_motion,
     simulate,
-    static_tilt_slides,
+    physics_tilt_slides,
 )
 
 RADIUS = 0.15
@@ -109,7 +109,7 @@ def test_physics_demand_is_the_planners_inertial_acceleration_on_the_robot():
 
 @pytest.mark.parametrize("mu_s", [0.17, 0.21, 0.30, 0.45])
 def test_tilt_measurement_on_the_simulated_tray(mu_s):
-    measured = measure_static_friction(static_tilt_slides(TransportedObject("cube", (0.0, 0.0, 0.02), mu_s), RADIUS))
+    measured = measure_static_friction(physics_tilt_slides(TransportedObject("cube", (0.0, 0.0, 0.02), mu_s), RADIUS))
     assert abs(measured - mu_s) <= 0.01
 
 

@@ -183,12 +183,15 @@ def plot_onset(spectrogram: BinnedSpectrogram, profile, t_sliding: float | None,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axis = plt.subplots(figsize=(8, 4.5), dpi=120)
+    figure, axis = plt.subplots(figsize=(8, 4.5), dpi=100)
     extent = (spectrogram.times[0], spectrogram.times[-1], spectrogram.frequencies[0] / 1e3, spectrogram.frequencies[-1] / 1e3)
-    image = axis.imshow(spectrogram.log_magnitude.T, origin="lower", aspect="auto", extent=extent, cmap="magma")
+    decibels = 20 * np.log10(np.expm1(spectrogram.log_magnitude) + 1e-9)
+    image = axis.imshow(
+        decibels.T, origin="lower", aspect="auto", extent=extent, cmap="magma", vmin=decibels.max() - 70, vmax=decibels.max()
+    )
     axis.set_xlabel("time from motion start (s)")
     axis.set_ylabel("frequency (kHz)")
-    figure.colorbar(image, ax=axis, pad=0.12, label="log(1 + |X|)")
+    figure.colorbar(image, ax=axis, pad=0.12, label="magnitude (dB)")
     speed_axis = axis.twinx()
     speed_axis.plot(profile.times, profile.speed(), color="cyan", linewidth=1.5, label="planned speed")
     speed_axis.set_ylabel("planned tray speed (m/s)")

@@ -315,7 +315,7 @@ def measure_static_friction(slides_at: Callable[[float], bool], step: float = 0.
     raise ValueError(f"the object did not slide on a tray tilted up to {max_tilt} rad")
 
 
-def static_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedObject) -> Callable[[float], bool]:
+def cone_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedObject) -> Callable[[float], bool]:
     """slides_at(theta) for a tray held still, tilted by theta about its x axis from q_level.
 
     The tilt is made by the IK (tray origin fixed) and judged by the Coulomb cone at the

@@ -35,7 +35,10 @@ class JointTrajectoryData:
     def reordered(self, joint_names: Sequence[str]) -> "JointTrajectoryData":
         """The same trajectory with its columns in the order of `joint_names`."""
         index = [self.joint_names.index(name) for name in joint_names]
-        pick = (lambda x: None if x is None else x[:, index])
+
+        def pick(columns):
+            return None if columns is None else columns[:, index]
+
         return JointTrajectoryData(
             tuple(joint_names), self.times, self.positions[:, index], pick(self.velocities), pick(self.accelerations)
         )

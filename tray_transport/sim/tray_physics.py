@@ -291,7 +291,7 @@ def tilted_tray(theta: float) -> TrayMotionSample:
     return TrayMotionSample(rotation, zero, zero, zero, zero)
 
 
-def static_tilt_slides(obj: TransportedObject, tray_radius: float, hold: float = 0.2) -> Callable[[float], bool]:
+def physics_tilt_slides(obj: TransportedObject, tray_radius: float, hold: float = 0.2) -> Callable[[float], bool]:
     """slides_at(theta) for friction.measure_static_friction, judged by this physics.
 
     Holds the tray still at theta for `hold` s and says whether the object moved.
