@@ -1,0 +1,233 @@
+"""Learning the friction scale alpha(|v|) from heard slip onsets (the paper's Sec. IV-C).
+
+Samples: (tray speed at t_sliding, alpha = |a_sliding| / (mu_s g)). The paper's augmentation
+adds alpha = 1 at v = 0 with a linear interpolation up to the slowest observed sample. The
+model is an MLP alpha = g(|v|): three fully connected layers with LeakyReLU and dropout,
+trained with torch, deterministic for a seed, validated on a held-out split. The planner
+evaluates it through `ExportedAlpha`: a NumPy forward pass with its analytic derivative,
+held constant beyond the trained speed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+MODEL_FORMAT = "tray_transport.alpha_mlp/1"
+
+
+class DegenerateData(ValueError):
+    """The samples cannot support a model; the message says why."""
+
+
+def check_samples(speeds, alphas, min_samples: int = 5, min_speed_span: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    speeds, alphas = np.asarray(speeds, dtype=float), np.asarray(alphas, dtype=float)
+    if speeds.shape != alphas.shape or speeds.ndim != 1:
+        raise DegenerateData("speeds and alphas must be two lists of the same length")
+    if len(speeds) < min_samples:
+        raise DegenerateData(f"{len(speeds)} slip samples; at least {min_samples} are needed")
+    if not (np.all(np.isfinite(speeds)) and np.all(np.isfinite(alphas))):
+        raise DegenerateData("the slip samples contain NaN or infinite values")
+    if np.any(speeds < 0.0) or np.any(alphas <= 0.0):
+        raise DegenerateData("speeds must be >= 0 m/s and alphas > 0")
+    if np.ptp(speeds) < min_speed_span:
+        raise DegenerateData(
+            f"all slip samples lie within {np.ptp(speeds):.3f} m/s of each other; a model of alpha(v) "
+            f"needs speeds spread over at least {min_speed_span} m/s"
+        )
+    return speeds, alphas
+
+
+def augment(speeds: np.ndarray, alphas: np.ndarray, points: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's augmentation: alpha = 1 at v = 0, linear up to the slowest observed sample."""
+    slowest = int(np.argmin(speeds))
+    v_min, alpha_min = speeds[slowest], alphas[slowest]
+    fill = np.linspace(0.0, v_min, points, endpoint=False)
+    return np.concatenate([fill, speeds]), np.concatenate([1.0 + (alpha_min - 1.0) * fill / max(v_min, 1e-9), alphas])
+
+
+@dataclasses.dataclass
+class ModelInfo:
+    name: str
+    material: str
+    mu_s: float
+    version: int
+    provenance: str  # where the samples came from (event log, selection)
+    num_samples: int
+    speed_range: tuple[float, float]  # m/s covered by the (un-augmented) samples
+    validation_rmse: float
+    train_rmse: float
+    seed: int
+    hidden: int
+    dropout: float
+    created: str
+
+
+class ExportedAlpha:
+    """alpha(v) and d alpha / dv from the MLP's weights, in NumPy (eval mode: no dropout)."""
+
+    def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], speed_scale: float, speed_range, slope: float = 0.01):
+        self.layers = [(np.asarray(w, dtype=float), np.asarray(b, dtype=float)) for w, b in layers]
+        self.speed_scale = float(speed_scale)
+        self.low, self.high = (float(x) for x in speed_range)
+        self.slope = slope  # of LeakyReLU
+
+    def __call__(self, speed) -> tuple[np.ndarray, np.ndarray]:
+        speed = np.asarray(speed, dtype=float)
+        clipped = np.clip(speed, 0.0, self.high)
+        x = (clipped / self.speed_scale).reshape(-1, 1)
+        dx = np.full_like(x, 1.0 / self.speed_scale)
+        for index, (weight, bias) in enumerate(self.layers):
+            x, dx = x @ weight.T + bias, dx @ weight.T
+            if index < len(self.layers) - 1:
+                gain = np.where(x > 0.0, 1.0, self.slope)
+                x, dx = x * gain, dx * gain
+        alpha = x[:, 0].reshape(speed.shape)
+        derivative = np.where((speed >= 0.0) & (speed <= self.high), dx[:, 0].reshape(speed.shape), 0.0)
+        return alpha, derivative
+
+    def curve(self, points: int = 32) -> tuple[np.ndarray, np.ndarray]:
+        """alpha sampled over [0, the top trained speed] (for the FrictionModel message)."""
+        speeds = np.linspace(0.0, self.high, points)
+        return speeds, self(speeds)[0]
+
+
+@dataclasses.dataclass
+class TrainedAlpha:
+    info: ModelInfo
+    state: dict  # torch state_dict
+    speed_scale: float
+
+    def exported(self) -> ExportedAlpha:
+        keys = sorted({k.rsplit(".", 1)[0] for k in self.state}, key=lambda k: int(k.split(".")[-1]))
+        layers = [(self.state[f"{k}.weight"].numpy(), self.state[f"{k}.bias"].numpy()) for k in keys]
+        return ExportedAlpha(layers, self.speed_scale, self.info.speed_range)
+
+    def save(self, path) -> Path:
+        import torch
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {"format": MODEL_FORMAT, "info": dataclasses.asdict(self.info), "state": self.state,
+                   "speed_scale": self.speed_scale}
+        temporary = path.with_suffix(path.suffix + ".tmp")
+        torch.save(payload, temporary)
+        temporary.replace(path)  # a crash mid-write never leaves a torn model file
+        return path
+
+
+def _network(hidden: int, dropout: float):
+    import torch
+
+    return torch.nn.Sequential(
+        torch.nn.Linear(1, hidden),
+        torch.nn.LeakyReLU(0.01),
+        torch.nn.Dropout(dropout),
+        torch.nn.Linear(hidden, hidden),
+        torch.nn.LeakyReLU(0.01),
+        torch.nn.Dropout(dropout),
+        torch.nn.Linear(hidden, 1),
+    )
+
+
+def train_alpha(
+    speeds,
+    alphas,
+    name: str,
+    material: str,
+    mu_s: float,
+    version: int = 1,
+    provenance: str = "",
+    seed: int = 0,
+    hidden: int = 32,
+    dropout: float = 0.05,
+    epochs: int = 1500,
+    learning_rate: float = 1e-2,
+    validation_fraction: float = 0.2,
+) -> TrainedAlpha:
+    """Fit alpha(v) to slip samples (m/s, dimensionless); DegenerateData if they cannot support it."""
+    import torch
+
+    speeds, alphas = check_samples(speeds, alphas)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(speeds))
+    n_validation = max(1, int(round(validation_fraction * len(speeds))))
+    validation, training = order[:n_validation], order[n_validation:]
+    train_v, train_a = augment(speeds[training], alphas[training])
+    speed_scale = float(max(speeds.max(), 1e-3))
+
+    torch.manual_seed(seed)
+    network = _network(hidden, dropout).double()
+    optimiser = torch.optim.Adam(network.parameters(), lr=learning_rate)
+    x = torch.tensor(train_v / speed_scale).reshape(-1, 1)
+    y = torch.tensor(train_a).reshape(-1, 1)
+    network.train()
+    for _ in range(epochs):  # full batch; the seeded generator also draws the dropout masks
+        optimiser.zero_grad()
+        loss = torch.mean((network(x) - y) ** 2)
+        loss.backward()
+        optimiser.step()
+    network.eval()
+    state = {k: v.detach().clone() for k, v in network.state_dict().items()}
+    trained = TrainedAlpha(
+        ModelInfo(
+            name=name, material=material, mu_s=float(mu_s), version=int(version), provenance=provenance,
+            num_samples=len(speeds), speed_range=(float(speeds.min()), float(speeds.max())),
+            validation_rmse=math.nan, train_rmse=math.nan, seed=seed, hidden=hidden, dropout=dropout,
+            created=time.strftime("%Y-%m-%dT%H:%M:%S"),
+        ),
+        state,
+        speed_scale,
+    )
+    model = trained.exported()
+    rmse = lambda index: float(np.sqrt(np.mean((model(speeds[index])[0] - alphas[index]) ** 2)))  # noqa: E731
+    trained.info.validation_rmse, trained.info.train_rmse = rmse(validation), rmse(training)
+    return trained
+
+
+def load_alpha(path) -> TrainedAlpha:
+    """A saved model; ValueError if the file is corrupt or of another format."""
+    import torch
+
+    try:
+        payload = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many kinds for a damaged file
+        raise ValueError(f"cannot read friction model {path}: {error}") from None
+    if not isinstance(payload, dict) or payload.get("format") != MODEL_FORMAT:
+        raise ValueError(f"{path} is not a {MODEL_FORMAT} friction model")
+    try:
+        info = payload["info"]
+        info["speed_range"] = tuple(info["speed_range"])
+        trained = TrainedAlpha(ModelInfo(**info), payload["state"], float(payload["speed_scale"]))
+        trained.exported()(np.array([0.0]))
+    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+        raise ValueError(f"friction model {path} is incomplete: {error}") from None
+    return trained
+
+
+def plot_alpha(speeds, alphas, model: ExportedAlpha, path, title: str = "", reference=None) -> None:
+    """A figure like the paper's Fig. 5: alpha samples and the learned alpha(v); optional reference curve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 4), dpi=100)
+    axis.scatter(speeds, alphas, s=14, color="tab:orange", label="heard slip onsets")
+    grid = np.linspace(0.0, max(model.high, np.max(speeds)) * 1.05, 200)
+    axis.plot(grid, model(grid)[0], color="tab:blue", label="learned alpha(v)")
+    if reference is not None:
+        axis.plot(grid, reference(grid), color="gray", linestyle="--", label="simulator's alpha_true(v)")
+    axis.set_xlabel("tray speed |v| (m/s)")
+    axis.set_ylabel("alpha = mu / mu_s")
+    axis.set_ylim(0.0, 1.2)
+    axis.legend()
+    axis.set_title(title or "learned friction scale")
+    figure.tight_layout()
+    figure.savefig(path)
+    plt.close(figure)
