@@ -26,6 +26,7 @@ setup(
         "console_scripts": [
             "mock_ur5e_driver_node = tray_transport.nodes.mock_ur5e_driver:main",
             "planner_node = tray_transport.nodes.planner_node:main",
+            "trainer_node = tray_transport.nodes.trainer_node:main",
             "tray-transport = tray_transport.cli:main",
         ],
     },

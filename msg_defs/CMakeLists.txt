@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectTruth.msg"
   "srv/PlanTransport.srv"
   "srv/SetObjects.srv"
+  "srv/TrainFrictionModel.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs sensor_msgs std_msgs trajectory_msgs
 )
 

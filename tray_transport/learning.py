@@ -149,11 +149,12 @@ def train_alpha(
     epochs: int = 1500,
     learning_rate: float = 1e-2,
     validation_fraction: float = 0.2,
+    min_samples: int = 5,
 ) -> TrainedAlpha:
     """Fit alpha(v) to slip samples (m/s, dimensionless); DegenerateData if they cannot support it."""
     import torch
 
-    speeds, alphas = check_samples(speeds, alphas)
+    speeds, alphas = check_samples(speeds, alphas, min_samples)
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(speeds))
     n_validation = max(1, int(round(validation_fraction * len(speeds))))

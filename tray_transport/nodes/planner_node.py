@@ -28,6 +28,7 @@ from tray_transport_interfaces.srv import PlanTransport
 
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.friction import FrictionModel, SampledFrictionScale
+from tray_transport.learning import load_alpha
 from tray_transport.nodes.conversions import trajectory_to_msg, transport_object_from_msg
 from tray_transport.nodes.runner import run_node
 from tray_transport.planner import PlannerSettings, TransportPlanner
@@ -131,10 +132,11 @@ class PlannerNode(Node):
             self._joint_state = q
 
     def _on_friction_model(self, msg: FrictionModelMsg) -> None:
+        # The trained network itself when its weights are named, else the sampled curve.
         try:
-            alpha = SampledFrictionScale(msg.speeds, msg.alphas)
+            alpha = load_alpha(msg.weights_path).exported() if msg.weights_path else SampledFrictionScale(msg.speeds, msg.alphas)
         except ValueError as error:
-            self.get_logger().error(f"ignoring friction model '{msg.name}': {error}")
+            self.get_logger().error(f"ignoring friction model '{msg.name}' (the previous one stays): {error}")
             return
         if not msg.name or msg.name in ("none", "coulomb", "learned"):
             self.get_logger().error(f"ignoring a friction model named '{msg.name}': the name is reserved")
