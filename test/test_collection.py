@@ -1,0 +1,40 @@
+"""Data-collection lines: Ruckig profiles against the paper's Fig. 3, and their joint trajectories."""
+
+import numpy as np
+import pytest
+
+from tray_transport.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.trajectory import sample, validate
+
+START, GOAL = (0.20, 0.60, 0.20), (-0.30, 0.60, 0.20)
+
+
+def test_fig3_trial_speed_and_acceleration_at_0294_s():
+    profile = straight_line_profile(START, GOAL, 2.5, 10.0)
+    velocity, acceleration = profile.at(0.294)
+    assert np.linalg.norm(velocity) == pytest.approx(0.4225, abs=5e-4)  # the paper: 0.423 m/s
+    assert np.linalg.norm(acceleration) == pytest.approx(2.5, abs=1e-9)
+    # Along the line, horizontal, and at rest at both ends.
+    direction = np.subtract(GOAL, START) / 0.5
+    np.testing.assert_allclose(np.cross(velocity, direction), 0.0, atol=1e-12)
+    np.testing.assert_allclose(profile.velocities[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(profile.positions[-1], GOAL, atol=1e-9)
+    assert np.abs(np.diff(profile.accelerations, axis=0)).max() / 0.002 <= 10.0 + 1e-6  # jerk limit
+
+
+def test_joint_trajectory_follows_the_line_with_the_tray_level_as_executed():
+    robot = TrayRobot()
+    q_start = robot.ik_tray_nearest(level_tray_pose(START), seed=[1.46, -2.49, -1.75, -0.48, -1.57, -3.03])
+    profile = straight_line_profile(START, GOAL, 2.0, 4.0)
+    trajectory = line_joint_trajectory(robot, profile, q_start)
+    validate(trajectory, robot.joint_names, robot.lower, robot.upper, robot.velocity_limit)
+    executed = trajectory.with_start_state(q_start)
+    times = np.linspace(0.0, executed.duration, 700)
+    q, qd, _ = sample(executed, times)
+    planned = np.column_stack([np.interp(times, profile.times, profile.positions[:, i]) for i in range(3)])
+    poses = [robot.tray_pose(x) for x in q]
+    np.testing.assert_allclose([p[:3, 3] for p in poses], planned, atol=1e-5)
+    assert min(p[2, 2] for p in poses) > 1 - 1e-9  # level all along
+    speeds = [np.linalg.norm(robot.point_velocity(x, v)) for x, v in zip(q, qd)]
+    np.testing.assert_allclose(speeds, np.interp(times, profile.times, profile.speed()), atol=2e-3)
