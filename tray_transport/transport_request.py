@@ -51,7 +51,8 @@ def pose_from_position_quaternion(position, quaternion_xyzw, what: str) -> np.nd
         raise RequestError(f"{what} position is not finite: {position.tolist()}")
     if not np.all(np.isfinite(quaternion)):
         raise RequestError(f"{what} orientation is not finite: {quaternion.tolist()}")
-    norm = float(np.linalg.norm(quaternion))
+    largest = float(np.abs(quaternion).max())
+    norm = largest * float(np.linalg.norm(quaternion / largest)) if largest > 0.0 else 0.0  # no overflow
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise RequestError(f"{what} orientation quaternion has norm {norm:.6g}; it must be a unit quaternion")
     x, y, z, w = quaternion / norm

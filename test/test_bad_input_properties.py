@@ -1,0 +1,97 @@
+"""Property-based bad input for the request and trajectory checks: a clear error, never a crash."""
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from tray_transport.description import UR_JOINT_NAMES
+from tray_transport.friction import TransportedObject
+from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg
+from tray_transport.robot import TrayRobot
+from tray_transport.trajectory import TrajectoryRejected, validate
+from tray_transport.transport_request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
+
+ROBOT = TrayRobot()
+accepted: list[bool] = []  # which generated requests got through, to check the test reaches them
+SEED = np.array([0.55, -2.75, -1.07, -0.88, -1.57, -2.1])
+floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-2.0, 2.0))
+positions = st.tuples(floats, floats, floats)
+reachable = st.tuples(st.floats(0.0, 0.6), st.floats(0.4, 0.9), st.floats(0.0, 0.4))
+raw_quaternions = st.tuples(floats, floats, floats, floats)
+unit_quaternions = st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1).map(
+    lambda q: tuple(np.asarray(q) / np.linalg.norm(q))
+)
+level = st.just((0.0, 0.0, 0.0, 1.0))
+objects = st.builds(
+    TransportedObject,
+    name=st.text(max_size=4),
+    centroid=st.one_of(positions, st.tuples(st.floats(-0.1, 0.1), st.floats(-0.1, 0.1), st.floats(0.0, 0.05))),
+    mu_s=st.one_of(floats, st.floats(0.05, 1.0)),
+    mass=st.one_of(floats, st.floats(0.01, 1.0)),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    goal=st.one_of(positions, reachable),
+    goal_q=st.one_of(raw_quaternions, unit_quaternions, level),
+    frame=st.sampled_from(["base", "base_link", "world", "", "tool0"]),
+    items=st.lists(objects, max_size=5),
+    model=st.sampled_from(["none", "coulomb", "learned", "velvet", ""]),
+    duration=floats,
+)
+def test_any_request_is_planned_or_refused_with_a_reason(goal, goal_q, frame, items, model, duration):
+    accepted.append(False)
+    try:
+        pose = pose_from_position_quaternion(goal, goal_q, "goal")
+        request = TransportRequest(pose, frame, items, model, duration, start_pose=None)
+        problem = build_problem(request, ROBOT, SEED, SEED, {}, None)
+    except RequestError as error:
+        assert str(error)
+        return
+    accepted[-1] = True
+    # What passed the checks is plannable input: finite, in the limits, on the tray.
+    assert np.all(np.isfinite(problem.q_goal)) and math.isfinite(problem.duration) and problem.duration >= 0
+    for obj in problem.objects:
+        assert 0 < obj.mu_s <= 2 and obj.mass > 0 and math.hypot(*obj.centroid[:2]) <= ROBOT.tray_radius
+
+
+def test_some_generated_requests_were_valid():
+    assert any(accepted) and not all(accepted)
+
+
+def test_thousands_of_objects_are_refused():
+    many = [TransportedObject(f"o{i}", (0.0, 0.0, 0.01), 0.3) for i in range(2000)]
+    request = TransportRequest(np.eye(4), "base", many, "coulomb")
+    try:
+        build_problem(request, ROBOT, SEED, SEED, {}, None)
+    except RequestError as error:
+        assert "at most" in str(error)
+    else:
+        raise AssertionError("2000 objects were accepted")
+
+
+names = st.lists(st.sampled_from(list(UR_JOINT_NAMES) + ["elbow", ""]), min_size=0, max_size=7)
+values = st.lists(floats, min_size=0, max_size=7)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    joint_names=names,
+    points=st.lists(st.tuples(values, values, values, st.one_of(st.floats(-1.0, 5.0), st.just(math.nan))), max_size=5),
+)
+def test_any_joint_trajectory_is_accepted_or_rejected_with_a_reason(joint_names, points):
+    msg = JointTrajectory(joint_names=joint_names)
+    for p, v, a, t in points:
+        point = JointTrajectoryPoint(positions=p, velocities=v, accelerations=a)
+        if math.isfinite(t) and t >= 0:
+            point.time_from_start = seconds_to_duration(t)
+        msg.points.append(point)
+    try:
+        trajectory = trajectory_from_msg(msg)
+        validate(trajectory, UR_JOINT_NAMES, ROBOT.lower, ROBOT.upper, ROBOT.velocity_limit)
+    except TrajectoryRejected as error:
+        assert str(error)
