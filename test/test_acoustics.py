@@ -103,3 +103,27 @@ def test_stationary_noisereduce_method_runs_and_is_less_accurate(setting):
         assert all(f is not None for f in found)
         errors[method] = np.median([abs(f - t.truth[0].slip_onsets[0]) for f, t in zip(found, setting["objects"])])
     assert errors["profile"] < errors["stationary"]
+
+
+def test_streaming_detector_scores_each_bin_as_offline_and_finds_the_same_onset(setting):
+    from tray_transport.acoustics import StreamingOnset
+
+    profile = setting["profile"]
+    until = float(profile.times[np.argmax(profile.speed())])
+    offline = detector(setting, "profile")
+    for trial in setting["objects"][:3]:
+        motion_start = int(round(-trial.audio_start * FS))  # audio sample index of the motion start
+        stream = StreamingOnset(offline, motion_start, until)
+        found_at_chunk = None
+        for first in range(0, len(trial.audio), 1024):
+            result = stream.feed(first, trial.audio[first : first + 1024])
+            if result is not None and found_at_chunk is None:
+                found_at_chunk = first + 1024
+        expected = offline.onset(trial.audio, trial.audio_start, until)
+        assert stream.onset == expected
+        reference = offline.score(trial.audio, trial.audio_start)
+        np.testing.assert_allclose(stream.scores, reference[: len(stream.scores)], atol=1e-9)
+        # Causal: reported with the first chunk that holds the audio to the end of the second
+        # (persistence) bin's window, which ends one bin after that bin: onset + 4 ms.
+        needed = motion_start + int(round((expected + 0.004) * FS))
+        assert needed <= found_at_chunk < needed + 1024

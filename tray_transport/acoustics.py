@@ -203,3 +203,68 @@ def plot_onset(spectrogram: BinnedSpectrogram, profile, t_sliding: float | None,
     figure.tight_layout()
     figure.savefig(path)
     plt.close(figure)
+
+
+class StreamingOnset:
+    """The detector run causally on audio as it arrives (the online form of `OnsetDetector`).
+
+    Feed chunks by their running sample index; each bin is scored as soon as the audio up to
+    its window's end (one bin after its time) has arrived, exactly as the offline pipeline
+    scores it, and the onset is reported once, at the first bin that stays above threshold
+    for `persistence` bins. `motion_start_index` is the audio sample index of the motion start.
+    """
+
+    def __init__(self, detector: OnsetDetector, motion_start_index: int, until: float, persistence: int = 2,
+                 look_ahead: float = 0.002):
+        if detector.method != "profile":
+            raise ValueError("the streaming detector uses the 'profile' noise method (noisereduce is not causal)")
+        self.detector, self.until, self.persistence = detector, until, persistence
+        fs = detector.sample_rate
+        self.n_fft = int(round(fs / FREQUENCY_BIN))
+        self._window = signal.get_window("hann", self.n_fft)
+        self._ends = motion_start_index + np.round((detector.bin_times + look_ahead) * fs).astype(int)
+        self._band = None
+        self._buffer = np.zeros(0)
+        self._buffer_start = motion_start_index - self.n_fft  # sample index of _buffer[0]
+        self._next_bin = 0
+        self._run = 0
+        self.scores: list[float] = []
+        self.onset: float | None = None
+
+    def feed(self, first_sample_index: int, samples: np.ndarray) -> float | None:
+        """Add a chunk (contiguous with the previous one); returns the onset when first found."""
+        x = _as_float(samples)
+        expected = self._buffer_start + len(self._buffer)
+        if first_sample_index > expected:  # a gap: the missing samples count as silence
+            x = np.concatenate([np.zeros(first_sample_index - expected), x])
+        elif first_sample_index < expected:
+            x = x[expected - first_sample_index :]
+        self._buffer = np.concatenate([self._buffer, x])
+        profile = self.detector.profile
+        while self._next_bin < len(self._ends) and self.onset is None:
+            end = self._ends[self._next_bin]
+            if end > self._buffer_start + len(self._buffer):
+                break  # not heard yet
+            begin = end - self.n_fft
+            frame = np.zeros(self.n_fft)
+            lo = max(begin, self._buffer_start)
+            if end > lo:
+                frame[lo - begin :] = self._buffer[lo - self._buffer_start : end - self._buffer_start]
+            magnitude = np.log1p(np.abs(np.fft.rfft(frame * self._window)))
+            if self._band is None:
+                frequencies = np.fft.rfftfreq(self.n_fft, 1.0 / self.detector.sample_rate)
+                self._band = (frequencies >= SLIDING_BAND[0]) & (frequencies <= SLIDING_BAND[1])
+            i = self._next_bin
+            z = (magnitude - profile.mean[i]) / profile.spread[i]
+            score = float(z[self._band].mean())
+            self.scores.append(score)
+            time_i = float(self.detector.bin_times[i])
+            self._run = self._run + 1 if (score > self.detector.threshold and time_i <= self.until) else 0
+            if self._run >= self.persistence:
+                self.onset = float(self.detector.bin_times[i - self.persistence + 1])
+            self._next_bin += 1
+        # Keep only what the next window can still need.
+        keep_from = (self._ends[self._next_bin] - self.n_fft) if self._next_bin < len(self._ends) else len(self._buffer)
+        drop = max(0, min(len(self._buffer), keep_from - self._buffer_start))
+        self._buffer, self._buffer_start = self._buffer[drop:], self._buffer_start + drop
+        return self.onset
