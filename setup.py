@@ -27,6 +27,7 @@ setup(
             "mock_ur5e_driver_node = tray_transport.nodes.mock_ur5e_driver:main",
             "planner_node = tray_transport.nodes.planner_node:main",
             "trainer_node = tray_transport.nodes.trainer_node:main",
+            "slip_detector_node = tray_transport.nodes.slip_detector_node:main",
             "tray-transport = tray_transport.cli:main",
         ],
     },

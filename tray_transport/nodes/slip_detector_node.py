@@ -1,0 +1,230 @@
+"""slip_detector_node: hears the first slip of each execution and publishes it on /slip_events.
+
+Listens to the contact microphone (AudioChunk on `audio_topic`), /joint_states and the
+trajectories sent to the controller. Each trajectory is identified by its points; object-free
+executions recorded during calibration (/slip_detector/calibrate, std_srvs/SetBool: true
+starts, false stops and builds the references) give that trajectory's per-(time, frequency)
+noise profile and a leave-one-out threshold, stored under `data_dir`. When a calibrated
+trajectory runs, its bins are scored causally (tray_transport.acoustics.StreamingOnset); the
+first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
+/joint_states stamp, that joint state, the planned tray velocity and acceleration at the
+onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+from tray_transport_interfaces.msg import AudioChunk, SlipEvent
+
+from tray_transport.acoustics import NoiseProfile, OnsetDetector, StreamingOnset, band_score, binned_spectrogram
+from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
+from tray_transport.friction import STANDARD_GRAVITY
+from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.nodes.runner import run_node
+from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot
+from tray_transport.sim.tray_physics import robot_tray_motion
+from tray_transport.trajectory import TrajectoryRejected, sample
+
+BIN = 0.002  # s, one controller step
+
+
+def trajectory_key(msg: JointTrajectory) -> str:
+    """Identifies a trajectory by its joint names and points (not its stamp)."""
+    digest = hashlib.sha1()
+    digest.update(",".join(msg.joint_names).encode())
+    for point in msg.points:
+        digest.update(np.asarray(list(point.positions) + [point.time_from_start.sec, point.time_from_start.nanosec]).tobytes())
+    return digest.hexdigest()[:16]
+
+
+class SlipDetectorNode(Node):
+    def __init__(self):
+        super().__init__("slip_detector")
+        param = self._parameter
+        audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
+        trajectory_topic = param("trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories")
+        self.object_name = param("object_name", "object", "Name of the object on the tray (for SlipEvent)")
+        self.material = param("material", "", "Its material")
+        self.mu_s = param("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))")
+        self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
+        self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references"))
+        config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
+        self.robot = TrayRobot(config)
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+
+        self._lock = threading.Lock()
+        self._audio: deque = deque(maxlen=4000)  # (first index, stamp ns, sample rate, samples) of recent chunks
+        self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
+        self._calibrating = False
+        self._calibration: dict[str, list[np.ndarray]] = {}  # key -> object-free audio, aligned
+        self._calibration_meta: dict[str, dict] = {}  # key -> sample rate, bin times, peak-speed time
+        self._running = None  # the execution being listened to
+        # key -> (detector, time of the planned peak speed: onsets are looked for before it)
+        self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
+
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self._event_pub = self.create_publisher(SlipEvent, "/slip_events", reliable)
+        self.create_subscription(AudioChunk, audio_topic, self._on_audio, qos_profile_sensor_data)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
+        self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
+        self.get_logger().info(f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}")
+
+    def _parameter(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    # References -------------------------------------------------------------------------------
+    def _load_references(self) -> dict[str, tuple[OnsetDetector, float]]:
+        detectors = {}
+        for path in self.data_dir.glob("*.npz"):
+            try:
+                with np.load(path) as data:
+                    detector = OnsetDetector(
+                        "profile", data["bin_times"], int(data["sample_rate"]),
+                        NoiseProfile(data["mean"], data["spread"]), float(data["threshold"]),
+                    )
+                    detectors[path.stem] = (detector, float(data["until"]))
+            except (OSError, KeyError, ValueError) as error:
+                self.get_logger().warn(f"skipping noise reference {path}: {error}")
+        return detectors
+
+    def _build_reference(self, key: str, trials: list[np.ndarray], execution) -> str:
+        if len(trials) < 3:
+            return f"{key}: {len(trials)} object-free executions, 3 or more needed"
+        fs, bins = execution["sample_rate"], execution["bin_times"]
+        spectrograms = [binned_spectrogram(t, fs, 0.0, bins) for t in trials]
+        # Leave one out: each trial scored against the profile of the others; the largest
+        # score before the peak speed, plus a margin, is the threshold.
+        scores = []
+        for i, spectrogram in enumerate(spectrograms):
+            others = NoiseProfile.from_spectrograms(spectrograms[:i] + spectrograms[i + 1 :])
+            scores.append(band_score(others.zscore(spectrogram), spectrogram)[bins <= execution["until"]].max())
+        profile = NoiseProfile.from_spectrograms(spectrograms)
+        threshold = float(max(scores)) + self.margin
+        np.savez(self.data_dir / f"{key}.npz", bin_times=bins, sample_rate=fs, mean=profile.mean, spread=profile.spread,
+                 threshold=threshold, until=execution["until"], margin=self.margin, trials=len(trials))
+        self._detectors[key] = (OnsetDetector("profile", bins, fs, profile, threshold), execution["until"])
+        return f"{key}: {len(trials)} executions, threshold {threshold:.2f}"
+
+    def _on_calibrate(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            if request.data:
+                self._calibrating, self._calibration, self._calibration_meta = True, {}, {}
+                response.success, response.message = True, "calibrating: run the trajectories without objects"
+                return response
+            self._calibrating = False
+            calibration, executions = self._calibration, self._calibration_meta
+        results = [self._build_reference(key, trials, executions[key]) for key, trials in calibration.items()]
+        response.success = bool(results) and all("threshold" in r for r in results)
+        response.message = "; ".join(results) or "no executions were recorded"
+        self.get_logger().info(f"calibration: {response.message}")
+        return response
+
+    # Streams ----------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        with self._lock:
+            self._joint_states.append((time_to_nanoseconds(msg.header.stamp), msg))
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            trajectory = trajectory_from_msg(msg).reordered(self.robot.joint_names)
+        except (TrajectoryRejected, ValueError) as error:
+            self.get_logger().warn(f"ignoring a trajectory: {error}")
+            return
+        start_ns = time_to_nanoseconds(msg.header.stamp) or self.get_clock().now().nanoseconds
+        with self._lock:
+            q_start = self._joint_states[-1][1] if self._joint_states else None
+        if q_start is None:
+            self.get_logger().warn("ignoring a trajectory before any /joint_states")
+            return
+        index = [list(q_start.name).index(n) for n in self.robot.joint_names]
+        executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
+        times = np.arange(0.0, executed.duration, BIN)
+        q, qd, _ = sample(executed, times)
+        speeds = [np.linalg.norm(self.robot.point_velocity(a, b)) for a, b in zip(q, qd)]
+        key = trajectory_key(msg)
+        with self._lock:
+            self._running = {
+                "key": key, "start_ns": start_ns, "trajectory": executed, "bin_times": times,
+                "until": float(times[int(np.argmax(speeds))]), "audio": [], "stream": None, "sample_rate": None,
+            }
+
+    def _on_audio(self, msg: AudioChunk) -> None:
+        samples = np.asarray(msg.data, dtype=np.float32)
+        if msg.channels != 1:
+            samples = samples.reshape(-1, msg.channels)[:, 0]
+        stamp = time_to_nanoseconds(msg.header.stamp)
+        with self._lock:
+            run = self._running
+            if run is None:
+                return
+            fs = msg.sample_rate
+            duration_ns = int((run["trajectory"].duration + 0.05) * 1e9)
+            if stamp > run["start_ns"] + duration_ns:
+                self._finish(run)
+                return
+            motion_index = msg.first_sample_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
+            if self._calibrating:
+                run["sample_rate"] = fs
+                run.setdefault("motion_index", motion_index)
+                run["audio"].append((msg.first_sample_index, samples))
+                return
+            reference = self._detectors.get(run["key"])
+            if reference is None:
+                return
+            if run["stream"] is None:
+                run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
+            if run["stream"].onset is None and run["stream"].feed(msg.first_sample_index, samples) is not None:
+                self._publish(run, run["stream"].onset, max(run["stream"].scores))
+
+    def _finish(self, run) -> None:
+        """Called with the lock held once an execution's audio is over."""
+        if self._calibrating and run["audio"]:
+            fs, motion_index = run["sample_rate"], run["motion_index"]
+            first = run["audio"][0][0]
+            audio = np.concatenate([a for _, a in run["audio"]])
+            offset = motion_index - first  # samples before the motion start
+            aligned = audio[offset:] if offset >= 0 else np.concatenate([np.zeros(-offset), audio])
+            self._calibration.setdefault(run["key"], []).append(aligned)
+            self._calibration_meta[run["key"]] = {"sample_rate": fs, "bin_times": run["bin_times"], "until": run["until"]}
+        self._running = None
+
+    def _publish(self, run, onset: float, score: float) -> None:
+        onset_ns = run["start_ns"] + int(round(onset * 1e9))
+        nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
+        q, qd, qdd = (x[0] for x in sample(run["trajectory"], [onset]))
+        motion = robot_tray_motion(self.robot, q, qd, qdd)
+        velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
+        event = SlipEvent()
+        event.header.stamp = nanoseconds_to_time(nearest[0]) if nearest else nanoseconds_to_time(onset_ns)
+        event.header.frame_id = "base"
+        event.onset_time = nanoseconds_to_time(onset_ns)
+        if nearest:
+            event.joint_state = nearest[1]
+        event.tray_linear_velocity.x, event.tray_linear_velocity.y, event.tray_linear_velocity.z = velocity.tolist()
+        event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = acceleration.tolist()
+        event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
+        event.score = float(score)
+        event.object_name, event.material, event.mu_s = self.object_name, self.material, self.mu_s
+        event.alpha = event.acceleration / (self.mu_s * STANDARD_GRAVITY)
+        self._event_pub.publish(event)
+        self.get_logger().info(f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}")
+
+
+def main(args=None):
+    run_node(SlipDetectorNode, args)
+
+
+if __name__ == "__main__":
+    main()
