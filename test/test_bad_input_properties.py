@@ -15,7 +15,6 @@ from tray_transport.trajectory import TrajectoryRejected, validate
 from tray_transport.transport_request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
 
 ROBOT = TrayRobot()
-accepted: list[bool] = []  # which generated requests got through, to check the test reaches them
 SEED = np.array([0.55, -2.75, -1.07, -0.88, -1.57, -2.1])
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-2.0, 2.0))
 positions = st.tuples(floats, floats, floats)
@@ -44,7 +43,6 @@ objects = st.builds(
     duration=floats,
 )
 def test_any_request_is_planned_or_refused_with_a_reason(goal, goal_q, frame, items, model, duration):
-    accepted.append(False)
     try:
         pose = pose_from_position_quaternion(goal, goal_q, "goal")
         request = TransportRequest(pose, frame, items, model, duration, start_pose=None)
@@ -52,15 +50,17 @@ def test_any_request_is_planned_or_refused_with_a_reason(goal, goal_q, frame, it
     except RequestError as error:
         assert str(error)
         return
-    accepted[-1] = True
     # What passed the checks is plannable input: finite, in the limits, on the tray.
     assert np.all(np.isfinite(problem.q_goal)) and math.isfinite(problem.duration) and problem.duration >= 0
     for obj in problem.objects:
         assert 0 < obj.mu_s <= 2 and obj.mass > 0 and math.hypot(*obj.centroid[:2]) <= ROBOT.tray_radius
 
 
-def test_some_generated_requests_were_valid():
-    assert any(accepted) and not all(accepted)
+def test_a_valid_request_passes_the_checks():
+    pose = pose_from_position_quaternion((0.15, 0.80, 0.20), (0.0, 0.0, 0.0, 1.0), "goal")
+    cube = TransportedObject("cube", (0.01, -0.02, 0.025), 0.21, 0.05)
+    problem = build_problem(TransportRequest(pose, "base", [cube], "coulomb", 0.0), ROBOT, SEED, SEED, {}, None)
+    np.testing.assert_allclose(ROBOT.tray_pose(problem.q_goal), pose, atol=1e-9)
 
 
 def test_thousands_of_objects_are_refused():
