@@ -1,4 +1,7 @@
-"""Property-based bad input for the request and trajectory checks: a clear error, never a crash."""
+"""Property-based bad input for the request and trajectory checks: a clear error, never a crash.
+
+Examples are derandomised so that every run (CI included) checks the same 300 cases.
+"""
 
 import math
 
@@ -33,7 +36,7 @@ objects = st.builds(
 )
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(
     goal=st.one_of(positions, reachable),
     goal_q=st.one_of(raw_quaternions, unit_quaternions, level),
@@ -78,7 +81,7 @@ names = st.lists(st.sampled_from(list(UR_JOINT_NAMES) + ["elbow", ""]), min_size
 values = st.lists(floats, min_size=0, max_size=7)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(
     joint_names=names,
     points=st.lists(st.tuples(values, values, values, st.one_of(st.floats(-1.0, 5.0), st.just(math.nan))), max_size=5),
