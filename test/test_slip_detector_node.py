@@ -2,7 +2,6 @@
 
 import time
 
-import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool

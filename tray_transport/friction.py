@@ -208,25 +208,31 @@ class FrictionConstraints:
     mu: np.ndarray  # effective friction coefficient at each point
 
 
+def contact_terms(
+    kin: InertialKinematics, mu_s, model: FrictionModel | None = FrictionModel()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """s = a . n, ||t||^2, mu and d mu / d speed at every point and object (each (N, m)).
+
+    model None counts as Coulomb (for reporting the margin of unconstrained motions).
+    """
+    a = kin.acceleration
+    mu_s = np.asarray(mu_s, dtype=float)[None, :]
+    s = np.einsum("nmk,nk->nm", a, kin.normal)
+    tangential = a - s[..., None] * kin.normal[:, None, :]  # formed directly: |a|^2 - s^2 cancels near t = 0
+    tangential_sq = np.einsum("nmk,nmk->nm", tangential, tangential)
+    if model is None or model.alpha is None:
+        return s, tangential_sq, np.broadcast_to(mu_s, s.shape).copy(), np.zeros_like(s)
+    alpha, dalpha = model.alpha(np.linalg.norm(kin.velocity, axis=-1))
+    return s, tangential_sq, alpha * mu_s, dalpha * mu_s
+
+
 def friction_constraints(
     kin: InertialKinematics, mu_s: np.ndarray, model: FrictionModel = FrictionModel()
 ) -> FrictionConstraints:
     """The cone and lift-off constraints for objects with static coefficients mu_s (m,)."""
     a, n = kin.acceleration, kin.normal[:, None, :]
-    mu_s = np.asarray(mu_s, dtype=float)[None, :]
-    s = np.einsum("nmk,nk->nm", a, kin.normal)
+    s, tangential_sq, mu, dmu_dspeed = contact_terms(kin, mu_s, model)
     accel_sq = np.einsum("nmk,nmk->nm", a, a)
-    tangential = a - s[..., None] * n  # formed directly: |a|^2 - s^2 cancels badly near t = 0
-    tangential_sq = np.einsum("nmk,nmk->nm", tangential, tangential)
-
-    if model.alpha is None:
-        mu = np.broadcast_to(mu_s, s.shape).copy()
-        dmu_dspeed = np.zeros_like(s)
-    else:
-        speed = np.linalg.norm(kin.velocity, axis=-1)
-        alpha, dalpha = model.alpha(speed)
-        mu = alpha * mu_s
-        dmu_dspeed = dalpha * mu_s
 
     # s and ||a||^2 against the joint coordinates.
     n_b = np.broadcast_to(n, a.shape)
@@ -253,6 +259,7 @@ def friction_constraints(
     cone_dqd = dh_ds[..., None] * ds_dqd + dh_da2[..., None] * da2_dqd
     cone_dqdd = dh_ds[..., None] * ds_dqdd + dh_da2[..., None] * da2_dqdd
     if model.alpha is not None:
+        speed = np.linalg.norm(kin.velocity, axis=-1)
         unit_v = kin.velocity / np.maximum(speed, 1e-12)[..., None]
         dspeed_dq = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dq)
         dspeed_dqd = np.einsum("nmk,nmkj->nmj", unit_v, kin.dv_dqd)
@@ -286,20 +293,17 @@ def cone_function(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> n
 
 
 def friction_margin(
-    robot: TrayRobot, q, qd, qdd, centroids, mu_s, model: FrictionModel = FrictionModel()
+    robot: TrayRobot, q, qd, qdd, centroids, mu_s, model: FrictionModel | None = FrictionModel()
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact friction margin mu s - ||t|| and normal acceleration s (both (N, m), m/s^2).
+
+    model None reports the Coulomb margin (how far an unconstrained motion slips).
 
     The values only, for checking sampled trajectories; no derivatives are formed.
     """
     kin = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
-    s = np.einsum("nmk,nk->nm", kin.acceleration, kin.normal)
-    tangential = np.linalg.norm(kin.acceleration - s[..., None] * kin.normal[:, None, :], axis=-1)
-    if model.alpha is None:
-        mu = np.asarray(mu_s, dtype=float)[None, :]
-    else:
-        mu = model.alpha(np.linalg.norm(kin.velocity, axis=-1))[0] * np.asarray(mu_s, dtype=float)[None, :]
-    return mu * s - tangential, s
+    s, tangential_sq, mu, _ = contact_terms(kin, mu_s, model)
+    return mu * s - np.sqrt(tangential_sq), s
 
 
 def measure_static_friction(slides_at: Callable[[float], bool], step: float = 0.01, max_tilt: float = 1.5) -> float:

@@ -58,6 +58,7 @@ from tray_transport.friction import (
     FrictionModel,
     TransportedObject,
     cone_function,
+    contact_terms,
     friction_constraints,
     friction_margin,
     inertial_kinematics,
@@ -305,12 +306,6 @@ class TransportPlanner:
         dds = (60 * tau - 180 * tau**2 + 120 * tau**3) / duration**2
         return dds[:, None] * (q_goal - q_start)[None, :]
 
-    @staticmethod
-    def _mu(friction: FrictionModel, kin, mu_s) -> np.ndarray:
-        if friction.alpha is None:
-            return np.broadcast_to(mu_s[None, :], kin.acceleration.shape[:2])
-        return friction.alpha(np.linalg.norm(kin.velocity, axis=-1))[0] * mu_s[None, :]
-
     def _verify(self, problem, q_start, u, t_step, v_max, lower, upper):
         """Check the executed motion at the controller rate.
 
@@ -322,10 +317,9 @@ class TransportPlanner:
         margins = None
         if len(problem.objects):
             # With 'none' the Coulomb margin is still reported (it says how far the motion slips).
-            friction = problem.friction or FrictionModel.coulomb()
             centroids = np.array([o.centroid for o in problem.objects], dtype=float)
             mu_s = np.array([o.mu_s for o in problem.objects], dtype=float)
-            margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, friction)
+            margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, problem.friction)
             margin_min, normal_min = float(margins.min()), float(normals.min())
             if problem.friction is not None:
                 bad |= np.any(margins < 0.0, axis=1) | np.any(normals < self.settings.lift_off_epsilon, axis=1)
@@ -447,11 +441,8 @@ class _FixedStepSQP:
         if not self.objects:
             return None
         kin = inertial_kinematics(self.robot, *self._states(u), self.centroids, derivatives=False)
-        a, n = kin.acceleration, kin.normal
-        s = np.einsum("nmk,nk->nm", a, n)
-        tangential = a - s[..., None] * n[:, None, :]
-        tangential_sq = np.einsum("nmk,nmk->nm", tangential, tangential)
-        return cone_function(s, tangential_sq, TransportPlanner._mu(self.problem.friction, kin, self.mu_s)), s
+        s, tangential_sq, mu, _ = contact_terms(kin, self.mu_s, self.problem.friction)
+        return cone_function(s, tangential_sq, mu), s
 
     def _violation(self, values) -> float:
         if values is None:
