@@ -6,7 +6,9 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tray_transport.friction import TransportedObject
+from tray_transport.friction import STANDARD_GRAVITY, TransportedObject
+from tray_transport.robot import BASE_FROM_BASE_LINK
+from tray_transport.sim.tray_physics import TrayMotionSample
 from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected
 
 
@@ -84,3 +86,27 @@ def transport_object_from_msg(msg) -> TransportedObject:
         mass=msg.mass,
         material=msg.material,
     )
+
+
+def slip_event_msg(
+    motion: TrayMotionSample, stamp_ns: int, onset_ns: int, joint_state, obj: TransportedObject, score: float
+):
+    """A SlipEvent: the tray's motion at the onset (world frame in, `base` frame out), alpha = |a| / (mu_s g)."""
+    from tray_transport_interfaces.msg import SlipEvent
+
+    velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
+    event = SlipEvent()
+    event.header.stamp = nanoseconds_to_time(stamp_ns)
+    event.header.frame_id = "base"
+    event.onset_time = nanoseconds_to_time(onset_ns)
+    if joint_state is not None:
+        event.joint_state = joint_state
+    event.tray_linear_velocity.x, event.tray_linear_velocity.y, event.tray_linear_velocity.z = velocity.tolist()
+    event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = (
+        acceleration.tolist()
+    )
+    event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
+    event.score = float(score)
+    event.object_name, event.material, event.mu_s = obj.name, obj.material, obj.mu_s
+    event.alpha = event.acceleration / (obj.mu_s * STANDARD_GRAVITY)
+    return event

@@ -32,16 +32,16 @@ from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.description import CONFIG_DIR, DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
-from tray_transport.friction import STANDARD_GRAVITY
 from tray_transport.mock_arm import MockArm
 from tray_transport.nodes.conversions import (
     nanoseconds_to_time,
     time_to_nanoseconds,
+    slip_event_msg,
     trajectory_from_msg,
     transport_object_from_msg,
 )
 from tray_transport.nodes.runner import run_node
-from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot
+from tray_transport.robot import TrayRobot
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.tray_physics import VibrationModel, robot_tray_motion
 from tray_transport.sim.workcell import WorkcellSimulation
@@ -189,22 +189,13 @@ class MockUR5eDriver(Node):
 
     def _slip_event(self, index: int, t: float) -> SlipEvent:
         """A ground-truth slip onset: the arm's state and the tray's motion at that instant."""
-        obj = self.workcell.objects[index]
         q, qd, qdd = self.arm.sample_at(t)
+        stamp_ns = self._epoch_ns + int(round(t * 1e9))
+        state = JointState(name=list(self.arm.joint_names), position=q.tolist(), velocity=qd.tolist())
+        state.header.stamp = nanoseconds_to_time(stamp_ns)
         motion = robot_tray_motion(self.robot, q, qd, qdd)
-        velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
-        event = SlipEvent()
-        event.header.stamp = event.onset_time = self._stamp(t)
-        event.header.frame_id = "base"
-        event.joint_state = JointState(name=list(self.arm.joint_names), position=q.tolist(), velocity=qd.tolist())
-        event.joint_state.header.stamp = event.header.stamp
-        event.tray_linear_velocity.x, event.tray_linear_velocity.y, event.tray_linear_velocity.z = velocity.tolist()
-        event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = acceleration.tolist()
-        event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
-        event.score = math.inf  # ground truth, not a detection
-        event.object_name, event.material, event.mu_s = obj.name, obj.material, obj.mu_s
-        event.alpha = event.acceleration / (obj.mu_s * STANDARD_GRAVITY)
-        return event
+        # score inf: ground truth, not a detection
+        return slip_event_msg(motion, stamp_ns, stamp_ns, state, self.workcell.objects[index], math.inf)
 
     def _publish_truth(self) -> None:
         physics = self.workcell.physics

@@ -29,10 +29,10 @@ from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
 from tray_transport.acoustics import NoiseProfile, OnsetDetector, StreamingOnset, band_score, binned_spectrogram
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
-from tray_transport.friction import STANDARD_GRAVITY
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.friction import TransportedObject
+from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.nodes.runner import run_node
-from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot
+from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
 from tray_transport.trajectory import TrajectoryRejected, sample
 
@@ -54,9 +54,12 @@ class SlipDetectorNode(Node):
         param = self._parameter
         audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
         trajectory_topic = param("trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories")
-        self.object_name = param("object_name", "object", "Name of the object on the tray (for SlipEvent)")
-        self.material = param("material", "", "Its material")
-        self.mu_s = param("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))")
+        self.object = TransportedObject(
+            name=param("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
+            centroid=(0.0, 0.0, 0.0),
+            material=param("material", "", "Its material"),
+            mu_s=param("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))"),
+        )
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
         self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references"))
         config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
@@ -204,20 +207,14 @@ class SlipDetectorNode(Node):
         onset_ns = run["start_ns"] + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
         q, qd, qdd = (x[0] for x in sample(run["trajectory"], [onset]))
-        motion = robot_tray_motion(self.robot, q, qd, qdd)
-        velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
-        event = SlipEvent()
-        event.header.stamp = nanoseconds_to_time(nearest[0]) if nearest else nanoseconds_to_time(onset_ns)
-        event.header.frame_id = "base"
-        event.onset_time = nanoseconds_to_time(onset_ns)
-        if nearest:
-            event.joint_state = nearest[1]
-        event.tray_linear_velocity.x, event.tray_linear_velocity.y, event.tray_linear_velocity.z = velocity.tolist()
-        event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = acceleration.tolist()
-        event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
-        event.score = float(score)
-        event.object_name, event.material, event.mu_s = self.object_name, self.material, self.mu_s
-        event.alpha = event.acceleration / (self.mu_s * STANDARD_GRAVITY)
+        event = slip_event_msg(
+            robot_tray_motion(self.robot, q, qd, qdd),
+            nearest[0] if nearest else onset_ns,
+            onset_ns,
+            nearest[1] if nearest else None,
+            self.object,
+            score,
+        )
         self._event_pub.publish(event)
         self.get_logger().info(f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}")
 
