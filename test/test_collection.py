@@ -38,3 +38,46 @@ def test_joint_trajectory_follows_the_line_with_the_tray_level_as_executed():
     assert min(p[2, 2] for p in poses) > 1 - 1e-9  # level all along
     speeds = [np.linalg.norm(robot.point_velocity(x, v)) for x, v in zip(q, qd)]
     np.testing.assert_allclose(speeds, np.interp(times, profile.times, profile.speed()), atol=2e-3)
+
+
+def test_grid_from_config_runs_every_setting_and_chains_the_moves():
+    from tray_transport.collection import CollectionGrid
+    from tray_transport.description import DEFAULT_COLLECTION_GRID
+
+    grid = CollectionGrid.load(DEFAULT_COLLECTION_GRID)
+    runs = grid.executions()
+    settings = grid.settings()
+    assert len(settings) == len(grid.acceleration_limits) * len(grid.jerk_limits)
+    per_setting = 2 * grid.executions_per_direction * (1 + len(grid.objects)) + 2 * grid.object_free_checks_per_direction
+    assert len(runs) == len(settings) * per_setting
+    assert len({r.id for r in runs}) == len(runs)  # ids name bags and manifest lines
+    # Every execution starts where the one before ended: out and back alternate.
+    assert [r.direction for r in runs[:4]] == ["out", "back", "out", "back"]
+    for a_lim, j_lim in settings:
+        mine = [r for r in runs if (r.acceleration_limit, r.jerk_limit) == (a_lim, j_lim)]
+        purposes = [r.purpose for r in mine]
+        # The detector is calibrated on a setting's object-free runs before any object run.
+        assert purposes.index("object") > max(i for i, p in enumerate(purposes) if p == "calibration")
+        assert {r.object.material for r in mine if r.object} == {"PLA", "glass"}
+    back = grid.profile(runs[1])
+    np.testing.assert_allclose(back.positions[0], GOAL, atol=1e-12)
+    np.testing.assert_allclose(back.positions[-1], START, atol=1e-9)
+
+
+def test_grid_refuses_bad_settings(tmp_path):
+    import yaml
+
+    from tray_transport.collection import CollectionGrid
+    from tray_transport.description import DEFAULT_COLLECTION_GRID
+
+    raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
+    for field, value, words in [
+        ("jerk_limits", [0.0, 1.0], "jerk_limits"),
+        ("acceleration_limits", [], "acceleration_limits"),
+        ("executions_per_direction", 2, "executions_per_direction"),
+    ]:
+        bad = dict(raw, **{field: value})
+        path = tmp_path / f"{field}.yaml"
+        path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(ValueError, match=words):
+            CollectionGrid.load(path)

@@ -7,6 +7,11 @@ jerk limit. Ruckig plans the path coordinate s in [0, L] with the limits applied
 IK, and joint velocities and accelerations come from the tray Jacobian, so the controller's
 quintic through the points follows the line.
 
+`CollectionGrid` is the grid of acceleration and jerk limits (config/collection.yaml) and the
+order its executions run in: per setting, the object-free executions (which calibrate the
+slip detector), then the object-free checks, then each object's executions, alternating out
+and back so that every execution starts where the previous one ended.
+
 Positions in `base` (m), velocities m/s, accelerations m/s^2.
 """
 
@@ -18,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 import ruckig
 
+from tray_transport.friction import TransportedObject
 from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot, level_tray_pose
 from tray_transport.trajectory import JointTrajectoryData
 
@@ -100,3 +106,96 @@ def line_joint_trajectory(robot: TrayRobot, profile: LineProfile, seed, yaw: flo
     return JointTrajectoryData(
         robot.joint_names, profile.times[1:], positions[1:], velocities[1:], accelerations[1:]
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class GridExecution:
+    """One execution of the collection grid."""
+
+    acceleration_limit: float  # m/s^2
+    jerk_limit: float  # m/s^3
+    direction: str  # "out": line start to goal; "back": goal to start
+    purpose: str  # "calibration" (object-free, teaches the detector), "check" (object-free), "object"
+    repetition: int
+    object: TransportedObject | None = None
+
+    @property
+    def id(self) -> str:
+        """A name unique within the grid, usable as a file name."""
+        what = self.object.name if self.object else self.purpose
+        return f"a{self.acceleration_limit:.2f}_j{self.jerk_limit:.2f}_{self.direction}_{what}_{self.repetition}"
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectionGrid:
+    """The grid of Ruckig line moves (config/collection.yaml), positions in `base` (m)."""
+
+    line_start: tuple[float, float, float]
+    line_goal: tuple[float, float, float]
+    yaw: float  # rad
+    acceleration_limits: tuple[float, ...]  # m/s^2
+    jerk_limits: tuple[float, ...]  # m/s^3
+    executions_per_direction: int
+    objects: tuple[TransportedObject, ...]
+    object_free_checks_per_direction: int = 0
+    start_delay: float = 0.3  # s
+    settle_time: float = 0.3  # s
+
+    @classmethod
+    def load(cls, path) -> "CollectionGrid":
+        import yaml
+
+        with open(path, encoding="utf-8") as stream:
+            raw = yaml.safe_load(stream)
+        objects = tuple(
+            TransportedObject(o["name"], tuple(float(c) for c in o["centroid"]), float(o["mu_s"]), float(o.get("mass", 0.1)),
+                              o.get("material", ""))
+            for o in raw["objects"]
+        )
+        grid = cls(
+            tuple(float(x) for x in raw["line"]["start"]), tuple(float(x) for x in raw["line"]["goal"]),
+            float(raw["line"].get("yaw", 0.0)), tuple(float(x) for x in raw["acceleration_limits"]),
+            tuple(float(x) for x in raw["jerk_limits"]), int(raw["executions_per_direction"]), objects,
+            int(raw.get("object_free_checks_per_direction", 0)), float(raw.get("start_delay", 0.3)),
+            float(raw.get("settle_time", 0.3)),
+        )
+        grid.check()
+        return grid
+
+    def check(self) -> None:
+        """Raises ValueError naming the first bad field."""
+        if not self.acceleration_limits or min(self.acceleration_limits) <= 0.0:
+            raise ValueError("acceleration_limits must be a non-empty list of positive values (m/s^2)")
+        if not self.jerk_limits or min(self.jerk_limits) <= 0.0:
+            raise ValueError("jerk_limits must be a non-empty list of positive values (m/s^3)")
+        if self.executions_per_direction < 3:
+            raise ValueError("executions_per_direction must be >= 3 (the detector calibrates on them)")
+        if np.allclose(self.line_start, self.line_goal):
+            raise ValueError("line start and goal must differ")
+        if len({o.name for o in self.objects}) != len(self.objects):
+            raise ValueError("object names must be unique")
+
+    def settings(self) -> list[tuple[float, float]]:
+        return [(a, j) for a in self.acceleration_limits for j in self.jerk_limits]
+
+    def executions(self) -> list[GridExecution]:
+        """Every execution, in the order to run them."""
+        runs = []
+        for a, j in self.settings():
+            blocks = [("calibration", None, self.executions_per_direction)]
+            blocks.append(("check", None, self.object_free_checks_per_direction))
+            blocks += [("object", o, self.executions_per_direction) for o in self.objects]
+            for purpose, obj, count in blocks:
+                for repetition in range(count):
+                    for direction in ("out", "back"):
+                        runs.append(GridExecution(a, j, direction, purpose, repetition, obj))
+        return runs
+
+    def endpoints(self, direction: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        return (self.line_start, self.line_goal) if direction == "out" else (self.line_goal, self.line_start)
+
+    def profile(self, execution: GridExecution, rate: float = 500.0) -> LineProfile:
+        return straight_line_profile(
+            *self.endpoints(execution.direction), execution.acceleration_limit, execution.jerk_limit, rate=rate
+        )
+

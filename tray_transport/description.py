@@ -32,6 +32,7 @@ def _config_dir() -> Path:
 CONFIG_DIR = _config_dir()
 DEFAULT_ROBOT_CONFIG = CONFIG_DIR / "ur5e.yaml"
 DEFAULT_URDF = CONFIG_DIR / "ur5e_tray.urdf"
+DEFAULT_COLLECTION_GRID = CONFIG_DIR / "collection.yaml"
 
 UR_JOINT_NAMES = (
     "shoulder_pan_joint",

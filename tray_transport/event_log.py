@@ -1,8 +1,8 @@
-"""A durable, append-only log of slip events: one JSON object per line.
+"""Durable, append-only JSON-lines logs: slip events, and the collection manifest.
 
-Every append is flushed and fsynced before it returns, so an event the trainer has taken is
-on disk even if the process is killed the next instant. A line torn by a crash mid-write is
-skipped (and counted) when the log is read back.
+Every append is flushed and fsynced before it returns, so a record is on disk even if the
+process is killed the next instant. A line torn by a crash mid-write is skipped (and
+counted) when the log is read back, and the next append starts a line of its own.
 """
 
 from __future__ import annotations
@@ -11,6 +11,51 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+
+
+class JsonLinesLog:
+    """Appends JSON objects to `path`, one per line, each fsynced before append() returns."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        torn_tail = False
+        if self.path.exists() and self.path.stat().st_size > 0:
+            with open(self.path, "rb") as stream:
+                stream.seek(-1, 2)
+                torn_tail = stream.read(1) != b"\n"
+        self._stream = open(self.path, "a", encoding="utf-8")
+        if torn_tail:  # a crash mid-write: start the next record on a line of its own
+            self._stream.write("\n")
+
+    def append(self, record: dict) -> None:
+        # Python's json writes and reads NaN and Infinity (ground-truth events score inf).
+        self._stream.write(json.dumps(record) + "\n")
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+
+    def close(self) -> None:
+        self._stream.close()
+
+    @staticmethod
+    def read(path) -> tuple[list[dict], int]:
+        """(records, torn lines skipped) of a log file; an absent file is an empty log."""
+        path = Path(path)
+        if not path.exists():
+            return [], 0
+        records, torn = [], 0
+        with open(path, encoding="utf-8") as stream:
+            for line in stream:
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError:
+                    torn += 1
+                    continue
+                if isinstance(record, dict):
+                    records.append(record)
+                else:
+                    torn += 1
+        return records, torn
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,39 +73,20 @@ class LoggedSlip:
     score: float
 
 
-class SlipLog:
-    def __init__(self, path):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        torn_tail = False
-        if self.path.exists() and self.path.stat().st_size > 0:
-            with open(self.path, "rb") as stream:
-                stream.seek(-1, 2)
-                torn_tail = stream.read(1) != b"\n"
-        self._stream = open(self.path, "a", encoding="utf-8")
-        if torn_tail:  # a crash mid-write: start the next event on a line of its own
-            self._stream.write("\n")
+class SlipLog(JsonLinesLog):
+    """The trainer's log of slip events."""
 
     def append(self, event: LoggedSlip) -> None:
-        # Python's json writes and reads NaN and Infinity (ground-truth events score inf).
-        self._stream.write(json.dumps(dataclasses.asdict(event)) + "\n")
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
-
-    def close(self) -> None:
-        self._stream.close()
+        super().append(dataclasses.asdict(event))
 
     @staticmethod
     def read(path) -> tuple[list[LoggedSlip], int]:
-        """(events, torn lines skipped) of a log file; an absent file is an empty log."""
-        path = Path(path)
-        if not path.exists():
-            return [], 0
-        events, torn = [], 0
-        with open(path, encoding="utf-8") as stream:
-            for line in stream:
-                try:
-                    events.append(LoggedSlip(**json.loads(line)))
-                except (json.JSONDecodeError, TypeError, KeyError, ValueError):
-                    torn += 1
+        """(events, torn or malformed lines skipped) of a slip log."""
+        records, torn = JsonLinesLog.read(path)
+        events = []
+        for record in records:
+            try:
+                events.append(LoggedSlip(**record))
+            except TypeError:
+                torn += 1
         return events, torn
