@@ -18,7 +18,7 @@ up_to_date() { [ -f "$stamps/$1" ] && [ "$(cat "$stamps/$1")" = "$2" ]; }
 mark_done() { mkdir -p "$stamps"; echo "$2" > "$stamps/$1"; }
 
 # 1. Debian packages ------------------------------------------------------------------
-apt_packages=(libportaudio2 cmake g++ make)
+apt_packages=(libportaudio2 cmake g++ make pulseaudio pulseaudio-utils libasound2-plugins)
 missing=()
 for p in "${apt_packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
