@@ -1,0 +1,202 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  Access-control policy of the tray_transport nodes, in SROS2's policy format (version 0.2.0),
+  so that security/make_keystore.py (openssl only) and, on a native install, sros2
+  (`ros2 security create_permission KEYSTORE ENCLAVE security/policy.xml`) make the same grants.
+
+  One enclave per node: each node starts with its ROS argument `enclave` set to the path
+  (see security/README.md).
+  Names are fully qualified ROS names. DDS names: topic /x -> rt/x; a served service /s ->
+  subscribe rq/sRequest, publish rr/sReply; a called service the other way round.
+  Only the planner enclave may publish the controller's trajectory topic; the driver and the
+  slip detector subscribe to it. Every node also publishes /rosout and /parameter_events and
+  serves its parameter and type-description services (`ros2 param` from the operator enclave).
+  Topics are those of tray_transport/nodes/*.py and config/*.yaml (test/test_security.py
+  checks them against the sources).
+-->
+<policy version="0.2.0">
+  <enclaves>
+    <enclave path="/tray_transport/planner_node">
+      <profiles>
+        <profile ns="/" node="planner">
+          <topics publish="ALLOW">
+            <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/joint_states</topic>
+            <topic>/friction_model</topic>
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/plan_transport</service>
+            <service>/planner/describe_parameters</service>
+            <service>/planner/get_parameter_types</service>
+            <service>/planner/get_parameters</service>
+            <service>/planner/get_type_description</service>
+            <service>/planner/list_parameters</service>
+            <service>/planner/set_parameters</service>
+            <service>/planner/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/tray_transport/mock_ur5e_driver_node">
+      <profiles>
+        <profile ns="/" node="mock_ur5e_driver">
+          <topics publish="ALLOW">
+            <topic>/joint_states</topic>
+            <topic>/clock</topic>
+            <topic>/mock/contact_mic</topic>
+            <topic>/mock/object_truth</topic>
+            <topic>/mock/slip_onsets</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/mock/set_objects</service>
+            <service>/mock/reset_objects</service>
+            <service>/mock_ur5e_driver/describe_parameters</service>
+            <service>/mock_ur5e_driver/get_parameter_types</service>
+            <service>/mock_ur5e_driver/get_parameters</service>
+            <service>/mock_ur5e_driver/get_type_description</service>
+            <service>/mock_ur5e_driver/list_parameters</service>
+            <service>/mock_ur5e_driver/set_parameters</service>
+            <service>/mock_ur5e_driver/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/tray_transport/slip_detector_node">
+      <profiles>
+        <profile ns="/" node="slip_detector">
+          <topics publish="ALLOW">
+            <topic>/slip_events</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/audio/contact_mic</topic>
+            <topic>/mock/contact_mic</topic>
+            <topic>/joint_states</topic>
+            <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/slip_detector/calibrate</service>
+            <service>/slip_detector/describe_parameters</service>
+            <service>/slip_detector/get_parameter_types</service>
+            <service>/slip_detector/get_parameters</service>
+            <service>/slip_detector/get_type_description</service>
+            <service>/slip_detector/list_parameters</service>
+            <service>/slip_detector/set_parameters</service>
+            <service>/slip_detector/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/tray_transport/trainer_node">
+      <profiles>
+        <profile ns="/" node="trainer">
+          <topics publish="ALLOW">
+            <topic>/friction_model</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/slip_events</topic>
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/train_friction_model</service>
+            <service>/trainer/describe_parameters</service>
+            <service>/trainer/get_parameter_types</service>
+            <service>/trainer/get_parameters</service>
+            <service>/trainer/get_type_description</service>
+            <service>/trainer/list_parameters</service>
+            <service>/trainer/set_parameters</service>
+            <service>/trainer/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/tray_transport/mic_capture_node">
+      <!-- mic_capture_node is not written yet: node name and topic as README plans them. -->
+      <profiles>
+        <profile ns="/" node="mic_capture">
+          <topics publish="ALLOW">
+            <topic>/audio/contact_mic</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/mic_capture/describe_parameters</service>
+            <service>/mic_capture/get_parameter_types</service>
+            <service>/mic_capture/get_parameters</service>
+            <service>/mic_capture/get_type_description</service>
+            <service>/mic_capture/list_parameters</service>
+            <service>/mic_capture/set_parameters</service>
+            <service>/mic_capture/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/tray_transport/operator">
+      <!-- Tools a person runs (service calls, ros2 param, monitoring): calls every service,
+           reads every topic, and publishes no command. -->
+      <profiles>
+        <profile ns="/" node="operator">
+          <topics publish="ALLOW">
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/joint_states</topic>
+            <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>/friction_model</topic>
+            <topic>/slip_events</topic>
+            <topic>/audio/contact_mic</topic>
+            <topic>/mock/contact_mic</topic>
+            <topic>/mock/object_truth</topic>
+            <topic>/mock/slip_onsets</topic>
+            <topic>/clock</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <services request="ALLOW">
+            <service>/plan_transport</service>
+            <service>/train_friction_model</service>
+            <service>/slip_detector/calibrate</service>
+            <service>/mock/set_objects</service>
+            <service>/mock/reset_objects</service>
+            <service>/planner/get_parameters</service>
+            <service>/planner/list_parameters</service>
+            <service>/planner/describe_parameters</service>
+            <service>/mock_ur5e_driver/get_parameters</service>
+            <service>/mock_ur5e_driver/list_parameters</service>
+            <service>/mock_ur5e_driver/describe_parameters</service>
+            <service>/mock_ur5e_driver/set_parameters</service>
+            <service>/slip_detector/get_parameters</service>
+            <service>/slip_detector/list_parameters</service>
+            <service>/slip_detector/describe_parameters</service>
+            <service>/slip_detector/set_parameters</service>
+            <service>/trainer/get_parameters</service>
+            <service>/trainer/list_parameters</service>
+            <service>/trainer/describe_parameters</service>
+            <service>/mic_capture/get_parameters</service>
+            <service>/mic_capture/list_parameters</service>
+            <service>/mic_capture/describe_parameters</service>
+            <service>/mic_capture/set_parameters</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+  </enclaves>
+</policy>

@@ -1,0 +1,246 @@
+"""SROS2 keystore of security/make_keystore.py: schemas, grants against the node sources, signatures.
+
+The wheels' Fast DDS has no security plugins, so enforcement itself cannot run here; these
+tests check everything up to it, and that the wheel path refuses (not ignores) security.
+"""
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+SCHEMAS = REPO / "security" / "schemas"
+NODES = REPO / "tray_transport" / "nodes"
+TRAJECTORY = "rt/scaled_joint_trajectory_controller/joint_trajectory"
+# Node source -> (enclave, its config file, if any)
+NODE_ENCLAVES = {
+    "planner_node.py": ("/tray_transport/planner_node", "planner.yaml"),
+    "mock_ur5e_driver.py": ("/tray_transport/mock_ur5e_driver_node", "mock_ur5e_driver.yaml"),
+    "slip_detector_node.py": ("/tray_transport/slip_detector_node", None),
+    "trainer_node.py": ("/tray_transport/trainer_node", None),
+}
+ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/mic_capture_node", "/tray_transport/operator"]
+PARAMETER_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
+                      "list_parameters", "set_parameters", "set_parameters_atomically")
+
+
+@pytest.fixture(scope="module")
+def keystore(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sros2") / "keystore"
+    result = subprocess.run(
+        [sys.executable, str(REPO / "security" / "make_keystore.py"), str(path), "--domain-id", "42"],
+        capture_output=True, text=True, timeout=60, check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    return path
+
+
+def enclave_dir(keystore: Path, enclave: str) -> Path:
+    return keystore / "enclaves" / enclave.lstrip("/")
+
+
+def grants(keystore: Path) -> dict[str, dict[str, set[str]]]:
+    """Per enclave: the DDS topics its permissions allow it to publish and to subscribe."""
+    result = {}
+    for enclave in ENCLAVES:
+        root = ET.parse(enclave_dir(keystore, enclave) / "permissions.xml").getroot()
+        result[enclave] = {
+            kind: {t.text for t in root.iterfind(f"permissions/grant/allow_rule/{kind}/topics/topic")}
+            for kind in ("publish", "subscribe")
+        }
+    return result
+
+
+def openssl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["openssl", *args], capture_output=True, timeout=30, check=False)
+
+
+def xmllint(schema: Path, document: Path) -> subprocess.CompletedProcess:
+    if shutil.which("xmllint") is None:
+        pytest.fail("xmllint is missing: scripts/setup.sh installs libxml2-utils")
+    return subprocess.run(["xmllint", "--noout", "--schema", str(schema), str(document)],
+                          capture_output=True, text=True, timeout=30, check=False)
+
+
+def test_keystore_has_the_sros2_layout(keystore):
+    needed = ("cert.pem", "key.pem", "identity_ca.cert.pem", "permissions_ca.cert.pem", "governance.p7s", "permissions.p7s")
+    for enclave in ENCLAVES:
+        folder = enclave_dir(keystore, enclave)
+        assert all((folder / name).is_file() for name in needed), enclave
+        assert (folder / "key.pem").stat().st_mode & 0o077 == 0, "private key readable by others"
+    assert (keystore / "private" / "ca.key.pem").stat().st_mode & 0o077 == 0
+
+
+def test_documents_validate_against_the_dds_security_schemas(keystore, tmp_path):
+    assert xmllint(SCHEMAS / "omg_shared_ca_governance.xsd", keystore / "enclaves" / "governance.xml").returncode == 0
+    for enclave in ENCLAVES:
+        checked = xmllint(SCHEMAS / "omg_shared_ca_permissions.xsd", enclave_dir(keystore, enclave) / "permissions.xml")
+        assert checked.returncode == 0, checked.stderr
+    # The schema does reject a malformed grant.
+    broken = tmp_path / "broken.xml"
+    broken.write_text((enclave_dir(keystore, ENCLAVES[0]) / "permissions.xml").read_text().replace(
+        "<default>DENY</default>", "<default>MAYBE</default>"))
+    assert xmllint(SCHEMAS / "omg_shared_ca_permissions.xsd", broken).returncode != 0
+
+
+def test_permissions_deny_by_default_for_this_domain_only(keystore):
+    for enclave in ENCLAVES:
+        root = ET.parse(enclave_dir(keystore, enclave) / "permissions.xml").getroot()
+        assert root.find("permissions/grant").get("name") == enclave
+        assert root.findtext("permissions/grant/subject_name") == f"CN={enclave}"
+        assert root.findtext("permissions/grant/default") == "DENY"
+        assert {e.text for e in root.iter("id")} == {"42"}
+        assert root.find(".//id_range") is None
+
+
+def test_only_the_planner_may_publish_the_trajectory(keystore):
+    allowed = grants(keystore)
+    assert {e for e, g in allowed.items() if TRAJECTORY in g["publish"]} == {"/tray_transport/planner_node"}
+    assert {e for e, g in allowed.items() if TRAJECTORY in g["subscribe"]} == {
+        "/tray_transport/mock_ur5e_driver_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"}
+    assert not any("*" in topic for g in allowed.values() for topics in g.values() for topic in topics)
+
+
+def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
+    """The topic or service name an argument of create_* evaluates to, if it can be read off the source."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.Name):
+        return names.get(node.id)
+    if isinstance(node, ast.Attribute) and node.attr == "value" and isinstance(node.value, ast.Call):
+        call = node.value  # self.get_parameter("x").value
+        if getattr(call.func, "attr", "") == "get_parameter":
+            return defaults.get(call.args[0].value)
+    if isinstance(node, ast.Call) and len(node.args) >= 2:  # param("x", "/default", ...)
+        return _literal(node.args[1], defaults, names)
+    return None
+
+
+def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
+    """(node name, {'publish'/'subscribe': DDS topics}) read off a node's source."""
+    tree = ast.parse(path.read_text())
+    defaults, names, node_name = {}, {}, None
+    used = {"publish": set(), "subscribe": set()}
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    for call in calls:  # parameter defaults: declare_parameter / param helpers with a string default
+        if len(call.args) >= 2 and all(isinstance(a, ast.Constant) for a in call.args[:2]) and isinstance(call.args[1].value, str):
+            defaults[call.args[0].value] = call.args[1].value
+        if getattr(call.func, "attr", "") == "__init__" and call.args and isinstance(call.args[0], ast.Constant):
+            node_name = call.args[0].value
+    for assign in (n for n in ast.walk(tree) if isinstance(n, ast.Assign)):
+        value = _literal(assign.value, defaults, names) if isinstance(assign.value, ast.Call) else None
+        for target in assign.targets:
+            if isinstance(target, ast.Name) and value and value.startswith("/"):
+                names[target.id] = value
+    for call in calls:
+        kind = getattr(call.func, "attr", "")
+        if kind not in ("create_publisher", "create_subscription", "create_service", "create_client"):
+            continue
+        name = _literal(call.args[1], defaults, names)
+        assert name and name.startswith("/"), f"{path.name}: cannot read the name of {ast.unparse(call)}"
+        if kind == "create_publisher":
+            used["publish"].add("rt" + name)
+        elif kind == "create_subscription":
+            used["subscribe"].add("rt" + name)
+        elif kind == "create_service":
+            used["subscribe"].add(f"rq{name}Request")
+            used["publish"].add(f"rr{name}Reply")
+        else:
+            used["publish"].add(f"rq{name}Request")
+            used["subscribe"].add(f"rr{name}Reply")
+    return node_name, used
+
+
+@pytest.mark.parametrize("source", list(NODE_ENCLAVES))
+def test_permissions_grant_what_the_node_uses(keystore, source):
+    enclave, config = NODE_ENCLAVES[source]
+    node_name, used = used_by_source(NODES / source)
+    allowed = grants(keystore)[enclave]
+    for kind in ("publish", "subscribe"):
+        missing = used[kind] - allowed[kind]
+        assert not missing, f"{enclave} may not {kind} {sorted(missing)}, which {source} does"
+    # Topics configured in config/*.yaml (what the launch files pass) are granted too.
+    if config:
+        configured = yaml.safe_load((REPO / "config" / config).read_text())
+        parameters = next(iter(configured.values()))["ros__parameters"]
+        for key, topic in parameters.items():
+            if key.endswith("_topic"):
+                assert {"rt" + topic} & (allowed["publish"] | allowed["subscribe"]), f"{config}: {key} {topic}"
+    # Every node serves its parameter services and writes /rosout.
+    assert node_name, f"no node name in {source}"
+    for service in PARAMETER_SERVICES:
+        assert f"rq/{node_name}/{service}Request" in allowed["subscribe"], (enclave, service)
+        assert f"rr/{node_name}/{service}Reply" in allowed["publish"], (enclave, service)
+    assert {"rt/rosout", "rt/parameter_events"} <= allowed["publish"]
+
+
+def test_plan_transport_is_served_by_the_planner_and_called_by_the_operator(keystore):
+    allowed = grants(keystore)
+    planner, operator = allowed["/tray_transport/planner_node"], allowed["/tray_transport/operator"]
+    assert "rq/plan_transportRequest" in planner["subscribe"] and "rr/plan_transportReply" in planner["publish"]
+    assert "rq/plan_transportRequest" in operator["publish"] and "rr/plan_transportReply" in operator["subscribe"]
+    assert {t for t in operator["publish"] if t.startswith("rt/")} == {"rt/rosout", "rt/parameter_events"}
+    others = set(ENCLAVES) - {"/tray_transport/planner_node", "/tray_transport/operator"}
+    assert not any("rr/plan_transportReply" in allowed[e]["publish"] for e in others)
+
+
+def _crlf_to_lf(data: bytes) -> bytes:
+    return data.replace(b"\r\n", b"\n")
+
+
+def test_signatures_and_certificates_verify_against_the_ca(keystore, tmp_path):
+    ca = keystore / "public" / "ca.cert.pem"
+    signed = [keystore / "enclaves" / "governance.xml"] + [enclave_dir(keystore, e) / "permissions.xml" for e in ENCLAVES]
+    for document in signed:
+        content = tmp_path / "content.xml"
+        check = openssl("smime", "-verify", "-text", "-in", str(document.with_suffix(".p7s")), "-CAfile", str(ca),
+                        "-out", str(content))
+        assert check.returncode == 0, check.stderr
+        assert _crlf_to_lf(content.read_bytes()) == document.read_bytes(), f"{document}: signed content differs"
+    for enclave in ENCLAVES:
+        folder = enclave_dir(keystore, enclave)
+        assert openssl("verify", "-CAfile", str(ca), str(folder / "cert.pem")).returncode == 0
+        subject = openssl("x509", "-in", str(folder / "cert.pem"), "-noout", "-subject", "-nameopt", "RFC2253").stdout
+        assert subject.decode().strip() == f"subject=CN={enclave}"
+        key_public = openssl("pkey", "-in", str(folder / "key.pem"), "-pubout").stdout
+        assert key_public == openssl("x509", "-in", str(folder / "cert.pem"), "-noout", "-pubkey").stdout
+
+    # A changed grant under the old signature, and a signature of another CA, are refused.
+    planner = enclave_dir(keystore, "/tray_transport/planner_node") / "permissions.p7s"
+    tampered = tmp_path / "tampered.p7s"
+    tampered.write_bytes(planner.read_bytes().replace(b"<topic>rt/rosout</topic>", b"<topic>rt/rosoux</topic>"))
+    assert tampered.read_bytes() != planner.read_bytes()
+    assert openssl("smime", "-verify", "-text", "-in", str(tampered), "-CAfile", str(ca), "-out", os.devnull).returncode != 0
+    other = tmp_path / "other"
+    subprocess.run([sys.executable, str(REPO / "security" / "make_keystore.py"), str(other)], check=True,
+                   capture_output=True, timeout=60)
+    assert openssl("smime", "-verify", "-text", "-in", str(planner), "-CAfile", str(other / "public" / "ca.cert.pem"),
+                   "-out", os.devnull).returncode != 0
+
+
+PROBE = """
+import rclpy
+rclpy.init(args=["--ros-args", "--enclave", "/tray_transport/planner_node"])
+try:
+    rclpy.create_node("planner")
+    print("NODE CREATED")
+except Exception as error:
+    print("NODE REFUSED:", error)
+"""
+
+
+def test_wheel_path_refuses_security_instead_of_ignoring_it(keystore):
+    """With ROS_SECURITY_ENABLE=true rcl finds the enclave; the wheels' Fast DDS then refuses the node."""
+    env = dict(os.environ, ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce", ROS_SECURITY_KEYSTORE=str(keystore))
+    run = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=60, check=False)
+    output = run.stdout + run.stderr
+    assert f"Found security directory: {enclave_dir(keystore, '/tray_transport/planner_node')}" in output, output
+    if "NODE CREATED" not in output:  # the wheel path (a native Fast DDS with security creates the node)
+        assert "doesn't have the security libraries" in output, output
