@@ -93,8 +93,16 @@ def _cmd_sample_run(args) -> int:
     return 0 if result["max_tracking_error_rad"] < 1e-6 else 1
 
 
+def _cmd_collect(args) -> int:
+    from tray_transport.nodes.collector import collect
+
+    summary = collect(args.out, args.grid, start_mock=args.start_mock, fast=not args.real_time,
+                      detector=None if args.no_detector else args.detector, audio_topic=args.audio_topic)
+    return 0 if summary["ran"] + summary["already_recorded"] == summary["executions"] else 1
+
+
 def main(argv=None) -> int:
-    from tray_transport.description import DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
+    from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
 
     parser = argparse.ArgumentParser(prog="tray-transport", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -129,6 +137,21 @@ def main(argv=None) -> int:
     )
     sample_run.add_argument("--duration", type=float, default=2.0, help="move duration, s")
     sample_run.set_defaults(run=_cmd_sample_run)
+
+    collect = commands.add_parser(
+        "collect", help="run the data-collection grid through the driver, recording every execution"
+    )
+    collect.add_argument("--out", required=True, help="output folder (bags, manifest.jsonl); reused to resume")
+    collect.add_argument("--grid", default=str(DEFAULT_COLLECTION_GRID), help="grid YAML (config/collection.yaml)")
+    collect.add_argument("--quick", dest="grid", action="store_const", const=str(CONFIG_DIR / "collection_quick.yaml"),
+                         help="the small grid of config/collection_quick.yaml")
+    collect.add_argument("--start-mock", action="store_true",
+                         help="start the mock driver and a slip detector here (otherwise use the running driver)")
+    collect.add_argument("--real-time", action="store_true", help="with --start-mock: real time instead of fast mode")
+    collect.add_argument("--detector", default="slip_detector", help="name of the slip detector node to calibrate")
+    collect.add_argument("--no-detector", action="store_true", help="no slip detector: record only")
+    collect.add_argument("--audio-topic", default="/audio/contact_mic", help="microphone topic to record")
+    collect.set_defaults(run=_cmd_collect)
 
     args = parser.parse_args(argv)
     return args.run(args)

@@ -88,6 +88,15 @@ def transport_object_from_msg(msg) -> TransportedObject:
     )
 
 
+def transport_object_to_msg(obj: TransportedObject):
+    """TransportedObject -> tray_transport_interfaces/TransportObject (centroid in `tray`, m)."""
+    from tray_transport_interfaces.msg import TransportObject
+
+    msg = TransportObject(name=obj.name, material=obj.material, mass=float(obj.mass), mu_s=float(obj.mu_s))
+    msg.centroid.x, msg.centroid.y, msg.centroid.z = (float(c) for c in obj.centroid)
+    return msg
+
+
 def slip_event_msg(
     motion: TrayMotionSample, stamp_ns: int, onset_ns: int, joint_state, obj: TransportedObject, score: float
 ):

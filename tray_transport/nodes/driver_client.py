@@ -11,8 +11,10 @@ import threading
 import time
 
 import numpy as np
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -98,6 +100,32 @@ class DriverClient:
         self._trajectory_pub.publish(msg)
 
 
+def call_service(node: Node, service_type, name: str, request, timeout: float = 10.0):
+    """Call a service and wait for the answer (the node spins elsewhere); TimeoutError if none comes."""
+    client = node.create_client(service_type, name)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {name} is not available: is its node running?")
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"service {name} did not answer within {timeout} s")
+            time.sleep(0.005)
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 10.0) -> None:
+    """Set parameters of the node named `target` (e.g. "mock_ur5e_driver"); RuntimeError if refused."""
+    request = SetParameters.Request(parameters=[Parameter(name, value=v).to_parameter_msg() for name, v in values.items()])
+    response = call_service(node, SetParameters, f"/{target.lstrip('/')}/set_parameters", request, timeout)
+    refused = [f"{p.name}: {r.reason}" for p, r in zip(request.parameters, response.results) if not r.successful]
+    if refused:
+        raise RuntimeError(f"{target} refused parameters: " + "; ".join(refused))
+
+
 def spin_in_background(node: Node) -> tuple[SingleThreadedExecutor, threading.Thread]:
     """Spin `node` on its own executor in a daemon thread; shut the executor down to stop."""
     executor = SingleThreadedExecutor()
@@ -113,4 +141,4 @@ def wait_until(node: Node, t_ns: int) -> None:
         time.sleep(0.005)
 
 
-__all__ = ["DriverClient", "JointStateRecord", "spin_in_background", "wait_until"]
+__all__ = ["DriverClient", "JointStateRecord", "call_service", "set_node_parameters", "spin_in_background", "wait_until"]

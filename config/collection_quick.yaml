@@ -1,0 +1,14 @@
+# A small grid for CI and `--quick` runs: the corners of config/collection.yaml's grid.
+line:
+  start: [0.20, 0.60, 0.20]     # m in `base`, tray level
+  goal: [-0.30, 0.60, 0.20]     # m in `base`
+  yaw: 0.0                      # rad
+acceleration_limits: [1.5, 2.5]   # m/s^2 along the line
+jerk_limits: [4.0, 10.0]          # m/s^3 along the line
+executions_per_direction: 3
+object_free_checks_per_direction: 0
+start_delay: 0.3                # s
+settle_time: 0.3                # s
+objects:
+  - {name: cube, material: PLA, mu_s: 0.21, mass: 0.1, centroid: [0.0, 0.0, 0.025]}
+  - {name: small_glass, material: glass, mu_s: 0.17, mass: 0.15, centroid: [0.0, 0.0, 0.04]}

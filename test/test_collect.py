@@ -1,0 +1,100 @@
+"""`tray-transport collect` on the mock workcell: recorded executions, and resuming after a crash."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from tray_transport.collection import CollectionGrid
+from tray_transport.description import DEFAULT_COLLECTION_GRID
+from tray_transport.recording import read_bag
+from tray_transport.robot import TrayRobot
+
+TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
+
+
+def collect_command(out, grid_path):
+    return [sys.executable, "-m", "tray_transport.cli", "collect", "--start-mock", "--out", str(out), "--grid", str(grid_path)]
+
+
+def manifest(out):
+    path = out / "manifest.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    """One setting, 3 executions per direction, the cube: 12 executions, killed (kill -9) after 5, resumed."""
+    root = tmp_path_factory.mktemp("collect")
+    raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
+    raw.update(acceleration_limits=[2.5], jerk_limits=[10.0], executions_per_direction=3, objects=raw["objects"][:1])
+    grid_path = root / "grid.yaml"
+    grid_path.write_text(yaml.safe_dump(raw))
+    out = root / "out"
+    first = subprocess.Popen(collect_command(out, grid_path), start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 240
+    while len(manifest(out)) < 5 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)  # into the next execution, its bag half written
+    os.killpg(first.pid, signal.SIGKILL)  # the collector and the nodes it started, mid-execution
+    first.wait()
+    killed_after = [r["id"] for r in manifest(out)]
+    partial_left = sorted(p.name for p in (out / "bags").glob("*.partial"))
+    resumed = subprocess.run(collect_command(out, grid_path), capture_output=True, text=True, timeout=300)
+    return CollectionGrid.load(grid_path), out, killed_after, partial_left, resumed
+
+
+def test_resume_after_kill_9_loses_at_most_the_execution_in_flight(collection):
+    grid, out, killed_after, partial_left, resumed = collection
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert 5 <= len(killed_after) < 12
+    assert len(partial_left) <= 1  # the one bag in flight, discarded on resume
+    assert f"{len(killed_after)} already recorded" in resumed.stdout
+    records = manifest(out)
+    assert [r["id"] for r in records[: len(killed_after)]] == killed_after  # kept, not redone
+    assert sorted(r["id"] for r in records) == sorted(e.id for e in grid.executions())  # each exactly once
+    assert not list((out / "bags").glob("*.partial"))
+    for record in records:
+        assert (out / record["bag"]).is_dir()
+
+
+def test_bag_holds_the_planned_trajectory_the_audio_and_the_joint_states(collection):
+    grid, out, *_ = collection
+    record = next(r for r in manifest(out) if r["purpose"] == "object" and r["direction"] == "out")
+    messages = list(read_bag(out / record["bag"]))
+    topics = {topic for topic, _, _ in messages}
+    assert topics == {"/mock/contact_mic", "/joint_states", TRAJECTORY_TOPIC}
+    (planned,) = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
+    robot = TrayRobot()
+    final = np.array(planned.points[-1].positions)
+    np.testing.assert_allclose(robot.tray_pose(final)[:3, 3], grid.line_goal, atol=1e-6)  # the line's end
+    audio = [m for t, _, m in messages if t == "/mock/contact_mic"]
+    frames = [len(m.data) for m in audio]
+    starts = [m.first_sample_index for m in audio]
+    assert np.all(np.diff(starts) == frames[:-1])  # gapless
+    covered = sum(frames) / audio[0].sample_rate
+    recorded_for = grid.start_delay + record["duration_s"] + grid.settle_time
+    assert covered == pytest.approx(recorded_for, abs=0.1)
+    states = [m for t, _, m in messages if t == "/joint_states"]
+    assert len(states) == pytest.approx(500 * recorded_for, rel=0.05)  # 500 Hz throughout
+
+
+def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
+    _, out, *_ = collection
+    records = manifest(out)
+    free = [r for r in records if r["object"] is None]
+    cube = [r for r in records if r["object"] is not None]
+    assert all(not r["truth_onsets_s"] and not r["heard"] for r in free)
+    # a_lim 2.5 m/s^2 > mu_s g = 2.06 m/s^2: the cube slides every time, and the detector hears it.
+    assert all(r["truth_onsets_s"] for r in cube)
+    heard = [r for r in cube if r["heard"]]
+    assert len(heard) >= len(cube) - 1
+    errors = [abs(r["heard"][0]["onset_s"] - r["truth_onsets_s"][0]) for r in heard]
+    assert np.median(errors) <= 0.005

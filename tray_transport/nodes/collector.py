@@ -1,0 +1,310 @@
+"""`tray-transport collect`: run the data-collection grid through the driver interface.
+
+For every execution of the grid (tray_transport.collection.CollectionGrid, in its order) the
+collector puts the tray in the right state (on the mock driver through /mock/set_objects and
+/mock/reset_objects, on a real robot by asking the operator), sends the Ruckig line move as a
+JointTrajectory on the driver's trajectory topic and records, from just before the start to
+`settle_time` after the end, the microphone's AudioChunks, /joint_states and the planned
+trajectory into a rosbag2 bag of its own (`<out>/bags/<id>`, mcap, complete once closed).
+A line per execution then goes to `<out>/manifest.jsonl` (fsynced): the setting, what was
+heard on /slip_events and, on the mock, the ground truth.
+
+Resuming: executions in the manifest are skipped, a half-written bag is discarded, so a crash
+loses at most the execution in flight. The slip detector keeps its calibration executions on
+disk, so an interrupted calibration block goes on where it stopped.
+
+With a slip detector running (`detector` set), each setting's object-free executions run
+inside its calibration (/slip_detector/calibrate) and the detector is told the object on the
+tray (its object_name, material and mu_s parameters) before each object block.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import yaml
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
+from tray_transport_interfaces.srv import SetObjects
+
+from tray_transport.collection import CollectionGrid, GridExecution, line_joint_trajectory
+from tray_transport.event_log import JsonLinesLog
+from tray_transport.nodes.conversions import (
+    nanoseconds_to_time,
+    time_to_nanoseconds,
+    trajectory_to_msg,
+    transport_object_to_msg,
+)
+from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
+from tray_transport.recording import BagRecorder
+from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.trajectory import JointTrajectoryData, minimum_jerk
+
+TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
+REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
+
+
+class GridCollector:
+    """Runs a CollectionGrid on the driver behind `node`, recording each execution (see module doc)."""
+
+    def __init__(self, node: Node, grid: CollectionGrid, out_dir, robot: TrayRobot | None = None,
+                 audio_topic: str = "/audio/contact_mic", mock: bool = True, detector: str | None = "slip_detector",
+                 driver: str = "mock_ur5e_driver", progress: Callable[[str], None] = print,
+                 ask: Callable[[str], object] = input):
+        self.node, self.grid, self.robot = node, grid, robot or TrayRobot()
+        self.out_dir = Path(out_dir)
+        self.mock, self.detector, self.driver_name = mock, detector, driver
+        self.progress, self.ask = progress, ask
+        self.client = DriverClient(node)
+        self._lock = threading.Lock()
+        self._recorder: BagRecorder | None = None
+        self._heard: list[SlipEvent] = []
+        self._truth_onsets: list[SlipEvent] = []
+        self._truth: ObjectTruth | None = None
+        self._trajectories: dict[tuple, JointTrajectoryData] = {}
+        self._last_summary = ""
+        self.audio_topic = audio_topic
+        reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
+        audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
+        node.create_subscription(AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
+        node.create_subscription(JointState, "/joint_states", self._recorded("/joint_states"), reliable, raw=True)
+        node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
+        if mock:
+            node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)
+            node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth, reliable)
+
+    # Streams ----------------------------------------------------------------------------------
+    def _recorded(self, topic: str):
+        def write(cdr: bytes) -> None:
+            with self._lock:
+                if self._recorder is not None:
+                    self._recorder.write(topic, self.node.get_clock().now().nanoseconds, cdr)
+        return write
+
+    def _during(self, sink: list):
+        def keep(msg) -> None:
+            with self._lock:
+                if self._recorder is not None:
+                    sink.append(msg)
+        return keep
+
+    def _on_truth(self, msg: ObjectTruth) -> None:
+        with self._lock:
+            self._truth = msg
+
+    # The grid -----------------------------------------------------------------------------------
+    def run(self) -> dict:
+        """Run every execution not yet in the manifest; returns counts and wall time."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._check_same_grid()
+        manifest_path = self.out_dir / "manifest.jsonl"
+        done = {record["id"] for record in JsonLinesLog.read(manifest_path)[0]}
+        (self.out_dir / "bags").mkdir(exist_ok=True)
+        for partial in (self.out_dir / "bags").glob("*.partial"):
+            shutil.rmtree(partial)  # the execution in flight when the last run died
+        manifest = JsonLinesLog(manifest_path)
+        executions = self.grid.executions()
+        pending = [e for e in executions if e.id not in done]
+        self.progress(f"{len(executions)} executions in the grid, {len(done)} already recorded, {len(pending)} to run")
+        self.client.wait_for_joint_state(timeout=30.0)
+        if self.mock:
+            # Collection makes objects slide on purpose: the mock driver's friction check is off for it.
+            set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": False})
+        started, ran = time.monotonic(), 0
+        try:
+            for block in _blocks(executions):
+                todo = [e for e in block if e.id not in done]
+                if not todo:
+                    continue
+                self._move_to(self._line_start(todo[0]))  # before a calibration starts: this move is not one to learn
+                self._prepare_block(block[0])
+                for execution in todo:
+                    manifest.append(self._execute(execution))
+                    ran += 1
+                    elapsed = time.monotonic() - started
+                    self.progress(
+                        f"[{len(done) + ran}/{len(executions)}] {execution.id}: {self._last_summary} "
+                        f"(eta {elapsed / ran * (len(pending) - ran):.0f} s)"
+                    )
+                if block[0].purpose == "calibration" and self.detector:
+                    answer = call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=False))
+                    # A trajectory left uncalibrated (audio lost under load, say) is still recorded; only
+                    # the detector will not listen to it.
+                    self.progress(("detector calibrated: " if answer.success else "CALIBRATION INCOMPLETE: ")
+                                  + answer.message)
+        finally:
+            manifest.close()
+            if self.mock:
+                set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": True})
+        return {"executions": len(executions), "ran": ran, "wall_time_s": time.monotonic() - started}
+
+    def _check_same_grid(self) -> None:
+        saved = self.out_dir / "grid.yaml"
+        mine = yaml.safe_dump(dataclasses.asdict(self.grid), sort_keys=True)
+        if saved.exists() and saved.read_text(encoding="utf-8") != mine:
+            raise ValueError(f"{self.out_dir} holds a collection of another grid ({saved}); use a new output folder")
+        saved.write_text(mine, encoding="utf-8")
+
+    def _prepare_block(self, first: GridExecution) -> None:
+        """Tray and detector for a block of executions of one setting, purpose and object."""
+        obj = first.object
+        if self.mock:
+            request = SetObjects.Request(objects=[transport_object_to_msg(obj)] if obj else [])
+            answer = call_service(self.node, SetObjects, "/mock/set_objects", request)
+            if not answer.success:
+                raise RuntimeError(f"the mock driver refused the objects: {answer.message}")
+        else:
+            self.ask(f"{'Place ' + obj.name + ' at the tray centre' if obj else 'Clear the tray'}, then press Enter: ")
+        if not self.detector:
+            return
+        if obj is not None:
+            set_node_parameters(self.node, self.detector, {"object_name": obj.name, "material": obj.material,
+                                                           "mu_s": float(obj.mu_s)})
+        if first.purpose == "calibration":
+            call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=True))
+
+    def _trajectory(self, execution: GridExecution, q_now: np.ndarray) -> JointTrajectoryData:
+        key = (execution.acceleration_limit, execution.jerk_limit, execution.direction)
+        if key not in self._trajectories:  # the same points every time: the detector knows it by them
+            self._trajectories[key] = line_joint_trajectory(self.robot, self.grid.profile(execution), q_now, self.grid.yaw)
+        return self._trajectories[key]
+
+    def _move_to(self, q_target: np.ndarray) -> None:
+        """An unrecorded, slow minimum-jerk move to q_target, if the arm is not there already."""
+        q_now = self.client.wait_for_joint_state()
+        distance = float(np.abs(q_target - q_now).max())
+        if distance < 1e-4:
+            return
+        move = minimum_jerk(self.robot.joint_names, q_now, q_target, max(1.0, 1.875 * distance / REPOSITION_SPEED))
+        start_ns = self.client.send(move.with_start_state(q_now), start_in=self.grid.start_delay)
+        wait_until(self.node, start_ns + int((move.duration + self.grid.settle_time) * 1e9))
+
+    def _line_start(self, execution: GridExecution) -> np.ndarray:
+        """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""
+        start_position = self.grid.endpoints(execution.direction)[0]
+        return self.robot.ik_tray_nearest(level_tray_pose(start_position, self.grid.yaw),
+                                          seed=self.client.wait_for_joint_state())
+
+    def _execute(self, execution: GridExecution) -> dict:
+        wall_start = time.monotonic()
+        q_line = self._line_start(execution)
+        trajectory = self._trajectory(execution, q_line)
+        self._move_to(q_line)
+        if self.mock and execution.object is not None:
+            call_service(self.node, Trigger, "/mock/reset_objects", Trigger.Request())
+        elif execution.object is not None and execution.repetition + (execution.direction == "back") > 0:
+            self.ask(f"Put {execution.object.name} back at the tray centre, then press Enter: ")
+        bag_path = self.out_dir / "bags" / execution.id
+        recorder = BagRecorder(bag_path)
+        recorder.add_topic(self.audio_topic, "tray_transport_interfaces/msg/AudioChunk")
+        recorder.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        recorder.add_topic(TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory")
+        with self._lock:
+            self._heard.clear()
+            self._truth_onsets.clear()
+            self._recorder = recorder
+        start_ns = self.node.get_clock().now().nanoseconds + int(self.grid.start_delay * 1e9)
+        msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
+        self.client.wait_for_trajectory_subscriber()
+        self.client.publish(msg)
+        with self._lock:
+            recorder.write(TRAJECTORY_TOPIC, self.node.get_clock().now().nanoseconds, serialize_message(msg))
+        wait_until(self.node, start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9))
+        with self._lock:
+            self._recorder = None
+            heard, onsets, truth = list(self._heard), list(self._truth_onsets), self._truth
+        recorder.close()
+
+        def since_start(stamp) -> float:
+            return (time_to_nanoseconds(stamp) - start_ns) * 1e-9
+
+        record = {
+            "id": execution.id,
+            "acceleration_limit": execution.acceleration_limit,
+            "jerk_limit": execution.jerk_limit,
+            "direction": execution.direction,
+            "purpose": execution.purpose,
+            "repetition": execution.repetition,
+            "object": dataclasses.asdict(execution.object) if execution.object else None,
+            "start_ns": start_ns,
+            "duration_s": trajectory.duration,
+            "bag": str(bag_path.relative_to(self.out_dir)),
+            "heard": [{"onset_s": since_start(e.onset_time), "speed": e.speed, "acceleration": e.acceleration,
+                       "alpha": e.alpha, "score": e.score} for e in heard],
+            "truth_onsets_s": [since_start(e.onset_time) for e in onsets] if self.mock else None,
+            "displacement_mm": list(truth.displacement_mm) if (self.mock and truth is not None) else None,
+            "fell_off": [bool(f) for f in truth.fell_off] if (self.mock and truth is not None) else None,
+            "wall_s": time.monotonic() - wall_start,
+        }
+        self._last_summary = (f"heard at {record['heard'][0]['onset_s']:.3f} s" if heard else "nothing heard") + (
+            "" if not self.mock else f", slid at {record['truth_onsets_s'][0]:.3f} s" if onsets else ", no slip")
+        return record
+
+
+def _blocks(executions: list[GridExecution]) -> list[list[GridExecution]]:
+    """Consecutive executions of one setting, purpose and object."""
+    blocks: list[list[GridExecution]] = []
+    for execution in executions:
+        key = (execution.acceleration_limit, execution.jerk_limit, execution.purpose, execution.object)
+        if blocks and (blocks[-1][0].acceleration_limit, blocks[-1][0].jerk_limit, blocks[-1][0].purpose,
+                       blocks[-1][0].object) == key:
+            blocks[-1].append(execution)
+        else:
+            blocks.append([execution])
+    return blocks
+
+
+def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, detector: str | None = "slip_detector",
+            audio_topic: str = "/audio/contact_mic", progress: Callable[[str], None] = print) -> dict:
+    """`tray-transport collect`: the grid through the running driver, or a mock started here."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from tray_transport.nodes.driver_client import spin_in_background
+    from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
+    from tray_transport.ros_env import isolated_ros_environment
+
+    grid = CollectionGrid.load(grid_path)
+    out_dir = Path(out_dir)
+    processes = NodeProcesses(out_dir / "logs")
+    sim_time = start_mock and fast
+    if start_mock:
+        env = isolated_ros_environment()
+        progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
+        audio_topic = start_simulated_workcell(processes, out_dir, fast, detector=bool(detector))
+    rclpy.init()
+    node = rclpy.create_node("tray_transport_collect", parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
+    executor, _ = spin_in_background(node)
+    try:
+        collector = GridCollector(node, grid, out_dir, audio_topic=audio_topic, mock=start_mock or _mock_running(node),
+                                  detector=detector, progress=progress)
+        summary = collector.run()
+        summary["already_recorded"] = summary["executions"] - summary["ran"]
+        progress(f"collected {summary['ran']} executions in {summary['wall_time_s']:.0f} s into {out_dir}")
+        return summary
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        processes.stop_all()
+
+
+def _mock_running(node: Node) -> bool:
+    """Whether the driver on the graph is the mock (it offers /mock/set_objects)."""
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        if any(name == "/mock/set_objects" for name, _ in node.get_service_names_and_types()):
+            return True
+        time.sleep(0.1)
+    return False

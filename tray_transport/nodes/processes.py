@@ -1,0 +1,98 @@
+"""Start the suite's nodes as separate processes for the command-line tool (collect, demo).
+
+What `ros2 launch` does on a full ROS install, for machines that have only the wheels: each
+node runs `python -m <module> --ros-args ...` in its own process, inheriting the loopback DDS
+settings of `tray_transport.ros_env`; its output goes line by line to `<log_dir>/<name>.log`
+(unbuffered, so a crash loses none of it); `start` returns once the node has printed its
+ready line; `stop_all` sends SIGINT (the nodes' clean Ctrl-C path), then SIGKILL after a grace
+period.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tray_transport.description import CONFIG_DIR
+
+
+def ros_arguments(params_file: str | None = None, parameters: dict | None = None) -> list[str]:
+    """`--ros-args` for a parameters file (a name in config/ or a path) and `-p name:=value` overrides."""
+    args = ["--ros-args"]
+    if params_file:
+        path = Path(params_file)
+        args += ["--params-file", str(path if path.is_absolute() or path.exists() else CONFIG_DIR / params_file)]
+    for name, value in (parameters or {}).items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            value = "[" + ", ".join(repr(float(x)) for x in value) + "]"
+        args += ["-p", f"{name}:={value}"]
+    return args
+
+
+class NodeProcesses:
+    """The node processes started here, stopped together."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.processes: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, module: str, ready: str, params_file: str | None = None,
+              parameters: dict | None = None, timeout: float = 60.0) -> subprocess.Popen:
+        """Start `module` as node `name`; returns once a log line matches `ready` (RuntimeError if not)."""
+        log_path = self.log_dir / f"{name}.log"
+        env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        with open(log_path, "a", encoding="utf-8") as log:
+            process = subprocess.Popen(
+                [sys.executable, "-m", module, *ros_arguments(params_file, parameters)],
+                stdout=log, stderr=subprocess.STDOUT, env=env,
+            )
+        self.processes[name] = process
+        pattern, deadline = re.compile(ready), time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(pattern.search(line) for line in log_path.read_text(encoding="utf-8").splitlines()):
+                return process
+            if process.poll() is not None:
+                break
+            time.sleep(0.05)
+        tail = "\n".join(log_path.read_text(encoding="utf-8").splitlines()[-20:])
+        self.stop_all()
+        raise RuntimeError(f"{name} ({module}) did not come up within {timeout} s; its log {log_path} ends:\n{tail}")
+
+    def stop_all(self, grace: float = 10.0) -> dict[str, int]:
+        """SIGINT to every process still running, SIGKILL after `grace` s; their exit codes."""
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        codes = {}
+        for name, process in self.processes.items():
+            try:
+                codes[name] = process.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                codes[name] = process.wait()
+        self.processes.clear()
+        return codes
+
+
+def start_simulated_workcell(processes: NodeProcesses, data_dir: Path, fast: bool = True,
+                             detector: bool = True, driver_parameters: dict | None = None) -> str:
+    """The mock driver (physics, microphone) and, with `detector`, slip_detector_node on its audio.
+
+    Returns the audio topic. In fast mode the driver publishes /clock and the detector runs on
+    simulated time; the caller's own node must set use_sim_time too.
+    """
+    processes.start("mock_ur5e_driver", "tray_transport.nodes.mock_ur5e_driver", "driver up",
+                    "mock_ur5e_driver.yaml", {"fast_mode": fast, **(driver_parameters or {})})
+    audio_topic = "/mock/contact_mic"
+    if detector:
+        processes.start("slip_detector", "tray_transport.nodes.slip_detector_node", "slip detector up", None,
+                        {"audio_topic": audio_topic, "data_dir": str(Path(data_dir) / "noise"), "use_sim_time": fast})
+    return audio_topic
