@@ -42,7 +42,11 @@ def _cmd_plan(args) -> int:
     from tray_transport.friction import FrictionModel, TransportedObject
     from tray_transport.planner import TransportPlanner
     from tray_transport.robot import TrayRobot, level_tray_pose
-    from tray_transport.transport_request import RequestError, TransportRequest, build_problem
+    from tray_transport.transport_request import (
+        RequestError,
+        TransportRequest,
+        build_problem,
+    )
 
     robot = TrayRobot.from_config_file(args.config)
     objects = [TransportedObject(f"object{i}", tuple(args.centroid), mu) for i, mu in enumerate(args.mu_s)]
@@ -102,7 +106,12 @@ def _cmd_collect(args) -> int:
 
 
 def main(argv=None) -> int:
-    from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
+    from tray_transport.description import (
+        CONFIG_DIR,
+        DEFAULT_COLLECTION_GRID,
+        DEFAULT_ROBOT_CONFIG,
+        DEFAULT_URDF,
+    )
 
     parser = argparse.ArgumentParser(prog="tray-transport", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)

@@ -37,7 +37,11 @@ from std_srvs.srv import SetBool, Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.collection import CollectionGrid, GridExecution, line_joint_trajectory
+from tray_transport.collection import (
+    CollectionGrid,
+    GridExecution,
+    line_joint_trajectory,
+)
 from tray_transport.event_log import JsonLinesLog
 from tray_transport.nodes.conversions import (
     nanoseconds_to_time,
@@ -45,7 +49,12 @@ from tray_transport.nodes.conversions import (
     trajectory_to_msg,
     transport_object_to_msg,
 )
-from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
+from tray_transport.nodes.driver_client import (
+    DriverClient,
+    call_service,
+    set_node_parameters,
+    wait_until,
+)
 from tray_transport.recording import BagRecorder
 from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import JointTrajectoryData, minimum_jerk

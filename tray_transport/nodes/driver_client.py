@@ -20,7 +20,11 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_to_msg
+from tray_transport.nodes.conversions import (
+    nanoseconds_to_time,
+    time_to_nanoseconds,
+    trajectory_to_msg,
+)
 from tray_transport.trajectory import JointTrajectoryData
 
 
