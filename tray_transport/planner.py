@@ -90,7 +90,8 @@ class PlannerSettings:
     search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
     polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
     line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
-    infeasible_slack_iterations: int = 3  # QPs in a row needing slack > 2 buffers: infeasible
+    infeasible_slack_iterations: int = 3  # QPs in a row needing more slack than this: infeasible
+    infeasible_slack_buffers: float = 1.0  # that slack, in friction buffers (more: the cone fails at 0 margin)
     max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
@@ -109,7 +110,7 @@ class TransportProblem:
     q_start: np.ndarray
     q_goal: np.ndarray
     objects: list[TransportedObject]
-    friction: FrictionModel | None = FrictionModel.coulomb()
+    friction: FrictionModel | None = dataclasses.field(default_factory=FrictionModel.coulomb)
     duration: float = 0.0  # s; > 0 plans exactly this duration instead of the fastest
 
 
@@ -348,7 +349,7 @@ class _FixedStepSQP:
     started in proxsuite 0.8, so the acceleration limits are ordinary rows.
     """
 
-    def __init__(self, planner: "TransportPlanner", problem, q_start, q_goal, t_step, extra_points):
+    def __init__(self, planner: TransportPlanner, problem, q_start, q_goal, t_step, extra_points):
         self.planner, self.problem, self.settings = planner, problem, planner.settings
         self.robot = planner.robot
         settings = self.settings
@@ -398,7 +399,8 @@ class _FixedStepSQP:
         self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
-        self.linear_rows = np.vstack(
+        self.state_maps = np.stack([self.eq_map, self.ev_map, self.ea_map], axis=2)  # (P, K, 3)
+        linear_rows = np.vstack(
             [
                 self.jerk_rows,
                 np.kron(self.ev_map, eye) * self.scale,
@@ -406,6 +408,8 @@ class _FixedStepSQP:
                 np.eye(self.n_u),
             ]
         )
+        self.linear_matrix = np.zeros((len(linear_rows), self.n_u + 1))  # the slack column is 0
+        self.linear_matrix[:, : self.n_u] = linear_rows
         self.linear_low = np.concatenate(
             [
                 np.tile(-self.j_max, self.horizon),
@@ -456,32 +460,50 @@ class _FixedStepSQP:
     def _merit(self, u, values) -> float:
         return self.jerk_weight * self._jerk_cost(u) + self.settings.penalty * self._violation(values)
 
+    def _meets_joint_rows(self, u) -> bool:
+        """Whether u meets the goal, rest and every joint limit row to the QP's tolerance."""
+        w = np.append(u.ravel() / self.scale, 0.0)
+        tolerance = self.settings.qp_eps_abs
+        activity = self.linear_matrix @ w
+        return bool(
+            np.all(np.abs(self.equality @ w - self.equality_rhs) <= tolerance)
+            and np.all(activity >= self.linear_low - tolerance)
+            and np.all(activity <= self.linear_high + tolerance)
+        )
+
     def _rows(self, u):
         """All inequality rows in (w, sigma), their bounds and slack units, linearised at u."""
         settings = self.settings
-        rows, lows, highs, units = [self.linear_rows], [self.linear_low], [self.linear_high], [self.linear_unit]
-        n_linear = self.linear_rows.shape[0]
-        if self.objects:
-            kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
-            cons = friction_constraints(kin, self.mu_s, self.problem.friction)
-            for value, d_q, d_qd, d_qdd, target in (
-                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
-                (cons.normal_acceleration, cons.normal_dq, cons.normal_dqd, cons.normal_dqdd, settings.lift_off_epsilon),
-            ):
-                jacobian = (
-                    np.einsum("pmj,pk->pmkj", d_q, self.eq_map)
-                    + np.einsum("pmj,pk->pmkj", d_qd, self.ev_map)
-                    + np.einsum("pmj,pk->pmkj", d_qdd, self.ea_map)
-                ).reshape(-1, self.n_u)
-                rows.append(jacobian * self.scale)
-                low = target - value.ravel() + jacobian @ u.ravel()
-                lows.append(low)
-                highs.append(low + _ONE_SIDED)
-                units.append(np.full(len(low), settings.friction_band_unit))
-        matrix = np.zeros((sum(r.shape[0] for r in rows), self.n_u + 1))
-        matrix[:, : self.n_u] = np.vstack(rows)
+        if not self.objects:
+            return self.linear_matrix, self.linear_low, self.linear_high, self.linear_unit
+        kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
+        cons = friction_constraints(kin, self.mu_s, self.problem.friction)
+        n_linear, n_per_kind = len(self.linear_low), cons.cone.size
+        matrix = np.empty((n_linear + 2 * n_per_kind, self.n_u + 1))
+        matrix[:n_linear] = self.linear_matrix
         matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
-        return matrix, np.concatenate(lows), np.concatenate(highs), np.concatenate(units)
+        lows = [self.linear_low]
+        for start, value, d_q, d_qd, d_qdd, target in (
+            (n_linear, cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
+            (
+                n_linear + n_per_kind,
+                cons.normal_acceleration,
+                cons.normal_dq,
+                cons.normal_dqd,
+                cons.normal_dqdd,
+                settings.lift_off_epsilon,
+            ),
+        ):
+            # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
+            jacobian = (self.state_maps[:, None] @ np.stack([d_q, d_qd, d_qdd], axis=2)).reshape(-1, self.n_u)
+            matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
+            lows.append(target - value.ravel() + jacobian @ u.ravel())
+        low = np.concatenate(lows)
+        high = low + _ONE_SIDED
+        high[:n_linear] = self.linear_high
+        unit = np.full(len(low), settings.friction_band_unit)
+        unit[:n_linear] = self.linear_unit
+        return matrix, low, high, unit
 
     # The QP on a working set of rows -----------------------------------------------------------
     def _solve_qp(self, u, values, proximal, rows, low, high, unit):
@@ -551,6 +573,13 @@ class _FixedStepSQP:
         settings = self.settings
         u = np.clip(np.asarray(warm, dtype=float).reshape(self.k, self.n), -self.a_max, self.a_max)
         values = self._values(u)
+        if self._violation(values) == 0.0 and self._meets_joint_rows(u):
+            # Already feasible (typically the last solution, slowed down): no QP needed.
+            ok, margin, normal, _ = self.planner._verify(
+                self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
+            )
+            if ok:
+                return _Outcome(True, u, "the warm start is feasible", 0, 0, margin, normal)
         proximal = settings.proximal_weight
         iterations = qp_solves = verification_rounds = 0
         history: list[float] = []
@@ -570,7 +599,7 @@ class _FixedStepSQP:
                     proximal *= 10.0
                     continue
                 # Backtracking along the QP step on the merit f + rho * violation. Every point
-                # of the segment satisfies the (linear) joint-space constraints.
+                # of the segment satisfies the (linear) joint-space constraints if u does.
                 step = (w_new * self.scale).reshape(self.k, self.n) - u
                 merit_now = self._merit(u, values)
                 for fraction in settings.line_search_fractions:
@@ -589,7 +618,9 @@ class _FixedStepSQP:
                 return _Outcome(False, None, "no step lowers the constraint violation", iterations, qp_solves)
 
             current = self._violation(values)
-            if current == 0.0:
+            # A warm start may break the joint-space rows (accelerations clipped, jerk grown by
+            # the rescaling); a fraction of the QP step then still breaks them a little.
+            if current == 0.0 and self._meets_joint_rows(u):
                 ok, margin, normal, worst = self.planner._verify(
                     self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
                 )
@@ -614,7 +645,7 @@ class _FixedStepSQP:
             slack_history.append(sigma)
             if len(slack_history) >= settings.infeasible_slack_iterations and min(
                 slack_history[-settings.infeasible_slack_iterations :]
-            ) > 2.0 * settings.friction_buffer:
+            ) > settings.infeasible_slack_buffers * settings.friction_buffer:
                 return _Outcome(
                     False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2", iterations, qp_solves
                 )
@@ -636,7 +667,7 @@ class _FixedStepSQP:
             if time.perf_counter() > deadline:
                 break
             rows, low, high, unit = self._rows(u)
-            status, w_new, _, _ = self._solve_qp(u, values, proximal, rows, low, high, unit)
+            _, w_new, _, _ = self._solve_qp(u, values, proximal, rows, low, high, unit)
             if w_new is None:
                 break
             step = (w_new * self.scale).reshape(self.k, self.n) - u
