@@ -268,3 +268,63 @@ class StreamingOnset:
         drop = max(0, min(len(self._buffer), keep_from - self._buffer_start))
         self._buffer, self._buffer_start = self._buffer[drop:], self._buffer_start + drop
         return self.onset
+
+
+class BadAudio(ValueError):
+    """An AudioChunk that cannot be used; the message names the field."""
+
+
+@dataclasses.dataclass
+class CheckedChunk:
+    samples: np.ndarray  # the first channel, float
+    gap: int  # frames missing between the previous chunk and this one (0: contiguous)
+    restarted: bool  # first_sample_index went back at a later stamp: a new capture began
+
+
+class AudioStreamCheck:
+    """Checks the AudioChunks of one stream in arrival order (fields as plain values).
+
+    A chunk is refused (BadAudio) for another sample rate, channels < 1 or other than
+    expected (`channels` 0: any), no samples, a length that is not whole frames, non-finite
+    samples, a stamp earlier than the last accepted chunk's, or samples already received.
+    Accepted chunks report a gap in first_sample_index (a dropout) and a restarted capture.
+    """
+
+    def __init__(self, sample_rate: int, channels: int = 0):
+        self.sample_rate, self.channels = int(sample_rate), int(channels)
+        self._last_stamp_ns: int | None = None
+        self._last_first = 0
+        self._next_index = 0  # first_sample_index the next contiguous chunk carries
+
+    def check(self, stamp_ns: int, sample_rate: int, channels: int, first_sample_index: int, data) -> CheckedChunk:
+        if sample_rate != self.sample_rate:
+            raise BadAudio(f"sample_rate {sample_rate} Hz; expected {self.sample_rate} Hz")
+        if channels < 1 or (self.channels and channels != self.channels):
+            expected = f"{self.channels}" if self.channels else ">= 1"
+            raise BadAudio(f"channels {channels}; expected {expected}")
+        data = np.asarray(data, dtype=np.float32)
+        if data.size == 0:
+            raise BadAudio("empty chunk: data has no samples")
+        if data.size % channels:
+            raise BadAudio(f"data has {data.size} samples, not whole frames of {channels} channels")
+        bad = int(np.count_nonzero(~np.isfinite(data)))
+        if bad:
+            raise BadAudio(f"data has {bad} non-finite samples (NaN or inf)")
+        frames = data.size // channels
+        gap, restarted = 0, False
+        if self._last_stamp_ns is not None:
+            if stamp_ns < self._last_stamp_ns:
+                raise BadAudio(
+                    f"header.stamp {(self._last_stamp_ns - stamp_ns) * 1e-6:.3f} ms before the previous chunk's: out of order"
+                )
+            if first_sample_index < self._last_first and stamp_ns > self._last_stamp_ns:
+                restarted = True
+            elif first_sample_index < self._next_index:
+                raise BadAudio(
+                    f"first_sample_index {first_sample_index} repeats frames up to {self._next_index - 1} already received"
+                )
+            else:
+                gap = first_sample_index - self._next_index
+        self._last_stamp_ns, self._last_first = stamp_ns, first_sample_index
+        self._next_index = first_sample_index + frames
+        return CheckedChunk(data.reshape(frames, channels)[:, 0].astype(float), gap, restarted)

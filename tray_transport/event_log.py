@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from pathlib import Path
 
@@ -71,6 +72,21 @@ class LoggedSlip:
     acceleration: float  # m/s^2, tray acceleration norm at the onset
     alpha: float  # as computed by the detector with its mu_s
     score: float
+
+
+def check_slip(event: LoggedSlip) -> None:
+    """ValueError naming the field if the event cannot be trained on (NaN, negative speed, ...).
+
+    score may be inf (ground truth); mu_s must be in (0, 2].
+    """
+    for field in ("speed", "acceleration", "alpha"):
+        value = getattr(event, field)
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{field} must be finite and >= 0, got {value}")
+    if not 0.0 < event.mu_s <= 2.0:  # False for NaN too
+        raise ValueError(f"mu_s must be in (0, 2], got {event.mu_s}")
+    if math.isnan(event.score):
+        raise ValueError("score is NaN")
 
 
 class SlipLog(JsonLinesLog):

@@ -11,13 +11,62 @@ velocities, quintic with velocities and accelerations.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Sequence
 
 import numpy as np
 
+MAX_TRAJECTORY_DURATION = 600.0  # s: longer trajectories are refused, the checks at 500 Hz stay bounded
+
 
 class TrajectoryRejected(ValueError):
     """The trajectory is not executable; the message says why."""
+
+
+class BadJointState(ValueError):
+    """A JointState that cannot be used; the message names the field."""
+
+
+class JointStateCheck:
+    """Checks sensor_msgs/JointState fields in arrival order and maps them to `joint_names`.
+
+    Refused (BadJointState): missing or duplicate joint names, positions or velocities of
+    another length than name (velocities may be empty), non-finite values, and a stamp (ns)
+    earlier than the last accepted one (out of order) while that one is less than
+    `restart_after` s old; after such a silence an earlier stamp is a restarted publisher
+    (a simulated clock starts again) and is accepted. Extra joints are ignored.
+    """
+
+    def __init__(self, joint_names: Sequence[str], restart_after: float = 0.5):
+        self.joint_names = tuple(joint_names)
+        self.restart_after = restart_after
+        self._last_stamp_ns: int | None = None
+        self._last_arrival = -math.inf
+
+    def check(self, stamp_ns: int, names, positions, velocities=(), arrival: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
+        """(positions in rad, velocities in rad/s or None) in `joint_names` order; arrival in s (monotonic)."""
+        names = list(names)
+        if len(set(names)) != len(names):
+            raise BadJointState(f"duplicate joint names in name {names}")
+        missing = [n for n in self.joint_names if n not in names]
+        if missing:
+            raise BadJointState(f"name lacks the joints {missing}")
+        if len(positions) != len(names):
+            raise BadJointState(f"{len(positions)} positions for {len(names)} names")
+        if len(velocities) not in (0, len(names)):
+            raise BadJointState(f"{len(velocities)} velocities for {len(names)} names")
+        index = [names.index(n) for n in self.joint_names]
+        q = np.asarray(positions, dtype=float)[index]
+        qd = np.asarray(velocities, dtype=float)[index] if len(velocities) else None
+        if not np.all(np.isfinite(q)) or (qd is not None and not np.all(np.isfinite(qd))):
+            raise BadJointState("non-finite position or velocity")
+        recent = arrival - self._last_arrival <= self.restart_after
+        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns and recent:
+            raise BadJointState(
+                f"header.stamp {(self._last_stamp_ns - stamp_ns) * 1e-6:.3f} ms before the previous state's: out of order"
+            )
+        self._last_stamp_ns, self._last_arrival = stamp_ns, arrival
+        return q, qd
 
 
 @dataclasses.dataclass
@@ -75,7 +124,8 @@ def validate(
     """Raise TrajectoryRejected with the reason, as the JTC and the joint limits would.
 
     Checks joint names (count, unknown, duplicated), an empty trajectory, non-finite values,
-    time_from_start strictly increasing, a nonzero final velocity, and — if limits are given —
+    time_from_start strictly increasing, a duration over MAX_TRAJECTORY_DURATION, a nonzero
+    final velocity, and — if limits are given —
     positions (rad) and velocities (rad/s) along the interpolated motion sampled at
     `check_rate` Hz and at every point.
     """
@@ -100,6 +150,10 @@ def validate(
     if np.any(np.diff(trajectory.times) <= 0.0):
         bad = int(np.argmax(np.diff(trajectory.times) <= 0.0)) + 1
         raise TrajectoryRejected(f"time_from_start not strictly increasing at point {bad}")
+    if trajectory.duration > MAX_TRAJECTORY_DURATION:
+        raise TrajectoryRejected(
+            f"trajectory lasts {trajectory.duration:.6g} s; at most {MAX_TRAJECTORY_DURATION:.0f} s is accepted"
+        )
     # The JTC allows |v| up to machine epsilon at the end.
     if trajectory.velocities is not None and np.any(np.abs(trajectory.velocities[-1]) > np.finfo(float).eps):
         raise TrajectoryRejected("nonzero velocity at the last point: the trajectory must end at rest")

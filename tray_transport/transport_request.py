@@ -20,6 +20,7 @@ from tray_transport.friction import (
 )
 from tray_transport.planner import TransportProblem
 from tray_transport.robot import FRAMES, TrayRobot, UnreachablePose
+from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected, sample
 
 MAX_OBJECTS = 32  # each object adds 2 constraints per point; more is not a tray of objects
 MAX_DURATION = 60.0  # s
@@ -112,8 +113,14 @@ def build_problem(
     seed: np.ndarray,
     learned: Mapping[str, FrictionModel],
     current_model: str | None,
+    current_age: float = 0.0,
+    max_current_age: float = math.inf,
 ) -> TransportProblem:
-    """Check the request and make the planner's problem; RequestError says what is wrong."""
+    """Check the request and make the planner's problem; RequestError says what is wrong.
+
+    current_age: s since current_q arrived; starting from a state older than
+    max_current_age (a stalled /joint_states) is refused.
+    """
     if not math.isfinite(request.duration) or request.duration < 0.0:
         raise RequestError(f"duration must be >= 0 s (0: time-optimal), got {request.duration}")
     if request.duration > MAX_DURATION:
@@ -127,6 +134,11 @@ def build_problem(
     if request.start_pose is None:
         if current_q is None:
             raise RequestError("start from the current state asked for, but no /joint_states has arrived")
+        if current_age > max_current_age:
+            raise RequestError(
+                f"start from the current state asked for, but the latest /joint_states is {current_age:.2f} s old "
+                f"(limit {max_current_age} s): is the driver running?"
+            )
         q_start = np.asarray(current_q, dtype=float)
     else:
         try:
@@ -150,3 +162,30 @@ def build_problem(
                 raise RequestError(f"object '{name}' slides at the {end} pose even at rest: the tray is tilted too far")
     return TransportProblem(q_start, q_goal, list(request.objects), friction, request.duration)
 
+
+
+def check_executed_friction(
+    robot: TrayRobot,
+    executed: JointTrajectoryData,
+    objects: list[TransportedObject],
+    rate: float = 500.0,
+    tolerance: float = 1e-3,
+) -> None:
+    """TrajectoryRejected if the executed motion leaves an object's Coulomb cone.
+
+    `executed` (columns in robot.joint_names order, from t = 0) is sampled by the
+    controller's interpolation at `rate` Hz and at its end; an object whose exact margin
+    mu_s (a . n) - ||t|| drops below -tolerance (m/s^2) at any sample would slide.
+    """
+    if not objects:
+        return
+    times = np.append(np.arange(0.0, executed.duration, 1.0 / rate), executed.duration)
+    q, qd, qdd = sample(executed, times)
+    centroids = np.array([o.centroid for o in objects], dtype=float)
+    margins, _ = friction_margin(robot, q, qd, qdd, centroids, [o.mu_s for o in objects], FrictionModel.coulomb())
+    worst = np.unravel_index(int(np.argmin(margins)), margins.shape)
+    if margins[worst] < -tolerance:
+        raise TrajectoryRejected(
+            f"friction cone broken: object '{objects[worst[1]].name}' (mu_s {objects[worst[1]].mu_s}) would slide "
+            f"{times[worst[0]]:.3f} s in, margin {margins[worst]:.3f} m/s^2"
+        )
