@@ -4,6 +4,10 @@ mock_ur5e_driver:
     robot_config: ""            # empty: the package's config/ur5e.yaml
     publish_rate: 500.0         # Hz, as the UR e-Series controller
     check_joint_limits: true    # reject trajectories whose interpolation leaves the limits
+    # Reject trajectories that break the Coulomb cone of an object on the simulated tray (500 Hz
+    # samples of the executed motion); run-time settable, data collection turns it off.
+    reject_friction_violations: true
+    friction_tolerance: 0.001   # m/s^2 of margin allowed below 0
     # The paper's start pose (0.75, 0.30, 0.20) m in `base`, tray level, elbow up (rad).
     initial_positions: [0.546285941063, -2.754598512938, -1.073191296564,
                         -0.884599170883, -1.570796326795, -2.117082267858]

@@ -21,7 +21,8 @@ FS = 44100
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver")
+    # These motions slide the cube on purpose: the driver's friction check is off.
+    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", "reject_friction_violations:=false")
     process.wait_for_line("simulated workcell on", timeout=30)
     yield process
     assert process.stop() == 0

@@ -22,7 +22,8 @@ def nodes(tmp_path_factory):
     robot = TrayRobot()
     start = robot.ik_tray_nearest(level_tray_pose(LINE[0]), seed=[1.46, -2.49, -1.75, -0.48, -1.57, -3.03])
     driver = NodeProcess.module(
-        "tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", f"initial_positions:={[float(x) for x in start]}"
+        "tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", f"initial_positions:={[float(x) for x in start]}",
+        "-p", "reject_friction_violations:=false",  # the cube is made to slide
     )
     detector = NodeProcess.module(
         "tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/mock/contact_mic",

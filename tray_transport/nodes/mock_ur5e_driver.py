@@ -13,6 +13,12 @@ With `simulate_workcell` (default) it also runs the simulated tray in step with 
 objects set through /mock/set_objects slide under the tray physics, a synthetic contact
 microphone streams AudioChunk on `audio_topic` (stamped on the /joint_states clock), and the
 ground truth is published under /mock/ (object_truth, slip_onsets).
+
+Friction check (`reject_friction_violations`, default true, settable at run time with
+`ros2 param set`): a trajectory whose executed motion, sampled at 500 Hz from the state it
+starts from, breaks the Coulomb cone of an object on the simulated tray (by more than
+`friction_tolerance`) is rejected like one that breaks the joint limits, whoever sent it.
+Data collection, which makes objects slide on purpose, switches it off.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.description import CONFIG_DIR, DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
+from tray_transport.friction import TransportedObject
 from tray_transport.mock_arm import MockArm
 from tray_transport.nodes.conversions import (
     nanoseconds_to_time,
@@ -45,8 +52,8 @@ from tray_transport.robot import TrayRobot
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.tray_physics import VibrationModel, robot_tray_motion
 from tray_transport.sim.workcell import WorkcellSimulation
-from tray_transport.trajectory import TrajectoryRejected
-from tray_transport.transport_request import RequestError, check_objects
+from tray_transport.trajectory import TrajectoryRejected, validate
+from tray_transport.transport_request import RequestError, check_executed_friction, check_objects
 
 
 class MockUR5eDriver(Node):
@@ -76,6 +83,12 @@ class MockUR5eDriver(Node):
         self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
 
+        self.declare_parameter(
+            "reject_friction_violations",
+            True,
+            ParameterDescriptor(description="Reject trajectories that break the Coulomb cone of an object on the simulated tray"),
+        )
+        self._friction_tolerance = param("friction_tolerance", 1e-3, "Friction check: margin allowed below 0, m/s^2")
         self.workcell = None
         if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
             self._start_workcell(config, param, reliable)
@@ -88,6 +101,7 @@ class MockUR5eDriver(Node):
             f"mock {config.name} driver up: /joint_states at {rate:.0f} Hz, trajectories on {trajectory_topic}"
             + (", simulated workcell on" if self.workcell else "")
             + (", fast mode on simulated time (/clock)" if self._fast else "")
+            + (", friction check on" if self.workcell and self._checks_friction() else "")
         )
 
     def _now_ns(self) -> int:
@@ -147,6 +161,8 @@ class MockUR5eDriver(Node):
         start_ns = stamp_ns if stamp_ns > 0 else now_ns
         try:
             trajectory = trajectory_from_msg(msg)
+            if self.workcell is not None and self._checks_friction():
+                self._check_friction(trajectory, self._seconds(start_ns))
             self.arm.submit(trajectory, self._seconds(start_ns), self._seconds(now_ns))
         except TrajectoryRejected as rejection:
             self.get_logger().error(f"trajectory rejected: {rejection}")
@@ -155,6 +171,24 @@ class MockUR5eDriver(Node):
             f"executing a trajectory of {len(msg.points)} points over {trajectory.duration:.3f} s, "
             f"starting in {(start_ns - now_ns) * 1e-9:+.3f} s"
         )
+
+    def _checks_friction(self) -> bool:
+        return bool(self.get_parameter("reject_friction_violations").value)
+
+    def _check_friction(self, trajectory, start: float) -> None:
+        """TrajectoryRejected if the motion from the arm's state at `start` (s) slides an object on the tray."""
+        validate(trajectory, self.arm.joint_names)  # well-formed before it is sampled
+        physics = self.workcell.physics
+        on_tray = [
+            TransportedObject(o.name, (*physics.position[j], physics.height[j]), o.mu_s, o.mass)
+            for j, o in enumerate(self.workcell.objects)
+            if not physics.fallen[j]
+        ]
+        executed = trajectory.reordered(self.arm.joint_names).with_start_state(*self.arm.sample_at(start))
+        try:
+            check_executed_friction(self.robot, executed, on_tray, tolerance=self._friction_tolerance)
+        except TrajectoryRejected as rejection:
+            raise TrajectoryRejected(f"{rejection} (reject_friction_violations is on)") from None
 
     def _publish_state(self) -> None:
         now_ns = self._now_ns()
