@@ -3,6 +3,7 @@ planner:
   ros__parameters:
     robot_config: ""            # empty: the package's config/ur5e.yaml
     joint_states_topic: /joint_states
+    joint_state_timeout: 0.5    # s: start from the current state only if /joint_states is this fresh
     # Start IK preference before any /joint_states: the paper's start pose, elbow up (rad).
     ik_seed: [0.546285941063, -2.754598512938, -1.073191296564,
               -0.884599170883, -1.570796326795, -2.117082267858]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import threading
+import time
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
@@ -29,10 +30,11 @@ from tray_transport_interfaces.srv import PlanTransport
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.friction import FrictionModel, SampledFrictionScale
 from tray_transport.learning import load_alpha
-from tray_transport.nodes.conversions import trajectory_to_msg, transport_object_from_msg
+from tray_transport.nodes.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.nodes.runner import run_node
 from tray_transport.planner import PlannerSettings, TransportPlanner
 from tray_transport.robot import TrayRobot
+from tray_transport.trajectory import BadJointState, JointStateCheck
 from tray_transport.transport_request import (
     RequestError,
     TransportRequest,
@@ -85,6 +87,15 @@ class PlannerNode(Node):
         self.declare_parameter(
             "joint_states_topic", "/joint_states", ParameterDescriptor(description="Joint state topic", read_only=True)
         )
+        self.declare_parameter(
+            "joint_state_timeout",
+            0.5,
+            ParameterDescriptor(
+                description="Start from the current state only if /joint_states arrived this recently, s (wall time)",
+                read_only=True,
+            ),
+        )
+        self.joint_state_timeout = self.get_parameter("joint_state_timeout").value
         settings = PlannerSettings(
             **{name: self.get_parameter(name).value for name in SETTING_DESCRIPTIONS}
         )
@@ -95,6 +106,8 @@ class PlannerNode(Node):
 
         self._lock = threading.Lock()  # guards the joint state and the model table
         self._joint_state: np.ndarray | None = None
+        self._joint_state_received = 0.0  # time.monotonic() of its arrival
+        self._joint_state_check = JointStateCheck(self.robot.joint_names, self.joint_state_timeout)
         self._models: dict[str, FrictionModel] = {}
         self._current_model: str | None = None
 
@@ -117,36 +130,34 @@ class PlannerNode(Node):
         )
 
     def _on_joint_state(self, msg: JointState) -> None:
+        arrival = time.monotonic()
         try:
-            index = [list(msg.name).index(name) for name in self.robot.joint_names]
-            q = np.asarray(msg.position, dtype=float)[index]
-        except (ValueError, IndexError):
-            self.get_logger().warn(
-                f"ignoring a joint state without all UR joints: {list(msg.name)}", throttle_duration_sec=5.0
+            q, _ = self._joint_state_check.check(
+                time_to_nanoseconds(msg.header.stamp), msg.name, msg.position, msg.velocity, arrival
             )
-            return
-        if not np.all(np.isfinite(q)):
-            self.get_logger().warn("ignoring a joint state with non-finite positions", throttle_duration_sec=5.0)
+        except BadJointState as error:
+            self.get_logger().warning(f"ignoring a joint state: {error}", throttle_duration_sec=5.0)
             return
         with self._lock:
-            self._joint_state = q
+            self._joint_state, self._joint_state_received = q, arrival
 
     def _on_friction_model(self, msg: FrictionModelMsg) -> None:
+        if not msg.name or msg.name in ("none", "coulomb", "learned"):
+            self.get_logger().error(f"ignoring a friction model named '{msg.name}': the name is reserved")
+            return
         # The trained network itself when its weights are named, else the sampled curve.
         try:
             alpha = load_alpha(msg.weights_path).exported() if msg.weights_path else SampledFrictionScale(msg.speeds, msg.alphas)
         except ValueError as error:
             self.get_logger().error(f"ignoring friction model '{msg.name}' (the previous one stays): {error}")
             return
-        if not msg.name or msg.name in ("none", "coulomb", "learned"):
-            self.get_logger().error(f"ignoring a friction model named '{msg.name}': the name is reserved")
-            return
         with self._lock:
             self._models[msg.name] = FrictionModel.learned(msg.name, alpha)
             self._current_model = msg.name
+        speeds, alphas = alpha.curve() if msg.weights_path else (alpha.speeds, alpha.alphas)
         self.get_logger().info(
             f"friction model '{msg.name}' v{msg.version} ({msg.material}, mu_s {msg.mu_s}) in force: "
-            f"alpha from {min(msg.alphas):.3f} to {max(msg.alphas):.3f} over {msg.speeds[0]:.2f}-{msg.speeds[-1]:.2f} m/s"
+            f"alpha from {alphas.min():.3f} to {alphas.max():.3f} over {speeds[0]:.2f}-{speeds[-1]:.2f} m/s"
         )
 
     def _request_from_msg(self, request: PlanTransport.Request) -> TransportRequest:
@@ -168,10 +179,12 @@ class PlannerNode(Node):
     def _on_plan(self, request: PlanTransport.Request, response: PlanTransport.Response) -> PlanTransport.Response:
         with self._lock:
             current_q = None if self._joint_state is None else self._joint_state.copy()
+            current_age = time.monotonic() - self._joint_state_received
             models, current_model = dict(self._models), self._current_model
         try:
             problem = build_problem(
-                self._request_from_msg(request), self.robot, current_q, self.seed, models, current_model
+                self._request_from_msg(request), self.robot, current_q, self.seed, models, current_model,
+                current_age, self.joint_state_timeout,
             )
         except RequestError as error:
             response.success, response.message = False, str(error)

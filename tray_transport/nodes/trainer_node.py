@@ -19,12 +19,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.event_log import LoggedSlip, SlipLog
+from tray_transport.event_log import LoggedSlip, SlipLog, check_slip
 from tray_transport.friction import STANDARD_GRAVITY
 from tray_transport.learning import DegenerateData, TrainedAlpha, load_alpha, train_alpha
 from tray_transport.nodes.conversions import time_to_nanoseconds
@@ -32,6 +32,7 @@ from tray_transport.nodes.runner import run_node
 
 RESERVED_NAMES = ("none", "coulomb", "learned")
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
+_MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
 
 
 class TrainerNode(Node):
@@ -49,8 +50,10 @@ class TrainerNode(Node):
 
         latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._model_pub = self.create_publisher(FrictionModelMsg, "/friction_model", latched)
+        # Keep-all: a burst of events waits in the queue instead of overwriting the oldest unlogged ones.
         self.create_subscription(
-            SlipEvent, "/slip_events", self._on_slip, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+            SlipEvent, "/slip_events", self._on_slip,
+            QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
         )
         self.create_service(
             TrainFrictionModel, "/train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
@@ -78,6 +81,11 @@ class TrainerNode(Node):
             alpha=msg.alpha,
             score=msg.score,
         )
+        try:
+            check_slip(event)
+        except ValueError as error:
+            self.get_logger().warning(f"not logging a slip event of '{msg.object_name}': {error}", throttle_duration_sec=2.0)
+            return
         self.log.append(event)
 
     def _saved(self) -> dict[str, list[tuple[int, Path]]]:
@@ -117,8 +125,11 @@ class TrainerNode(Node):
             self.get_logger().warn(f"training refused: {reason}")
             return response
 
-        if not request.name or request.name in RESERVED_NAMES or "/" in request.name:
-            return refuse(f"model name '{request.name}' is empty, reserved ({RESERVED_NAMES}) or has a '/'")
+        if request.name in RESERVED_NAMES or not _MODEL_NAME.fullmatch(request.name):
+            return refuse(
+                f"model name {request.name[:80]!r} is reserved {RESERVED_NAMES} or not 1-64 letters, digits, "
+                "'_', '-' or '.' starting with a letter or digit"
+            )
         if not (math.isfinite(request.mu_s) and 0.0 < request.mu_s <= 2.0):
             return refuse(f"mu_s must be in (0, 2], got {request.mu_s}")
         events, _ = SlipLog.read(self.log_path)
