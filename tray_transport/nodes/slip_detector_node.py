@@ -9,12 +9,21 @@ trajectory runs, its bins are scored causally (tray_transport.acoustics.Streamin
 first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
 /joint_states stamp, that joint state, the planned tray velocity and acceleration at the
 onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
+
+Bad input is dropped with a rate-limited warning (tray_transport.acoustics.AudioStreamCheck,
+tray_transport.trajectory.JointStateCheck): chunks of another sample rate or channel count,
+empty, ragged or non-finite, out of order or repeated; joint states without the UR joints,
+non-finite or out of order. An audio dropout (a jump in first_sample_index) is heard as
+silence while detecting and discards that execution during calibration; a restarted capture
+(the index starts again) ends the execution being listened to.
 """
 
 from __future__ import annotations
 
 import hashlib
 import threading
+import time
+import zipfile
 from collections import deque
 from pathlib import Path
 
@@ -27,16 +36,25 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-from tray_transport.acoustics import NoiseProfile, OnsetDetector, StreamingOnset, band_score, binned_spectrogram
+from tray_transport.acoustics import (
+    AudioStreamCheck,
+    BadAudio,
+    NoiseProfile,
+    OnsetDetector,
+    StreamingOnset,
+    band_score,
+    binned_spectrogram,
+)
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
 from tray_transport.friction import TransportedObject
 from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
-from tray_transport.trajectory import TrajectoryRejected, sample
+from tray_transport.trajectory import BadJointState, JointStateCheck, TrajectoryRejected, sample, validate
 
 BIN = 0.002  # s, one controller step
+JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 
 
 def trajectory_key(msg: JointTrajectory) -> str:
@@ -65,6 +83,12 @@ class SlipDetectorNode(Node):
         config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.data_dir.mkdir(parents=True, exist_ok=True)
+        self._audio_check = AudioStreamCheck(
+            param("sample_rate", 44100, "Expected sample rate of the microphone, Hz"),
+            param("channels", 0, "Expected channel count (0: any; the first channel is used)"),
+        )
+        self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
+        self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
 
         self._lock = threading.Lock()
         self._audio: deque = deque(maxlen=4000)  # (first index, stamp ns, sample rate, samples) of recent chunks
@@ -98,7 +122,7 @@ class SlipDetectorNode(Node):
                         NoiseProfile(data["mean"], data["spread"]), float(data["threshold"]),
                     )
                     detectors[path.stem] = (detector, float(data["until"]))
-            except (OSError, KeyError, ValueError) as error:
+            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
                 self.get_logger().warn(f"skipping noise reference {path}: {error}")
         return detectors
 
@@ -115,8 +139,11 @@ class SlipDetectorNode(Node):
             scores.append(band_score(others.zscore(spectrogram), spectrogram)[bins <= execution["until"]].max())
         profile = NoiseProfile.from_spectrograms(spectrograms)
         threshold = float(max(scores)) + self.margin
-        np.savez(self.data_dir / f"{key}.npz", bin_times=bins, sample_rate=fs, mean=profile.mean, spread=profile.spread,
-                 threshold=threshold, until=execution["until"], margin=self.margin, trials=len(trials))
+        temporary = self.data_dir / f"{key}.npz.tmp"
+        with open(temporary, "wb") as stream:
+            np.savez(stream, bin_times=bins, sample_rate=fs, mean=profile.mean, spread=profile.spread,
+                     threshold=threshold, until=execution["until"], margin=self.margin, trials=len(trials))
+        temporary.replace(self.data_dir / f"{key}.npz")  # a crash mid-write never leaves a torn reference
         self._detectors[key] = (OnsetDetector("profile", bins, fs, profile, threshold), execution["until"])
         return f"{key}: {len(trials)} executions, threshold {threshold:.2f}"
 
@@ -136,20 +163,32 @@ class SlipDetectorNode(Node):
 
     # Streams ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
+        stamp, arrival = time_to_nanoseconds(msg.header.stamp), time.monotonic()
+        try:
+            self._joint_state_check.check(stamp, msg.name, msg.position, msg.velocity, arrival)
+        except BadJointState as error:
+            self.get_logger().warning(f"ignoring a joint state: {error}", throttle_duration_sec=5.0)
+            return
         with self._lock:
-            self._joint_states.append((time_to_nanoseconds(msg.header.stamp), msg))
+            self._joint_states.append((stamp, msg))
+            self._joint_state_arrival = arrival
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
-            trajectory = trajectory_from_msg(msg).reordered(self.robot.joint_names)
-        except (TrajectoryRejected, ValueError) as error:
+            trajectory = trajectory_from_msg(msg)
+            validate(trajectory, self.robot.joint_names)
+            trajectory = trajectory.reordered(self.robot.joint_names)
+        except TrajectoryRejected as error:
             self.get_logger().warn(f"ignoring a trajectory: {error}")
             return
         start_ns = time_to_nanoseconds(msg.header.stamp) or self.get_clock().now().nanoseconds
         with self._lock:
             q_start = self._joint_states[-1][1] if self._joint_states else None
-        if q_start is None:
-            self.get_logger().warn("ignoring a trajectory before any /joint_states")
+            age = time.monotonic() - self._joint_state_arrival
+        if q_start is None or age > JOINT_STATE_TIMEOUT:
+            self.get_logger().warn(
+                "ignoring a trajectory: " + ("no /joint_states yet" if q_start is None else f"/joint_states stalled {age:.2f} s")
+            )
             return
         index = [list(q_start.name).index(n) for n in self.robot.joint_names]
         executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
@@ -164,12 +203,30 @@ class SlipDetectorNode(Node):
             }
 
     def _on_audio(self, msg: AudioChunk) -> None:
-        samples = np.asarray(msg.data, dtype=np.float32)
-        if msg.channels != 1:
-            samples = samples.reshape(-1, msg.channels)[:, 0]
         stamp = time_to_nanoseconds(msg.header.stamp)
+        try:
+            chunk = self._audio_check.check(stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data)
+        except BadAudio as error:
+            self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
+            return
+        samples = chunk.samples
         with self._lock:
             run = self._running
+            if chunk.gap:
+                self.get_logger().warning(
+                    f"audio dropout: {chunk.gap} frames ({chunk.gap / msg.sample_rate * 1e3:.1f} ms) missing before "
+                    f"first_sample_index {msg.first_sample_index}"
+                    + (" (heard as silence)" if run and not self._calibrating else ""),
+                    throttle_duration_sec=2.0,
+                )
+                if run is not None:
+                    run["gaps"] = run.get("gaps", 0) + chunk.gap
+            if chunk.restarted:
+                self.get_logger().warning(
+                    "audio capture restarted (first_sample_index went back)"
+                    + ("; the execution being listened to is ignored" if run else "")
+                )
+                self._running = run = None
             if run is None:
                 return
             fs = msg.sample_rate
@@ -193,7 +250,11 @@ class SlipDetectorNode(Node):
 
     def _finish(self, run) -> None:
         """Called with the lock held once an execution's audio is over."""
-        if self._calibrating and run["audio"]:
+        if self._calibrating and run.get("gaps"):
+            self.get_logger().warning(
+                f"calibration: an execution of {run['key']} had {run['gaps']} frames of audio missing; it is not used"
+            )
+        elif self._calibrating and run["audio"]:
             fs, motion_index = run["sample_rate"], run["motion_index"]
             first = run["audio"][0][0]
             audio = np.concatenate([a for _, a in run["audio"]])
