@@ -97,7 +97,7 @@ class PlannerSettings:
     max_planning_time: float = 10.0  # s
     qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
     working_band: float = 0.3  # rows this close to a bound (in their unit) enter the QP
-    friction_band_unit: float = 10.0  # m/s^2: the unit of the friction rows' slack for the band
+    friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
 
 
 @dataclasses.dataclass
@@ -139,6 +139,16 @@ class PlanResult:
         return JointTrajectoryData(
             tuple(joint_names), times, self.positions[1:], self.velocities[1:], self.accelerations[1:]
         )
+
+
+def _per_joint(matrix: np.ndarray, n: int) -> np.ndarray:
+    """kron(matrix, I_n): the same map for each of n joints, the joint index running fastest."""
+    matrix = np.atleast_2d(matrix)
+    rows, columns = matrix.shape
+    blocks = np.zeros((rows, n, columns, n))
+    joints = np.arange(n)
+    blocks[:, joints, :, joints] = matrix
+    return blocks.reshape(rows * n, columns * n)
 
 
 class _Grid:
@@ -358,26 +368,26 @@ class _FixedStepSQP:
         self.n_u = self.k * self.n
         self.q_start, self.q_goal, self.t = q_start, q_goal, t_step
         self.grid = _Grid(self.horizon, t_step)
-        n, eye = self.n, np.eye(self.n)
+        n = self.n
         self.a_max = settings.acceleration_limit * np.ones(n)
         self.j_max = settings.jerk_limit * np.ones(n)
         self.v_max = settings.velocity_scale * self.robot.velocity_limit * (1 - 1e-3)
         self.lower, self.upper = self.robot.lower + 1e-3, self.robot.upper - 1e-3
         self.scale = np.tile(self.a_max, self.k)  # u = scale * w
 
-        self.jerk_rows = np.kron(self.grid.jerk, eye) * self.scale  # (H n, K n) in w
+        self.jerk_rows = _per_joint(self.grid.jerk, n) * self.scale  # (H n, K n) in w
         jerk_weight = np.tile(1.0 / self.j_max**2, self.horizon)
         self.hessian_jerk = 2.0 * self.jerk_rows.T @ (jerk_weight[:, None] * self.jerk_rows)
         # Proximal metric: step length in scaled accelerations plus, weighted, in joint positions
         # at the waypoints; position changes tilt the tray, and that is where the
         # linearisation of the friction cone fails first.
-        waypoint_positions = np.kron(self.grid.pos[1 : self.horizon], eye) * self.scale
+        waypoint_positions = _per_joint(self.grid.pos[1 : self.horizon], n) * self.scale
         self.proximal_metric = np.eye(self.n_u) + settings.position_proximal_weight * (
             waypoint_positions.T @ waypoint_positions
         )
         self.equality = np.zeros((2 * n, self.n_u + 1))
-        self.equality[:n, : self.n_u] = np.kron(self.grid.pos[self.horizon], eye) * self.scale
-        self.equality[n:, : self.n_u] = np.kron(self.grid.vel[self.horizon], eye) * self.scale
+        self.equality[:n, : self.n_u] = _per_joint(self.grid.pos[self.horizon], n) * self.scale
+        self.equality[n:, : self.n_u] = _per_joint(self.grid.vel[self.horizon], n) * self.scale
         self.equality_rhs = np.concatenate([q_goal - q_start, np.zeros(n)])
 
         self.objects = problem.objects if problem.friction is not None else []
@@ -395,7 +405,7 @@ class _FixedStepSQP:
         """Constraint points (in steps) and the linear rows that depend on them."""
         points = np.unique(np.concatenate([self.base_points, self.extra_points]))
         self.points = points[(points > 0.0) & (points < self.horizon)]
-        eye, count = np.eye(self.n), len(self.points)
+        count = len(self.points)
         self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
@@ -403,8 +413,8 @@ class _FixedStepSQP:
         linear_rows = np.vstack(
             [
                 self.jerk_rows,
-                np.kron(self.ev_map, eye) * self.scale,
-                np.kron(self.eq_map, eye) * self.scale,
+                _per_joint(self.ev_map, self.n) * self.scale,
+                _per_joint(self.eq_map, self.n) * self.scale,
                 np.eye(self.n_u),
             ]
         )
