@@ -25,4 +25,4 @@ planner:
     check_rate: 500.0           # Hz: the controller's rate, at which the result is verified
     max_planning_time: 10.0     # s
     working_band: 0.3
-    friction_band_unit: 10.0    # m/s^2
+    friction_band_unit: 1.0     # m/s^2
