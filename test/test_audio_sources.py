@@ -209,7 +209,9 @@ def test_device_source_captures_the_played_signal_with_adc_stamps(pulse, tmp_pat
     played_from = time.time_ns()
     pulse.play(path)
     played_until = time.time_ns()
-    time.sleep(0.3)
+    handed_over = len(arrivals)  # the stream lags by up to ~0.6 s: capture 1.5 s more
+    while len(arrivals) < handed_over + 1.5 * RATE / 1024 and time.monotonic() < deadline + 15:
+        time.sleep(0.01)
     source.stop()
     blocks = source.take()
     assert len(arrivals) == len(blocks) > len(signal) / 1024
