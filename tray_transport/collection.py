@@ -199,3 +199,41 @@ class CollectionGrid:
             *self.endpoints(execution.direction), execution.acceleration_limit, execution.jerk_limit, rate=rate
         )
 
+
+
+@dataclasses.dataclass
+class RecordedTrial:
+    """One recorded execution's microphone signal, aligned to its motion start."""
+
+    audio: np.ndarray  # float32 samples of the first channel, [-1, 1]
+    audio_start: float  # s, time of audio[0] relative to the motion start (negative: before it)
+    sample_rate: int  # Hz
+
+
+def load_recorded_trial(bag_path, audio_topic: str | None = None) -> RecordedTrial:
+    """The audio of a bag written by `tray-transport collect`, gaps (dropped chunks) filled with zeros.
+
+    The motion start is the header stamp of the planned trajectory in the bag; `audio_topic`
+    None takes the bag's only AudioChunk topic.
+    """
+    from tray_transport.recording import read_bag
+
+    chunks, motion_start_ns = [], None
+    for topic, _, msg in read_bag(bag_path):
+        msgtype = type(msg).__name__  # rosbags names classes like trajectory_msgs__msg__JointTrajectory
+        if msgtype.endswith("__JointTrajectory"):
+            motion_start_ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        elif msgtype.endswith("__AudioChunk") and (audio_topic is None or topic == audio_topic):
+            chunks.append(msg)
+    if motion_start_ns is None or not chunks:
+        raise ValueError(f"{bag_path} holds no planned trajectory or no audio")
+    chunks.sort(key=lambda c: c.first_sample_index)
+    first, rate = chunks[0], int(chunks[0].sample_rate)
+    frames = [np.asarray(c.data, dtype=np.float32).reshape(-1, max(1, c.channels))[:, 0] for c in chunks]
+    total = chunks[-1].first_sample_index + len(frames[-1]) - first.first_sample_index
+    audio = np.zeros(total, dtype=np.float32)
+    for chunk, samples in zip(chunks, frames):
+        offset = chunk.first_sample_index - first.first_sample_index
+        audio[offset : offset + len(samples)] = samples
+    first_ns = first.header.stamp.sec * 10**9 + first.header.stamp.nanosec
+    return RecordedTrial(audio, (first_ns - motion_start_ns) * 1e-9, rate)

@@ -4,7 +4,10 @@ Listens to the contact microphone (AudioChunk on `audio_topic`), /joint_states a
 trajectories sent to the controller. Each trajectory is identified by its points; object-free
 executions recorded during calibration (/slip_detector/calibrate, std_srvs/SetBool: true
 starts, false stops and builds the references) give that trajectory's per-(time, frequency)
-noise profile and a leave-one-out threshold, stored under `data_dir`. When a calibrated
+noise profile and a leave-one-out threshold, stored under `data_dir`. Each calibration
+execution is written to `data_dir/calibration/` as soon as it ends, so a calibration
+interrupted by a crash (of this node or of whoever drives it) goes on where it stopped;
+building the references consumes those files. When a calibrated
 trajectory runs, its bins are scored causally (tray_transport.acoustics.StreamingOnset); the
 first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
 /joint_states stamp, that joint state, the planned tray velocity and acceleration at the
@@ -20,7 +23,10 @@ silence while detecting and discards that execution during calibration; a restar
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import math
+import os
 import threading
 import time
 import zipfile
@@ -28,7 +34,7 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -72,11 +78,12 @@ class SlipDetectorNode(Node):
         param = self._parameter
         audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
         trajectory_topic = param("trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories")
+        # The object on the tray may change between executions: these three can be set at run time.
         self.object = TransportedObject(
-            name=param("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
+            name=self._settable("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
             centroid=(0.0, 0.0, 0.0),
-            material=param("material", "", "Its material"),
-            mu_s=param("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))"),
+            material=self._settable("material", "", "Its material"),
+            mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
         )
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
         self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references"))
@@ -89,20 +96,23 @@ class SlipDetectorNode(Node):
         )
         self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
+        self.calibration_dir = self.data_dir / "calibration"
+        self.calibration_dir.mkdir(exist_ok=True)
 
         self._lock = threading.Lock()
+        self.add_on_set_parameters_callback(self._on_set_object)
         self._audio: deque = deque(maxlen=4000)  # (first index, stamp ns, sample rate, samples) of recent chunks
         self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
         self._calibrating = False
-        self._calibration: dict[str, list[np.ndarray]] = {}  # key -> object-free audio, aligned
-        self._calibration_meta: dict[str, dict] = {}  # key -> sample rate, bin times, peak-speed time
         self._running = None  # the execution being listened to
         # key -> (detector, time of the planned peak speed: onsets are looked for before it)
         self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._event_pub = self.create_publisher(SlipEvent, "/slip_events", reliable)
-        self.create_subscription(AudioChunk, audio_topic, self._on_audio, qos_profile_sensor_data)
+        # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
+        audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
+        self.create_subscription(AudioChunk, audio_topic, self._on_audio, audio_qos)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
         self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
@@ -110,6 +120,21 @@ class SlipDetectorNode(Node):
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    def _settable(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    def _on_set_object(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in ("object_name", "material", "mu_s")}
+        mu_s = changes.get("mu_s", self.object.mu_s)
+        if not (isinstance(mu_s, float) and math.isfinite(mu_s) and 0.0 < mu_s <= 2.0):
+            return SetParametersResult(successful=False, reason=f"mu_s must be a float in (0, 2], got {mu_s!r}")
+        with self._lock:
+            self.object = dataclasses.replace(
+                self.object, name=changes.get("object_name", self.object.name),
+                material=changes.get("material", self.object.material), mu_s=mu_s,
+            )
+        return SetParametersResult(successful=True)
 
     # References -------------------------------------------------------------------------------
     def _load_references(self) -> dict[str, tuple[OnsetDetector, float]]:
@@ -149,17 +174,37 @@ class SlipDetectorNode(Node):
 
     def _on_calibrate(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         with self._lock:
-            if request.data:
-                self._calibrating, self._calibration, self._calibration_meta = True, {}, {}
-                response.success, response.message = True, "calibrating: run the trajectories without objects"
-                return response
-            self._calibrating = False
-            calibration, executions = self._calibration, self._calibration_meta
-        results = [self._build_reference(key, trials, executions[key]) for key, trials in calibration.items()]
+            self._calibrating = request.data
+        if request.data:
+            waiting = len(list(self.calibration_dir.glob("*.npz")))
+            response.success = True
+            response.message = "calibrating: run the trajectories without objects" + (
+                f" ({waiting} executions of an interrupted calibration kept)" if waiting else ""
+            )
+            return response
+        results = []
+        for key, paths in self._stored_calibration().items():
+            trials, execution = [], None
+            for path in paths:
+                with np.load(path) as data:
+                    trials.append(data["audio"])
+                    execution = {"sample_rate": int(data["sample_rate"]), "bin_times": data["bin_times"],
+                                 "until": float(data["until"])}
+            results.append(self._build_reference(key, trials, execution))
+            if "threshold" in results[-1]:
+                for path in paths:
+                    path.unlink()
         response.success = bool(results) and all("threshold" in r for r in results)
         response.message = "; ".join(results) or "no executions were recorded"
         self.get_logger().info(f"calibration: {response.message}")
         return response
+
+    def _stored_calibration(self) -> dict[str, list[Path]]:
+        """Calibration executions on disk, by trajectory key (files <key>_<n>.npz)."""
+        stored: dict[str, list[Path]] = {}
+        for path in sorted(self.calibration_dir.glob("*.npz")):
+            stored.setdefault(path.stem.rsplit("_", 1)[0], []).append(path)
+        return stored
 
     # Streams ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -260,8 +305,15 @@ class SlipDetectorNode(Node):
             audio = np.concatenate([a for _, a in run["audio"]])
             offset = motion_index - first  # samples before the motion start
             aligned = audio[offset:] if offset >= 0 else np.concatenate([np.zeros(-offset), audio])
-            self._calibration.setdefault(run["key"], []).append(aligned)
-            self._calibration_meta[run["key"]] = {"sample_rate": fs, "bin_times": run["bin_times"], "until": run["until"]}
+            n = len(list(self.calibration_dir.glob(f"{run['key']}_*.npz")))
+            # Written whole under a temporary name, then renamed: a crash leaves no torn file.
+            partial = self.calibration_dir / f"{run['key']}_{n}.tmp"
+            with open(partial, "wb") as stream:
+                np.savez(stream, audio=aligned.astype(np.float32), sample_rate=fs, bin_times=run["bin_times"],
+                         until=run["until"])
+                stream.flush()
+                os.fsync(stream.fileno())
+            partial.rename(self.calibration_dir / f"{run['key']}_{n}.npz")
         self._running = None
 
     def _publish(self, run, onset: float, score: float) -> None:
