@@ -5,9 +5,11 @@ controller rate (500 Hz) and executes trajectory_msgs/JointTrajectory received o
 /scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
 
-Fast mode (`fast_mode: true`) runs on simulated time: the driver publishes /clock and
-advances it by one controller period per step, `fast_mode_steps_per_tick` steps every 2 ms
-of wall time, as fast as the machine allows; the other nodes run with use_sim_time.
+Fast mode (`fast_mode: true`) runs on simulated time: every 2 ms of wall time the driver
+advances the clock by `fast_mode_steps_per_tick` controller periods, as fast as the machine
+allows, publishing /clock once at the tick's end time and then the tick's joint states (so
+the clock never lags the data, and the other nodes, on use_sim_time, get one /clock message
+per tick rather than one per state).
 
 With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
 objects set through /mock/set_objects slide under the tray physics, a synthetic contact
@@ -94,7 +96,7 @@ class MockUR5eDriver(Node):
             self._start_workcell(config, param, reliable)
         if self._fast:
             self._clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-            self.create_timer(0.002, lambda: [self._fast_step() for _ in range(steps_per_tick)])
+            self.create_timer(0.002, lambda: self._fast_tick(steps_per_tick))
         else:
             self.create_timer(1.0 / rate, self._publish_state)
         self.get_logger().info(
@@ -108,10 +110,11 @@ class MockUR5eDriver(Node):
         """The driver's clock: wall (ROS) time, or the simulated time in fast mode."""
         return self._sim_ns if self._fast else self.get_clock().now().nanoseconds
 
-    def _fast_step(self) -> None:
-        self._sim_ns += self._period_ns
-        self._clock_pub.publish(Clock(clock=nanoseconds_to_time(self._sim_ns)))
-        self._publish_state()
+    def _fast_tick(self, steps: int) -> None:
+        self._clock_pub.publish(Clock(clock=nanoseconds_to_time(self._sim_ns + steps * self._period_ns)))
+        for _ in range(steps):
+            self._sim_ns += self._period_ns
+            self._publish_state()
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
