@@ -28,6 +28,7 @@ setup(
             "planner_node = tray_transport.nodes.planner_node:main",
             "trainer_node = tray_transport.nodes.trainer_node:main",
             "slip_detector_node = tray_transport.nodes.slip_detector_node:main",
+            "mic_capture_node = tray_transport.nodes.mic_capture_node:main",
             "tray-transport = tray_transport.cli:main",
         ],
     },

@@ -154,6 +154,10 @@ class FileSource:
             self._next_index += samples.shape[0]
         return blocks
 
+    @property
+    def frames_released(self) -> int:
+        return self._next_index
+
     def _due_ns(self, index: int) -> int:
         return self.start_ns + frames_to_ns(index, self.sample_rate)
 

@@ -1,0 +1,226 @@
+"""mic_capture_node: the contact microphone on /audio/contact_mic, from a sound device, a file or the simulator.
+
+Publishes tray_transport_interfaces/AudioChunk (float32 frames, interleaved; header.stamp = ROS
+time of the chunk's first frame; first_sample_index counted from capture start, so a gap
+shows as a jump) with sensor-data QoS, or reliable with `reliable: true`. `source` selects:
+
+- `device`: a PortAudio input (sounddevice) by name or index, stamped by PortAudio's ADC time
+  mapped to the ROS clock (offset between the stream's time base and the ROS clock measured
+  every `clock_sync_period`; see tray_transport.audio_sources.DeviceSource); input overflows
+  are counted and the frames they lost skipped in the index.
+- `file`: a WAV/FLAC file replayed at real speed from start-up (optionally looped).
+- `sim`: the simulator's /mock/contact_mic re-chunked to `chunk_frames`, indices and stamps
+  kept; jumps in its first_sample_index are counted as dropped frames.
+
+Counters (chunks, frames, overruns, dropped frames, restarts) go to /diagnostics
+(diagnostic_msgs/DiagnosticArray) and the log every `report_period`. `~/record`
+(std_srvs/SetBool) true starts recording the published chunks to rosbag2 (mcap) under
+`<record_dir>/contact_mic_<UTC time>/`, split into closed bags of `record_segment_s` (a crash
+loses at most the last), each message stamped with its publication time; false stops.
+"""
+
+from __future__ import annotations
+
+import array
+import datetime
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
+from std_srvs.srv import SetBool
+from tray_transport_interfaces.msg import AudioChunk
+
+from tray_transport.audio_sources import (
+    AudioBlock,
+    DeviceSource,
+    FileSource,
+    Rechunker,
+    check_chunk_frames,
+)
+from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
+from tray_transport.nodes.runner import run_node
+from tray_transport.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder
+
+SOURCES = ("device", "file", "sim")
+AUDIO_CHUNK_TYPE = "tray_transport_interfaces/msg/AudioChunk"
+
+
+class MicCaptureNode(Node):
+    def __init__(self):
+        super().__init__("mic_capture")
+        param = self._parameter
+        self.source_kind = param("source", "sim", 'Where the audio comes from: "device", "file" or "sim"')
+        chunk_frames = param("chunk_frames", 1024, "Frames per published AudioChunk (512-2048)")
+        self.audio_topic = param("audio_topic", "/audio/contact_mic", "Published AudioChunk topic")
+        self.frame_id = param("frame_id", "tray", "header.frame_id: the microphone's mounting frame")
+        reliable = param("reliable", False, "Publish with reliable QoS instead of sensor-data (best effort)")
+        device = param("device", "", "device: PortAudio device name (or a unique part) or index; empty: default input")
+        sample_rate = param("sample_rate", 44100, "device: sampling rate, Hz")
+        channels = param("channels", 1, "device: channels to capture")
+        clock_sync_period = param("clock_sync_period", 1.0, "device: s between measurements of the stream-to-ROS clock offset")
+        file_path = param("file_path", "", "file: the WAV/FLAC file to replay")
+        loop = param("loop", False, "file: start again at the end of the file")
+        sim_topic = param("sim_topic", "/mock/contact_mic", "sim: the simulator's AudioChunk topic")
+        self.record_segment_s = param("record_segment_s", 10.0, "Recordings are split into closed bags of this many s")
+        report_period = param("report_period", 5.0, "s between /diagnostics reports and log lines")
+        self.declare_parameter(
+            "record_dir", str(Path.home() / ".ros" / "tray_transport" / "recordings"),
+            ParameterDescriptor(description="~/record writes <record_dir>/contact_mic_<UTC time>/ (may be changed at run time)"),
+        )
+        try:
+            self._check(chunk_frames, sample_rate, channels, clock_sync_period, report_period)
+        except ValueError as error:
+            self.get_logger().fatal(f"bad parameters: {error}")
+            raise SystemExit(2) from error
+
+        self.qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE) if reliable else qos_profile_sensor_data
+        self._bag_qos = RELIABLE_QOS if reliable else SENSOR_DATA_QOS
+        self._publisher = self.create_publisher(AudioChunk, self.audio_topic, self.qos)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_service(SetBool, "~/record", self._on_record)
+        self.recorder: SegmentedRecorder | None = None
+        self.chunks = self.frames = 0
+        self.device = self.file = self.rechunker = None
+        try:
+            if self.source_kind == "device":
+                self._wake = self.create_guard_condition(self._publish_device_blocks)
+                self.device = DeviceSource(
+                    int(device) if device.isdigit() else (device or None), sample_rate, channels, chunk_frames,
+                    lambda: self.get_clock().now().nanoseconds, on_block=self._wake.trigger,
+                )
+                self.create_timer(clock_sync_period, self.device.sync_clock)
+                self.device.start()
+                self.hardware_id = self.device.device_name
+            elif self.source_kind == "file":
+                if not file_path:
+                    raise ValueError("source 'file' needs file_path")
+                self.file = FileSource(file_path, chunk_frames, self.get_clock().now().nanoseconds, loop)
+                self._file_timer = self.create_timer(chunk_frames / self.file.sample_rate / 4, self._publish_file_blocks)
+                self.hardware_id = file_path
+            else:
+                self.rechunker = Rechunker(chunk_frames)
+                self.create_subscription(AudioChunk, sim_topic, self._on_sim_chunk,
+                                         QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+                self.hardware_id = sim_topic
+        except ValueError as error:
+            self.get_logger().fatal(f"cannot open the {self.source_kind} source: {error}")
+            raise SystemExit(2) from error
+        self.create_timer(report_period, self._report)
+        self.get_logger().info(f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self.audio_topic}, "
+                               f"{chunk_frames} frames per chunk, {'reliable' if reliable else 'sensor-data'} QoS")
+
+    def _parameter(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    def _check(self, chunk_frames, sample_rate, channels, clock_sync_period, report_period) -> None:
+        if self.source_kind not in SOURCES:
+            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source_kind!r}")
+        check_chunk_frames(chunk_frames)
+        if sample_rate <= 0 or channels < 1:
+            raise ValueError(f"sample_rate must be > 0 and channels >= 1, got {sample_rate} and {channels}")
+        if min(clock_sync_period, report_period, self.record_segment_s) <= 0:
+            raise ValueError("clock_sync_period, report_period and record_segment_s must be > 0 s")
+
+    # Sources -----------------------------------------------------------------------------------
+    def _publish_device_blocks(self) -> None:
+        for block in self.device.take():
+            self._publish(block)
+
+    def _publish_file_blocks(self) -> None:
+        for block in self.file.take(self.get_clock().now().nanoseconds):
+            self._publish(block)
+        if self.file.finished:
+            self._file_timer.cancel()
+            self.get_logger().info(f"replayed {self.file.frames_released} frames of {self.hardware_id}")
+
+    def _on_sim_chunk(self, msg: AudioChunk) -> None:
+        samples = np.asarray(msg.data, dtype=np.float32).reshape(-1, max(1, msg.channels))
+        block = AudioBlock(samples, msg.sample_rate, msg.first_sample_index, time_to_nanoseconds(msg.header.stamp))
+        for chunk in self.rechunker.push(block):
+            self._publish(chunk)
+
+    def _publish(self, block: AudioBlock) -> None:
+        msg = AudioChunk()
+        msg.header.stamp = nanoseconds_to_time(block.stamp_ns)
+        msg.header.frame_id = self.frame_id
+        msg.sample_rate = block.sample_rate
+        msg.channels = block.channels
+        msg.first_sample_index = block.first_sample_index
+        msg.data = array.array("f", np.ascontiguousarray(block.samples, dtype=np.float32).tobytes())  # interleaved
+        self._publisher.publish(msg)
+        self.chunks += 1
+        self.frames += block.frames
+        if self.recorder is not None:
+            self.recorder.write(self.audio_topic, self.get_clock().now().nanoseconds, serialize_message(msg))
+
+    # Counters, recording -----------------------------------------------------------------------
+    def counters(self) -> dict[str, int]:
+        source = self.device or self.rechunker
+        return {
+            "chunks": self.chunks,
+            "frames": self.frames,
+            "overruns": getattr(source, "overruns", 0),
+            "dropped_frames": getattr(source, "dropped_frames", 0),
+            "restarts": getattr(source, "restarts", 0),
+        }
+
+    def _report(self) -> None:
+        counters = self.counters()
+        status = DiagnosticStatus(name=f"{self.get_name()}: contact microphone ({self.source_kind})", hardware_id=self.hardware_id)
+        lossy = counters["overruns"] or counters["dropped_frames"]
+        status.level = DiagnosticStatus.WARN if lossy else DiagnosticStatus.OK
+        status.message = "samples lost" if lossy else "ok"
+        values = {**counters, "recording": str(self.recorder.folder) if self.recorder else ""}
+        if self.device is not None:
+            values["clock_offset_ns"] = self.device.clock_offset_ns
+            values["clock_offset_uncertainty_ns"] = self.device.clock_offset_uncertainty_ns
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        report = DiagnosticArray(status=[status])
+        report.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(report)
+        self.get_logger().info(", ".join(f"{k} {v}" for k, v in values.items() if v != ""))
+
+    def _on_record(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        if request.data:
+            if self.recorder is not None:
+                response.success, response.message = False, f"already recording to {self.recorder.folder}"
+                return response
+            stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S_%fZ")
+            folder = Path(self.get_parameter("record_dir").value).expanduser() / f"contact_mic_{stamp}"
+            try:
+                self.recorder = SegmentedRecorder(folder, self.record_segment_s)
+            except OSError as error:
+                response.success, response.message = False, f"cannot record to {folder}: {error}"
+                return response
+            self.recorder.add_topic(self.audio_topic, AUDIO_CHUNK_TYPE, self._bag_qos)
+            response.success, response.message = True, str(folder)
+        elif self.recorder is None:
+            response.success, response.message = False, "not recording"
+        else:
+            recorder, self.recorder = self.recorder, None
+            recorder.close()
+            response.success = True
+            response.message = f"{recorder.folder}: {recorder.message_count} chunks in {recorder.segments_closed} bag(s)"
+        self.get_logger().info(f"record {request.data}: {response.message}")
+        return response
+
+    def destroy_node(self):
+        if self.device is not None:
+            self.device.stop()
+        if self.file is not None:
+            self.file.close()
+        if self.recorder is not None:
+            self.recorder.close()  # Ctrl-C leaves the last segment complete too
+        super().destroy_node()
+
+
+def main(args=None):
+    run_node(MicCaptureNode, args)
+
+
+if __name__ == "__main__":
+    main()
