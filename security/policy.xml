@@ -125,18 +125,20 @@
       </profiles>
     </enclave>
     <enclave path="/tray_transport/mic_capture_node">
-      <!-- mic_capture_node is not written yet: node name and topic as README plans them. -->
       <profiles>
         <profile ns="/" node="mic_capture">
           <topics publish="ALLOW">
             <topic>/audio/contact_mic</topic>
+            <topic>/diagnostics</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>
           <topics subscribe="ALLOW">
+            <topic>/mock/contact_mic</topic>
             <topic>/clock</topic>
           </topics>
           <services reply="ALLOW">
+            <service>/mic_capture/record</service>
             <service>/mic_capture/describe_parameters</service>
             <service>/mic_capture/get_parameter_types</service>
             <service>/mic_capture/get_parameters</service>
@@ -166,6 +168,7 @@
             <topic>/mock/contact_mic</topic>
             <topic>/mock/object_truth</topic>
             <topic>/mock/slip_onsets</topic>
+            <topic>/diagnostics</topic>
             <topic>/clock</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
@@ -176,6 +179,7 @@
             <service>/slip_detector/calibrate</service>
             <service>/mock/set_objects</service>
             <service>/mock/reset_objects</service>
+            <service>/mic_capture/record</service>
             <service>/planner/get_parameters</service>
             <service>/planner/list_parameters</service>
             <service>/planner/describe_parameters</service>

@@ -25,8 +25,9 @@ NODE_ENCLAVES = {
     "mock_ur5e_driver.py": ("/tray_transport/mock_ur5e_driver_node", "mock_ur5e_driver.yaml"),
     "slip_detector_node.py": ("/tray_transport/slip_detector_node", None),
     "trainer_node.py": ("/tray_transport/trainer_node", None),
+    "mic_capture_node.py": ("/tray_transport/mic_capture_node", None),
 }
-ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/mic_capture_node", "/tray_transport/operator"]
+ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/operator"]
 PARAMETER_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
                       "list_parameters", "set_parameters", "set_parameters_atomically")
 
@@ -114,6 +115,8 @@ def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
         return node.value
     if isinstance(node, ast.Name):
         return names.get(node.id)
+    if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "self":
+        return names.get(f"self.{node.attr}")
     if isinstance(node, ast.Attribute) and node.attr == "value" and isinstance(node.value, ast.Call):
         call = node.value  # self.get_parameter("x").value
         if getattr(call.func, "attr", "") == "get_parameter":
@@ -137,13 +140,16 @@ def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
     for assign in (n for n in ast.walk(tree) if isinstance(n, ast.Assign)):
         value = _literal(assign.value, defaults, names) if isinstance(assign.value, ast.Call) else None
         for target in assign.targets:
-            if isinstance(target, ast.Name) and value and value.startswith("/"):
-                names[target.id] = value
+            key = ast.unparse(target)  # a local name or self.<attribute>
+            if value and value.startswith("/") and (isinstance(target, (ast.Name, ast.Attribute))):
+                names[key] = value
     for call in calls:
         kind = getattr(call.func, "attr", "")
         if kind not in ("create_publisher", "create_subscription", "create_service", "create_client"):
             continue
         name = _literal(call.args[1], defaults, names)
+        if name and name.startswith("~/"):  # private to the node
+            name = f"/{node_name}/{name[2:]}"
         assert name and name.startswith("/"), f"{path.name}: cannot read the name of {ast.unparse(call)}"
         if kind == "create_publisher":
             used["publish"].add("rt" + name)
