@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Takes a fresh Debian 12 / Python 3.11 machine to a working tray_transport install:
-#   1. Debian packages (PortAudio for sounddevice, CMake and a compiler for msg_defs/),
+#   1. Debian packages (PortAudio for sounddevice, CMake and a compiler for msg_defs/,
+#      xmllint, openssl and ip for the security and network-isolation tests),
 #   2. .venv with every Python dependency from requirements.txt (ROS 2 Jazzy from wheels),
 #   3. tray_transport_interfaces built from msg_defs/ and installed into .venv,
 #   4. this package installed editable into .venv.
@@ -18,7 +19,7 @@ up_to_date() { [ -f "$stamps/$1" ] && [ "$(cat "$stamps/$1")" = "$2" ]; }
 mark_done() { mkdir -p "$stamps"; echo "$2" > "$stamps/$1"; }
 
 # 1. Debian packages ------------------------------------------------------------------
-apt_packages=(libportaudio2 cmake g++ make pulseaudio pulseaudio-utils libasound2-plugins)
+apt_packages=(libportaudio2 cmake g++ make pulseaudio pulseaudio-utils libasound2-plugins libxml2-utils openssl iproute2)
 missing=()
 for p in "${apt_packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
