@@ -13,6 +13,9 @@ Beside it, in the same run:
   inscribed 16-gon (mu cos(pi/16) = 0.981 mu); its 500 Hz samples are checked on the exact cone.
 - The closed-form level-tray bound 2 sqrt(d / (mu_s g)): bang-bang at mu_s g along the line.
 
+Planning time is wall-clock (median, p95) and, beside it, the process's CPU time (median),
+which stays meaningful when other jobs share the machine; the load average is recorded.
+
 Run:  .venv/bin/python bench/bench_planner.py [--runs 20]
 Writes bench/results/planner.json.
 """
@@ -130,9 +133,11 @@ def main() -> dict:
     for mu_s in (0.17, 0.21, 0.30):
         for count in (1, 4):
             objects = objects_for(mu_s, count)
-            latencies, plans = [], []
+            latencies, cpu_times, plans = [], [], []
             for _ in range(args.runs):
+                cpu_start = time.process_time()
                 plan = planner.plan(TransportProblem(q_start, q_goal, objects, FrictionModel.coulomb()))
+                cpu_times.append(time.process_time() - cpu_start)
                 latencies.append(plan.planning_time)
                 plans.append(plan)
             plan = plans[-1]
@@ -143,6 +148,8 @@ def main() -> dict:
                 "duration_s": round(plan.duration, 4),
                 "planning_median_ms": round(1e3 * float(np.median(latencies)), 1),
                 "planning_p95_ms": round(1e3 * float(np.percentile(latencies, 95)), 1),
+                # CPU time of this process: what the plan costs when other jobs share the cores.
+                "planning_cpu_median_ms": round(1e3 * float(np.median(cpu_times)), 1),
                 "sqp_iterations": plan.sqp_iterations,
                 "qp_solves": plan.qp_solves,
                 "search_steps": plan.search_steps,
@@ -171,7 +178,11 @@ def main() -> dict:
         "paper": {"coulomb_cube_duration_s": 1.124, "coulomb_range_s": [1.058, 1.226]},
         "targets": {"planning_median_ms": 250, "violations_500hz": 0},
         "runs_per_case": args.runs,
-        "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
+        "machine": {
+            "python": sys.version.split()[0],
+            "platform": platform.platform(),
+            "load_average_1_5_15_min_at_end": [round(x, 2) for x in os.getloadavg()],
+        },
         "command": "python bench/bench_planner.py --runs %d" % args.runs,
         "date": time.strftime("%Y-%m-%d"),
     }
