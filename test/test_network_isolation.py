@@ -2,15 +2,17 @@
 
 Host A runs the mock driver and planner_node; host B runs probe participants (this file run
 as a script). Each host has its own loopback and its own /dev/shm (Fast DDS's shared-memory
-transport would otherwise join processes of the same machine whatever the network says).
+transport could otherwise join processes of one machine whatever the network says).
 
 (a) Under the project's settings (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, as
-    tray_transport.ros_env sets) nothing on B sees A's nodes, reaches the driver's trajectory
-    topic or /plan_transport, even a participant on B that multicasts on its subnet and names
-    A's address as a static peer. A probe on A itself (the control) does all three.
+    tray_transport.ros_env sets) a participant on B, with the same settings or multicasting on
+    its subnet, neither sees A's nodes nor reaches the driver's trajectory topic or
+    /plan_transport; a probe on A itself (the control) does all three. A participant on B that
+    names A's address in ROS_STATIC_PEERS does reach them (a strict xfail: LOCALHOST is no
+    firewall); with security/fastdds_loopback_only.xml it does not.
 (b) With the multi-host opt-in (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both hosts, or
-    ROS_STATIC_PEERS=<the other host's address>) a planner_node on A plans the paper's task
-    for a client on B.
+    ROS_STATIC_PEERS=<the other host's address> on both) a planner_node on A plans the paper's
+    task for a client on B.
 
 All traffic stays inside the namespaces; they are removed at the end. Needs root and `ip`.
 """
