@@ -110,7 +110,7 @@ class MicCaptureNode(Node):
             self.get_logger().fatal(f"cannot open the {self.source_kind} source: {error}")
             raise SystemExit(2) from error
         self.create_timer(report_period, self._report)
-        self.get_logger().info(f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self.audio_topic}, "
+        self.get_logger().info(f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self._publisher.topic_name}, "
                                f"{chunk_frames} frames per chunk, {'reliable' if reliable else 'sensor-data'} QoS")
 
     def _parameter(self, name, default, description):
@@ -155,7 +155,7 @@ class MicCaptureNode(Node):
         self.chunks += 1
         self.frames += block.frames
         if self.recorder is not None:
-            self.recorder.write(self.audio_topic, self.get_clock().now().nanoseconds, serialize_message(msg))
+            self.recorder.write(self._publisher.topic_name, self.get_clock().now().nanoseconds, serialize_message(msg))
 
     # Counters, recording -----------------------------------------------------------------------
     def counters(self) -> dict[str, int]:
@@ -196,7 +196,7 @@ class MicCaptureNode(Node):
             except OSError as error:
                 response.success, response.message = False, f"cannot record to {folder}: {error}"
                 return response
-            self.recorder.add_topic(self.audio_topic, AUDIO_CHUNK_TYPE, self._bag_qos)
+            self.recorder.add_topic(self._publisher.topic_name, AUDIO_CHUNK_TYPE, self._bag_qos)  # as remapped
             response.success, response.message = True, str(folder)
         elif self.recorder is None:
             response.success, response.message = False, "not recording"
