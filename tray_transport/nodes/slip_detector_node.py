@@ -60,6 +60,7 @@ from tray_transport.sim.tray_physics import robot_tray_motion
 from tray_transport.trajectory import BadJointState, JointStateCheck, TrajectoryRejected, sample, validate
 
 BIN = 0.002  # s, one controller step
+MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 
 
@@ -104,7 +105,9 @@ class SlipDetectorNode(Node):
         self._audio: deque = deque(maxlen=4000)  # (first index, stamp ns, sample rate, samples) of recent chunks
         self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
         self._calibrating = False
-        self._running = None  # the execution being listened to
+        # Executions being listened to, oldest first: audio lags the trajectories, so the next one
+        # may arrive before the previous one's audio is over; each is finished by audio time.
+        self._runs: deque = deque(maxlen=MAX_RUNS)
         # key -> (detector, time of the planned peak speed: onsets are looked for before it)
         self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
 
@@ -242,10 +245,12 @@ class SlipDetectorNode(Node):
         speeds = [np.linalg.norm(self.robot.point_velocity(a, b)) for a, b in zip(q, qd)]
         key = trajectory_key(msg)
         with self._lock:
-            self._running = {
+            if len(self._runs) == MAX_RUNS:
+                self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
+            self._runs.append({
                 "key": key, "start_ns": start_ns, "trajectory": executed, "bin_times": times,
                 "until": float(times[int(np.argmax(speeds))]), "audio": [], "stream": None, "sample_rate": None,
-            }
+            })
 
     def _on_audio(self, msg: AudioChunk) -> None:
         stamp = time_to_nanoseconds(msg.header.stamp)
@@ -256,42 +261,43 @@ class SlipDetectorNode(Node):
             return
         samples = chunk.samples
         with self._lock:
-            run = self._running
             if chunk.gap:
                 self.get_logger().warning(
                     f"audio dropout: {chunk.gap} frames ({chunk.gap / msg.sample_rate * 1e3:.1f} ms) missing before "
                     f"first_sample_index {msg.first_sample_index}"
-                    + (" (heard as silence)" if run and not self._calibrating else ""),
+                    + (" (heard as silence)" if self._runs and not self._calibrating else ""),
                     throttle_duration_sec=2.0,
                 )
-                if run is not None:
+                for run in self._runs:
                     run["gaps"] = run.get("gaps", 0) + chunk.gap
             if chunk.restarted:
                 self.get_logger().warning(
                     "audio capture restarted (first_sample_index went back)"
-                    + ("; the execution being listened to is ignored" if run else "")
+                    + ("; the executions being listened to are ignored" if self._runs else "")
                 )
-                self._running = run = None
-            if run is None:
-                return
-            fs = msg.sample_rate
-            duration_ns = int((run["trajectory"].duration + 0.05) * 1e9)
-            if stamp > run["start_ns"] + duration_ns:
-                self._finish(run)
-                return
-            motion_index = msg.first_sample_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
-            if self._calibrating:
-                run["sample_rate"] = fs
-                run.setdefault("motion_index", motion_index)
-                run["audio"].append((msg.first_sample_index, samples))
-                return
-            reference = self._detectors.get(run["key"])
-            if reference is None:
-                return
-            if run["stream"] is None:
-                run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
-            if run["stream"].onset is None and run["stream"].feed(msg.first_sample_index, samples) is not None:
-                self._publish(run, run["stream"].onset, max(run["stream"].scores))
+                self._runs.clear()
+            for run in list(self._runs):
+                if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
+                    self._finish(run)
+                else:
+                    self._listen(run, msg, stamp, samples)
+
+    def _listen(self, run, msg: AudioChunk, stamp: int, samples: np.ndarray) -> None:
+        """Called with the lock held: one chunk of an execution's audio."""
+        fs = msg.sample_rate
+        motion_index = msg.first_sample_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
+        if self._calibrating:
+            run["sample_rate"] = fs
+            run.setdefault("motion_index", motion_index)
+            run["audio"].append((msg.first_sample_index, samples))
+            return
+        reference = self._detectors.get(run["key"])
+        if reference is None:
+            return
+        if run["stream"] is None:
+            run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
+        if run["stream"].onset is None and run["stream"].feed(msg.first_sample_index, samples) is not None:
+            self._publish(run, run["stream"].onset, max(run["stream"].scores))
 
     def _finish(self, run) -> None:
         """Called with the lock held once an execution's audio is over."""
@@ -314,7 +320,7 @@ class SlipDetectorNode(Node):
                 stream.flush()
                 os.fsync(stream.fileno())
             partial.rename(self.calibration_dir / f"{run['key']}_{n}.npz")
-        self._running = None
+        self._runs.remove(run)
 
     def _publish(self, run, onset: float, score: float) -> None:
         onset_ns = run["start_ns"] + int(round(onset * 1e9))
