@@ -101,6 +101,64 @@ def _skew(w: np.ndarray) -> np.ndarray:
     return out
 
 
+_BATCHED_MIN_POINTS = 150  # below this the per-point Pinocchio loop is faster (0.3 ms at 63 points)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3), broadcast; cheaper than np.cross on small arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _is_serial_z_chain(model) -> bool:
+    """Whether every joint turns about its own z axis and follows the previous one (the UR arm)."""
+    return all(
+        model.joints[j].shortname() == "JointModelRZ" and model.parents[j] == j - 1 for j in range(1, model.njoints)
+    )
+
+
+def _batched_values(robot: TrayRobot, q, qd, qdd, centroids) -> InertialKinematics:
+    """inertial_kinematics without derivatives, all N states at once (serial z-axis chains only).
+
+    The forward pass in base_link axes with classical quantities: for each joint, its origin,
+    rotation, angular velocity and acceleration, and the velocity and acceleration of its origin;
+    then those of every centroid. 2.4x faster than the per-point loop for 2000 points.
+    """
+    model = robot.model
+    n_points = q.shape[0]
+    rotation = np.broadcast_to(np.eye(3), (n_points, 3, 3))
+    omega, alpha, velocity, acceleration = (np.zeros((n_points, 3)) for _ in range(4))
+    for j in range(1, model.njoints):
+        placement = model.jointPlacements[j]
+        lever = rotation @ placement.translation  # parent joint origin -> this joint's origin
+        acceleration = acceleration + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
+        velocity = velocity + _cross(omega, lever)
+        fixed = rotation @ placement.rotation
+        cos, sin = np.cos(q[:, j - 1, None]), np.sin(q[:, j - 1, None])
+        rotation = np.empty((n_points, 3, 3))
+        rotation[:, :, 0] = cos * fixed[:, :, 0] + sin * fixed[:, :, 1]
+        rotation[:, :, 1] = cos * fixed[:, :, 1] - sin * fixed[:, :, 0]
+        rotation[:, :, 2] = axis = fixed[:, :, 2]
+        spin = axis * qd[:, j - 1, None]
+        alpha = alpha + axis * qdd[:, j - 1, None] + _cross(omega, spin)
+        omega = omega + spin
+    tray = model.frames[robot.tray_frame].placement
+    tray_rotation = rotation @ tray.rotation
+    # Last joint's origin -> each centroid, (N, m, 3).
+    lever = (rotation @ tray.translation)[:, None, :] + np.einsum("nij,mj->nmi", tray_rotation, centroids)
+    omega, alpha = omega[:, None, :], alpha[:, None, :]
+    point_velocity = velocity[:, None, :] + _cross(omega, lever)
+    point_acceleration = acceleration[:, None, :] + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
+    return InertialKinematics(
+        acceleration=point_acceleration - model.gravity.linear,
+        velocity=point_velocity,
+        normal=tray_rotation[:, :, 2].copy(),
+    )
+
+
 def inertial_kinematics(
     robot: TrayRobot,
     q: np.ndarray,
@@ -118,6 +176,8 @@ def inertial_kinematics(
     q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
     centroids = np.atleast_2d(np.asarray(centroids, dtype=float))
     n_points, n_objects = q.shape[0], centroids.shape[0]
+    if not derivatives and n_points >= _BATCHED_MIN_POINTS and _is_serial_z_chain(model):
+        return _batched_values(robot, q, qd, qdd, centroids)
     frame_id = robot.tray_frame
     local = pin.LOCAL
 

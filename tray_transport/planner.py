@@ -482,37 +482,45 @@ class _FixedStepSQP:
         )
 
     def _rows(self, u):
-        """All inequality rows in (w, sigma), their bounds and slack units, linearised at u."""
+        """All inequality rows in (w, sigma), their bounds and slack units, linearised at u.
+
+        The last row is sigma >= 0; every nonlinear row carries +sigma.
+        """
         settings = self.settings
-        if not self.objects:
-            return self.linear_matrix, self.linear_low, self.linear_high, self.linear_unit
-        kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
-        cons = friction_constraints(kin, self.mu_s, self.problem.friction)
-        n_linear, n_per_kind = len(self.linear_low), cons.cone.size
-        matrix = np.empty((n_linear + 2 * n_per_kind, self.n_u + 1))
+        n_linear = len(self.linear_low)
+        kinds = []
+        if self.objects:
+            kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
+            cons = friction_constraints(kin, self.mu_s, self.problem.friction)
+            kinds = [
+                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
+                (
+                    cons.normal_acceleration,
+                    cons.normal_dq,
+                    cons.normal_dqd,
+                    cons.normal_dqdd,
+                    settings.lift_off_epsilon,
+                ),
+            ]
+        n_per_kind = kinds[0][0].size if kinds else 0
+        n_rows = n_linear + 2 * n_per_kind + 1
+        matrix = np.zeros((n_rows, self.n_u + 1))
         matrix[:n_linear] = self.linear_matrix
         matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
-        lows = [self.linear_low]
-        for start, value, d_q, d_qd, d_qdd, target in (
-            (n_linear, cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
-            (
-                n_linear + n_per_kind,
-                cons.normal_acceleration,
-                cons.normal_dq,
-                cons.normal_dqd,
-                cons.normal_dqdd,
-                settings.lift_off_epsilon,
-            ),
-        ):
+        low = np.empty(n_rows)
+        low[:n_linear] = self.linear_low
+        low[-1] = 0.0
+        for kind, (value, d_q, d_qd, d_qdd, target) in enumerate(kinds):
+            start = n_linear + kind * n_per_kind
             # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
             jacobian = (self.state_maps[:, None] @ np.stack([d_q, d_qd, d_qdd], axis=2)).reshape(-1, self.n_u)
             matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
-            lows.append(target - value.ravel() + jacobian @ u.ravel())
-        low = np.concatenate(lows)
+            low[start : start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
         high = low + _ONE_SIDED
         high[:n_linear] = self.linear_high
-        unit = np.full(len(low), settings.friction_band_unit)
+        unit = np.full(n_rows, settings.friction_band_unit)
         unit[:n_linear] = self.linear_unit
+        unit[-1] = 1.0
         return matrix, low, high, unit
 
     # The QP on a working set of rows -----------------------------------------------------------
@@ -526,12 +534,6 @@ class _FixedStepSQP:
         gradient = np.zeros(n_u + 1)
         gradient[:n_u] = -proximal * (self.proximal_metric @ w)
         gradient[n_u] = self.settings.penalty if self.objects else 0.0
-        # sigma >= 0 is the last row, always in the working set.
-        sigma_row = np.zeros((1, n_u + 1))
-        sigma_row[0, n_u] = 1.0
-        rows = np.vstack([rows, sigma_row])
-        low, high = np.append(low, 0.0), np.append(high, _ONE_SIDED)
-        unit = np.append(unit, 1.0)
         if self.duals is None or len(self.duals[2]) != len(low):
             inherited = self.planner._multipliers
             if inherited is not None and len(inherited[1]) == len(low):
@@ -547,7 +549,7 @@ class _FixedStepSQP:
         activity = rows @ x_guess
         slack = np.minimum(activity - low, high - activity) / unit
         working = (slack < self.settings.working_band) | (z_full != 0.0)
-        working[-1] = True
+        working[-1] = True  # sigma >= 0
         solves = 0
         for _ in range(6):
             qp = proxsuite.proxqp.dense.QP(n_u + 1, 2 * self.n, int(working.sum()), False)
