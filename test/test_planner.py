@@ -6,7 +6,12 @@ import time
 import numpy as np
 import pytest
 
-from tray_transport.friction import FrictionModel, TransportedObject, friction_margin
+from tray_transport.friction import (
+    FrictionModel,
+    TransportedObject,
+    friction_margin,
+    inertial_kinematics,
+)
 from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
 from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import sample, validate
@@ -133,3 +138,15 @@ def test_a_plan_past_its_time_limit_fails_on_time(robot, endpoints):
     elapsed = time.perf_counter() - start
     assert elapsed < 0.5
     assert not plan.success and "time limit" in plan.message
+
+
+def test_batched_check_kinematics_match_the_per_point_loop(robot):
+    """The 500 Hz check's one-pass forward kinematics (150+ states) equals Pinocchio's per-state loop."""
+    rng = np.random.default_rng(3)
+    q, qd, qdd = rng.normal(size=(3, 200, 6)) * np.array([[1.0], [3.0], [10.0]])[:, :, None]
+    centroids = np.array([[0.0, 0.0, 0.025], [0.08, 0.0, 0.025], [0.0, -0.08, 0.025]])
+    batched = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
+    looped = [inertial_kinematics(robot, q[i : i + 1], qd[i : i + 1], qdd[i : i + 1], centroids, derivatives=False) for i in range(len(q))]
+    np.testing.assert_allclose(batched.acceleration, np.concatenate([k.acceleration for k in looped]), atol=1e-10)
+    np.testing.assert_allclose(batched.velocity, np.concatenate([k.velocity for k in looped]), atol=1e-10)
+    np.testing.assert_allclose(batched.normal, np.concatenate([k.normal for k in looped]), atol=1e-12)
