@@ -105,6 +105,13 @@ def _cmd_collect(args) -> int:
     return 0 if summary["ran"] + summary["already_recorded"] == summary["executions"] else 1
 
 
+def _cmd_demo(args) -> int:
+    from tray_transport.nodes.demo import run_demo
+
+    run_demo(args.out, quick=args.quick)
+    return 0
+
+
 def main(argv=None) -> int:
     from tray_transport.description import (
         CONFIG_DIR,
@@ -161,6 +168,13 @@ def main(argv=None) -> int:
     collect.add_argument("--no-detector", action="store_true", help="no slip detector: record only")
     collect.add_argument("--audio-topic", default="/audio/contact_mic", help="microphone topic to record")
     collect.set_defaults(run=_cmd_collect)
+
+    demo = commands.add_parser(
+        "demo", help="the whole workcell loop and the paper's evaluation on the simulated workcell, with a report"
+    )
+    demo.add_argument("--out", default="demo_output", help="folder for logs, data, results.json and report.md")
+    demo.add_argument("--quick", action="store_true", help="the small variant (CI): fewer configurations and runs")
+    demo.set_defaults(run=_cmd_demo)
 
     args = parser.parse_args(argv)
     return args.run(args)

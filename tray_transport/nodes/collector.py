@@ -52,6 +52,7 @@ from tray_transport.nodes.conversions import (
 from tray_transport.nodes.driver_client import (
     DriverClient,
     call_service,
+    get_node_parameter,
     set_node_parameters,
     wait_until,
 )
@@ -129,6 +130,7 @@ class GridCollector:
         self.client.wait_for_joint_state(timeout=30.0)
         if self.mock:
             # Collection makes objects slide on purpose: the mock driver's friction check is off for it.
+            friction_check = get_node_parameter(self.node, self.driver_name, "reject_friction_violations")
             set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": False})
         started, ran = time.monotonic(), 0
         try:
@@ -155,7 +157,7 @@ class GridCollector:
         finally:
             manifest.close()
             if self.mock:
-                set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": True})
+                set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": friction_check})
         return {"executions": len(executions), "ran": ran, "wall_time_s": time.monotonic() - started}
 
     def _check_same_grid(self) -> None:

@@ -11,10 +11,11 @@ import threading
 import time
 
 import numpy as np
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -130,6 +131,15 @@ def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 
         raise RuntimeError(f"{target} refused parameters: " + "; ".join(refused))
 
 
+def get_node_parameter(node: Node, target: str, name: str, timeout: float = 10.0):
+    """The value of parameter `name` of the node named `target`; KeyError if it has none."""
+    response = call_service(node, GetParameters, f"/{target.lstrip('/')}/get_parameters",
+                            GetParameters.Request(names=[name]), timeout)
+    if not response.values or response.values[0].type == ParameterType.PARAMETER_NOT_SET:
+        raise KeyError(f"{target} has no parameter {name}")
+    return parameter_value_to_python(response.values[0])
+
+
 def spin_in_background(node: Node) -> tuple[SingleThreadedExecutor, threading.Thread]:
     """Spin `node` on its own executor in a daemon thread; shut the executor down to stop."""
     executor = SingleThreadedExecutor()
@@ -145,4 +155,4 @@ def wait_until(node: Node, t_ns: int) -> None:
         time.sleep(0.005)
 
 
-__all__ = ["DriverClient", "JointStateRecord", "call_service", "set_node_parameters", "spin_in_background", "wait_until"]
+__all__ = ["DriverClient", "JointStateRecord", "call_service", "get_node_parameter", "set_node_parameters", "spin_in_background", "wait_until"]

@@ -1,0 +1,269 @@
+"""`tray-transport demo`: the whole workcell loop, and the paper's evaluation, on the simulated workcell.
+
+Starts the suite as separate processes on loopback DDS (mock driver with tray physics and a
+synthetic contact microphone, mic_capture_node, slip_detector_node, trainer_node,
+planner_node) and runs the paper's protocol (config/demo.yaml) through their topics and
+services only:
+
+1. mu_s of every material, by tilting the tray 0.01 rad at a time until the object slides
+   (the mock's ground truth says when it does);
+2. slip data: the collection grid (`tray-transport collect`) with the PLA cube and the small
+   glass, heard live by the detector, logged by the trainer;
+3. the Learned-PLA and Learned-Glass models, trained by /train_friction_model with the
+   measured mu_s;
+4. the transports: every configuration from (0.75, 0.30, 0.20) to (0.15, 0.80, 0.20) m with no
+   constraint, Coulomb, Learned-PLA, Learned-Glass and the ablations at the Learned-Glass
+   duration (AS-No Constraints, AS-Coulomb), each planned once by /plan_transport (from the
+   arm at the start) and executed `executions` times; displacement and falls from the mock;
+5. the report (tray_transport.demo_protocol.write_report): Markdown and PNG plots.
+
+The mock driver's friction check is off here: the baselines are meant to make objects slide.
+Everything goes to `out_dir`: node logs, the collection's bags, the trainer's log and models,
+results.json and the report.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from tray_transport_interfaces.msg import ObjectTruth
+from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
+
+from tray_transport.collection import CollectionGrid
+from tray_transport.demo_protocol import CAPPED_AT, METHODS, DemoProtocol, write_report
+from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID
+from tray_transport.friction import TransportedObject, measure_static_friction
+from tray_transport.nodes.collector import GridCollector
+from tray_transport.nodes.conversions import (
+    nanoseconds_to_time,
+    time_to_nanoseconds,
+    transport_object_to_msg,
+)
+from tray_transport.nodes.driver_client import DriverClient, call_service, wait_until
+from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.trajectory import minimum_jerk
+
+START_DELAY = 0.3  # s from sending a trajectory to its start
+SETTLE = 0.3  # s after a motion before the objects are read
+TILT_MOVE = 0.3  # s per tilt step of the mu_s measurement
+TILT_HOLD = 0.2  # s held at each tilt
+SLID_MM = 0.1  # displacement that counts as sliding in the tilt test, mm
+PLAN_TIMEOUT = 60.0  # s to wait for /plan_transport
+
+
+class DemoSession:
+    """The demo's own node on the running suite: driver interface, the mock's truth, the services."""
+
+    def __init__(self, node: Node, robot: TrayRobot):
+        self.node, self.robot = node, robot
+        self.client = DriverClient(node)
+        self._lock = threading.Lock()
+        self._truth: ObjectTruth | None = None
+        node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+
+    def _on_truth(self, msg: ObjectTruth) -> None:
+        with self._lock:
+            self._truth = msg
+
+    def truth_after(self, t_ns: int, timeout: float = 10.0) -> ObjectTruth:
+        """The first /mock/object_truth stamped at or after t_ns (driver clock)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                truth = self._truth
+            if truth is not None and time_to_nanoseconds(truth.header.stamp) >= t_ns:
+                return truth
+            time.sleep(0.005)
+        raise TimeoutError("no /mock/object_truth: is the mock driver running with its workcell?")
+
+    def set_objects(self, objects: list[TransportedObject]) -> None:
+        answer = call_service(self.node, SetObjects, "/mock/set_objects",
+                              SetObjects.Request(objects=[transport_object_to_msg(o) for o in objects]))
+        if not answer.success:
+            raise RuntimeError(f"the mock refused the objects: {answer.message}")
+
+    def reset_objects(self) -> None:
+        call_service(self.node, Trigger, "/mock/reset_objects", Trigger.Request())
+
+    def move_to(self, q_target: np.ndarray, duration: float | None = None) -> int:
+        """A minimum-jerk move to q_target (rad); returns its end time (ns, driver clock)."""
+        q_now = self.client.wait_for_joint_state()
+        distance = float(np.abs(q_target - q_now).max())
+        duration = duration or max(1.0, 1.875 * distance / 0.5)  # the farthest joint at most 0.5 rad/s
+        move = minimum_jerk(self.robot.joint_names, q_now, q_target, duration)
+        start_ns = self.client.send(move.with_start_state(q_now), start_in=START_DELAY)
+        end_ns = start_ns + int(duration * 1e9)
+        wait_until(self.node, end_ns + int(0.05e9))
+        return end_ns
+
+    def level_start(self, position) -> np.ndarray:
+        return self.robot.ik_tray_nearest(level_tray_pose(position), seed=self.client.wait_for_joint_state())
+
+
+def measure_mu_s(session: DemoSession, obj: TransportedObject, position, step: float) -> float:
+    """The paper's tilt test on the mock: mu_s = tan(theta_min), theta in steps of `step` rad about the tray's x axis."""
+    q_level = session.level_start(position)
+    session.move_to(q_level)
+    session.set_objects([obj])
+    level_pose = session.robot.tray_pose(q_level)
+
+    def slides_at(theta: float) -> bool:
+        tilt = np.eye(4)
+        tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
+        q = session.robot.ik_tray_nearest(level_pose @ tilt, seed=q_level)
+        end_ns = session.move_to(q, TILT_MOVE)
+        hold_end = end_ns + int(TILT_HOLD * 1e9)
+        wait_until(session.node, hold_end)
+        truth = session.truth_after(hold_end)
+        return bool(truth.slip_count[0] > 0 or truth.displacement_mm[0] > SLID_MM or truth.fell_off[0])
+
+    try:
+        return measure_static_friction(slides_at, step)
+    finally:
+        session.move_to(q_level, 1.0)
+        session.set_objects([])
+
+
+def pose_msg(position) -> PoseStamped:
+    pose = PoseStamped()
+    pose.header.frame_id = "base"
+    pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(x) for x in position)
+    pose.pose.orientation.w = 1.0  # tray level: the `tray` frame aligned with `base`
+    return pose
+
+
+def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, progress: Callable[[str], None],
+                   failures: list[dict]) -> list[dict]:
+    """Every configuration and method: plan once from the arm at the start, execute `executions` times.
+
+    A plan that fails is appended to `failures` and not executed.
+    """
+    q_start = session.level_start(protocol.start)
+    transports = []
+    for configuration in protocol.configurations:
+        true_objects = configuration.objects(protocol.materials[configuration.material], protocol.around_radius)
+        believed = configuration.objects(mu_s[configuration.material], protocol.around_radius)
+        capped = None
+        for method in [CAPPED_AT] + [m for m in METHODS if m != CAPPED_AT]:
+            model, is_capped = METHODS[method]
+            if is_capped and capped is None:
+                failures.append({"configuration": configuration.name, "method": method,
+                                 "message": f"no {CAPPED_AT} plan to take the duration from"})
+                continue
+            session.move_to(q_start)
+            request = PlanTransport.Request(
+                start_from_current_state=True, goal=pose_msg(protocol.goal),
+                objects=[transport_object_to_msg(o) for o in believed], friction_model=model,
+                duration=capped if is_capped else 0.0,
+            )
+            plan = call_service(session.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
+            if not plan.success:  # reported, not executed
+                failures.append({"configuration": configuration.name, "method": method, "message": plan.message})
+                progress(f"  {configuration.label:16s} {method:14s} planning failed: {plan.message}")
+                continue
+            if method == CAPPED_AT:
+                capped = plan.duration
+            session.set_objects(true_objects)
+            for execution in range(protocol.executions):
+                session.move_to(q_start)
+                session.reset_objects()
+                plan.trajectory.header.stamp = nanoseconds_to_time(
+                    session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9))
+                session.client.publish(plan.trajectory)
+                end_ns = time_to_nanoseconds(plan.trajectory.header.stamp) + int((plan.duration + SETTLE) * 1e9)
+                wait_until(session.node, end_ns)
+                truth = session.truth_after(end_ns)
+                transports.append({
+                    "configuration": configuration.name, "method": method, "execution": execution,
+                    "duration_s": plan.duration, "planning_time_s": plan.planning_time,
+                    "min_friction_margin": plan.min_friction_margin,
+                    "displacement_mm": list(truth.displacement_mm), "fell_off": [bool(f) for f in truth.fell_off],
+                })
+            last = transports[-protocol.executions:]
+            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in {plan.planning_time:.2f} s): "
+                     f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
+                     f"{sum(sum(t['fell_off']) for t in last)} fell")
+            session.set_objects([])
+    return transports
+
+
+def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = print) -> dict:
+    """The whole protocol; returns the results (also written to out_dir/results.json) and writes the report."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from tray_transport.nodes.driver_client import spin_in_background
+    from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
+    from tray_transport.ros_env import isolated_ros_environment
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    protocol = DemoProtocol.load(CONFIG_DIR / "demo.yaml", quick=quick)
+    grid_path = CONFIG_DIR / "collection_quick.yaml" if quick else DEFAULT_COLLECTION_GRID
+    started = time.monotonic()
+    env = isolated_ros_environment()
+    processes = NodeProcesses(out_dir / "logs")
+    progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
+    progress("starting the suite: mock driver (fast mode), mic capture, slip detector, trainer, planner")
+    audio_topic = start_simulated_workcell(processes, out_dir, fast=True,
+                                           driver_parameters={"reject_friction_violations": False})
+    processes.start("trainer", "tray_transport.nodes.trainer_node", "trainer up", None,
+                    {"data_dir": str(out_dir / "trainer"), "use_sim_time": True})
+    processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml", {"use_sim_time": True})
+    rclpy.init()
+    node = rclpy.create_node("tray_transport_demo", parameter_overrides=[Parameter("use_sim_time", value=True)])
+    executor, _ = spin_in_background(node)
+    try:
+        robot = TrayRobot()
+        session = DemoSession(node, robot)
+        session.client.wait_for_joint_state(timeout=30.0)
+        results: dict = {"quick": quick, "mu_s": {}, "models": {}}
+
+        progress("1. measuring mu_s by tilting the tray")
+        for material in sorted({c.material for c in protocol.configurations} | set(protocol.training.values())):
+            probe = TransportedObject(f"{material}_probe", (0.0, 0.0, 0.01), protocol.materials[material], 0.05, material)
+            results["mu_s"][material] = measure_mu_s(session, probe, protocol.start, protocol.tilt_step)
+            progress(f"  {material}: mu_s = {results['mu_s'][material]:.3f} (simulator: {protocol.materials[material]})")
+
+        progress(f"2. collecting slip data on the grid of {grid_path.name}")
+        collector = GridCollector(node, CollectionGrid.load(grid_path), out_dir / "collection", robot,
+                                  audio_topic=audio_topic, mock=True, progress=progress)
+        results["collection"] = collector.run()
+
+        progress("3. training the friction models")
+        for name, material in protocol.training.items():
+            answer = call_service(node, TrainFrictionModel, "/train_friction_model", TrainFrictionModel.Request(
+                name=name, material=material, mu_s=results["mu_s"][material]), timeout=300.0)
+            if not answer.success:
+                raise RuntimeError(f"training {name} failed: {answer.message}")
+            model = answer.model
+            results["models"][name] = {"material": material, "samples": model.num_training_samples,
+                                       "validation_rmse": model.validation_error, "alpha_min": min(model.alphas),
+                                       "alpha_max": max(model.alphas)}
+            progress(f"  {answer.message}")
+        time.sleep(1.0)  # the planner takes the models from /friction_model
+
+        progress("4. transports")
+        results["planning_failures"] = []
+        results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
+        results["wall_time_s"] = time.monotonic() - started
+        (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+        report = write_report(protocol, results, out_dir)
+        progress(f"5. report: {report} ({results['wall_time_s']:.0f} s in all)")
+        return results
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        processes.stop_all()
