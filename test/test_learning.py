@@ -40,20 +40,25 @@ def test_export_agrees_with_torch_and_its_derivative_with_differences(trained):
 
     from tray_transport.learning import _network
 
+    from tray_transport.learning import ALPHA_BOUNDS
+
     network = _network(trained.info.hidden, trained.info.dropout).double()
     network.load_state_dict(trained.state)
     network.eval()
     model = trained.exported()
-    speeds = np.linspace(0.0, 0.85, 50)
+    speeds = np.linspace(0.0, 3.0, 200)  # the trained range and well beyond it
     with torch.no_grad():
         reference = network(torch.tensor(speeds / trained.speed_scale).reshape(-1, 1)).numpy()[:, 0]
-    np.testing.assert_allclose(model(speeds)[0], reference, atol=1e-12)
+    np.testing.assert_allclose(model(speeds)[0], np.clip(reference, *ALPHA_BOUNDS), atol=1e-12)
     h = 1e-6
     numeric = (model(speeds + h)[0] - model(speeds - h)[0]) / (2 * h)
     kinks = np.abs(numeric - model(speeds)[1]) > 1e-5  # LeakyReLU kinks can fall between +-h
     assert kinks.mean() < 0.1
-    assert model(np.array([5.0]))[1][0] == 0.0  # held constant beyond the trained speeds
-    assert model(np.array([5.0]))[0][0] == pytest.approx(model(np.array([trained.info.speed_range[1]]))[0][0])
+    # Beyond the trained speeds alpha follows the network's trend (here falling), bounded below.
+    top = trained.info.speed_range[1]
+    assert model(np.array([top + 0.3]))[0][0] < model(np.array([top]))[0][0]
+    alpha, derivative = model(np.array([50.0]))
+    assert alpha[0] == pytest.approx(ALPHA_BOUNDS[0]) and derivative[0] == 0.0
 
 
 def test_save_load_round_trip_and_corrupt_files(trained, tmp_path):

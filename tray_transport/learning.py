@@ -68,8 +68,17 @@ class ModelInfo:
     created: str
 
 
+ALPHA_BOUNDS = (0.1, 1.0)  # alpha is kept within these: the cone stays open, never wider than Coulomb's
+
+
 class ExportedAlpha:
-    """alpha(v) and d alpha / dv from the MLP's weights, in NumPy (eval mode: no dropout)."""
+    """alpha(v) and d alpha / dv from the MLP's weights, in NumPy (eval mode: no dropout).
+
+    Beyond the trained speeds the MLP is evaluated as it is, as the paper's planner uses g(|v|):
+    with LeakyReLU layers it continues linearly, with the slope of its last piece. Transport
+    moves faster than the collection lines, so holding alpha at its last trained value would
+    throw that trend away. The result is bounded to ALPHA_BOUNDS (derivative 0 where bounded).
+    """
 
     def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], speed_scale: float, speed_range, slope: float = 0.01):
         self.layers = [(np.asarray(w, dtype=float), np.asarray(b, dtype=float)) for w, b in layers]
@@ -79,17 +88,17 @@ class ExportedAlpha:
 
     def __call__(self, speed) -> tuple[np.ndarray, np.ndarray]:
         speed = np.asarray(speed, dtype=float)
-        clipped = np.clip(speed, 0.0, self.high)
-        x = (clipped / self.speed_scale).reshape(-1, 1)
+        x = (np.maximum(speed, 0.0) / self.speed_scale).reshape(-1, 1)
         dx = np.full_like(x, 1.0 / self.speed_scale)
         for index, (weight, bias) in enumerate(self.layers):
             x, dx = x @ weight.T + bias, dx @ weight.T
             if index < len(self.layers) - 1:
                 gain = np.where(x > 0.0, 1.0, self.slope)
                 x, dx = x * gain, dx * gain
-        alpha = x[:, 0].reshape(speed.shape)
-        derivative = np.where((speed >= 0.0) & (speed <= self.high), dx[:, 0].reshape(speed.shape), 0.0)
-        return alpha, derivative
+        raw = x[:, 0].reshape(speed.shape)
+        alpha = np.clip(raw, *ALPHA_BOUNDS)
+        inside = (speed >= 0.0) & (raw >= ALPHA_BOUNDS[0]) & (raw <= ALPHA_BOUNDS[1])
+        return alpha, np.where(inside, dx[:, 0].reshape(speed.shape), 0.0)
 
     def curve(self, points: int = 32) -> tuple[np.ndarray, np.ndarray]:
         """alpha sampled over [0, the top trained speed] (for the FrictionModel message)."""
