@@ -87,7 +87,8 @@ class SlipDetectorNode(Node):
             mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
         )
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
-        self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references"))
+        self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"),
+                                   "Noise references ('~' is expanded)")).expanduser()
         config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.data_dir.mkdir(parents=True, exist_ok=True)

@@ -39,7 +39,8 @@ class TrainerNode(Node):
     def __init__(self):
         super().__init__("trainer")
         param = self._parameter
-        data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport"), "Event log and models live here"))
+        data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport"),
+                              "Event log and models live here ('~' is expanded)")).expanduser()
         self.log_path = data_dir / "slip_events.jsonl"
         self.models_dir = data_dir / "models"
         self.min_samples = param("min_samples", 5, "Fewest slip events a model is trained on")

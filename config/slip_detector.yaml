@@ -1,0 +1,14 @@
+# Parameters of slip_detector_node (hears slips on the contact microphone, publishes /slip_events).
+slip_detector:
+  ros__parameters:
+    audio_topic: /audio/contact_mic     # AudioChunk from mic_capture_node
+    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory   # as ur_robot_driver
+    sample_rate: 44100                  # Hz expected of the microphone
+    channels: 0                         # expected channel count (0: any; the first is used)
+    threshold_margin: 1.0               # z units above the largest calibration score
+    data_dir: ~/.ros/tray_transport/noise   # noise references and calibration executions
+    robot_config: ""                    # empty: the package's config/ur5e.yaml
+    # The object on the tray (settable at run time: ros2 param set /slip_detector mu_s 0.17)
+    object_name: object
+    material: ""
+    mu_s: 0.21

@@ -1,0 +1,35 @@
+"""The whole suite against the mock UR5e driver and its simulated workcell (full ROS 2 installs).
+
+mock_ur5e_driver_node (tray physics, synthetic contact microphone on /mock/contact_mic),
+mic_capture_node republishing it on /audio/contact_mic, slip_detector_node, trainer_node and
+planner_node, each with its config/*.yaml. `fast_mode:=true` runs on simulated time.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+
+def generate_launch_description():
+    config = os.path.join(get_package_share_directory("tray_transport"), "config")
+    fast = ParameterValue(LaunchConfiguration("fast_mode"), value_type=bool)
+
+    def node(executable, name, params_file, **overrides):
+        parameters = [os.path.join(config, params_file)] if params_file else []
+        return Node(package="tray_transport", executable=executable, name=name, output="screen",
+                    parameters=parameters + [{"use_sim_time": fast, **overrides}])
+
+    return LaunchDescription([
+        DeclareLaunchArgument("fast_mode", default_value="false", description="Simulated time, faster than real time"),
+        Node(package="tray_transport", executable="mock_ur5e_driver_node", name="mock_ur5e_driver", output="screen",
+             parameters=[os.path.join(config, "mock_ur5e_driver.yaml"), {"fast_mode": fast}]),
+        node("mic_capture_node", "mic_capture", "mic_capture.yaml", source="sim"),
+        node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
+        node("trainer_node", "trainer", "trainer.yaml"),
+        node("planner_node", "planner", "planner.yaml"),
+    ])
