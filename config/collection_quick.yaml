@@ -1,10 +1,10 @@
 # A small grid for CI and `--quick` runs, chosen so that the PLA cube and the small glass both
-# slide at two speeds each (about 0.20 and 0.34 m/s, 0.13 and 0.23 m/s).
+# slide over a spread of speeds (about 0.20-0.34 m/s and 0.13-0.44 m/s).
 line:
   start: [0.20, 0.60, 0.20]     # m in `base`, tray level
   goal: [-0.30, 0.60, 0.20]     # m in `base`
   yaw: 0.0                      # rad
-acceleration_limits: [2.0, 2.5]   # m/s^2 along the line
+acceleration_limits: [1.5, 2.5]   # m/s^2 along the line
 jerk_limits: [5.5, 10.0]          # m/s^3 along the line
 executions_per_direction: 3
 object_free_checks_per_direction: 0

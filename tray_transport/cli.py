@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 import numpy as np
@@ -112,6 +113,10 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     from tray_transport.description import (
         CONFIG_DIR,
@@ -177,7 +182,12 @@ def main(argv=None) -> int:
     demo.set_defaults(run=_cmd_demo)
 
     args = parser.parse_args(argv)
-    return args.run(args)
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops a command as Ctrl-C does: its nodes stopped too
+    try:
+        return args.run(args)
+    except KeyboardInterrupt:
+        print("interrupted: the nodes this command started were stopped", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -75,7 +75,7 @@ class GridCollector:
         self.out_dir = Path(out_dir)
         self.mock, self.detector, self.driver_name = mock, detector, driver
         self.progress, self.ask = progress, ask
-        self.client = DriverClient(node)
+        self.client = DriverClient(node, keep_history=False)
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
@@ -281,6 +281,7 @@ def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, det
     """`tray-transport collect`: the grid through the running driver, or a mock started here."""
     import rclpy
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from tray_transport.nodes.driver_client import spin_in_background
     from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
@@ -294,7 +295,7 @@ def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, det
         env = isolated_ros_environment()
         progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
         audio_topic = start_simulated_workcell(processes, out_dir, fast, detector=bool(detector))
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_collect", parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
     executor, _ = spin_in_background(node)
     try:

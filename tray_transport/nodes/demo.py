@@ -49,7 +49,7 @@ from tray_transport.nodes.conversions import (
     time_to_nanoseconds,
     transport_object_to_msg,
 )
-from tray_transport.nodes.driver_client import DriverClient, call_service, wait_until
+from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
 from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import minimum_jerk
 
@@ -59,6 +59,8 @@ TILT_MOVE = 0.3  # s per tilt step of the mu_s measurement
 TILT_HOLD = 0.2  # s held at each tilt
 SLID_MM = 0.1  # displacement that counts as sliding in the tilt test, mm
 PLAN_TIMEOUT = 60.0  # s to wait for /plan_transport
+MODEL_WAIT = 20.0  # s a just-started planner may take to receive the trained models
+FAST_STEPS_PER_TICK = 10  # the mock driver's fast-mode rate between plans (config/mock_ur5e_driver.yaml)
 
 
 class DemoSession:
@@ -66,7 +68,7 @@ class DemoSession:
 
     def __init__(self, node: Node, robot: TrayRobot):
         self.node, self.robot = node, robot
-        self.client = DriverClient(node)
+        self.client = DriverClient(node, keep_history=False)
         self._lock = threading.Lock()
         self._truth: ObjectTruth | None = None
         node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth,
@@ -106,6 +108,23 @@ class DemoSession:
         end_ns = start_ns + int(duration * 1e9)
         wait_until(self.node, end_ns + int(0.05e9))
         return end_ns
+
+    def plan(self, request: PlanTransport.Request) -> PlanTransport.Response:
+        """/plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.
+
+        A model the planner does not know yet (it has just started and /friction_model is on
+        its way) is asked for again, for up to MODEL_WAIT s.
+        """
+        set_node_parameters(self.node, "mock_ur5e_driver", {"fast_mode_steps_per_tick": 1})
+        try:
+            deadline = time.monotonic() + MODEL_WAIT
+            while True:
+                answer = call_service(self.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
+                if answer.success or "unknown friction_model" not in answer.message or time.monotonic() > deadline:
+                    return answer
+                time.sleep(0.2)
+        finally:
+            set_node_parameters(self.node, "mock_ur5e_driver", {"fast_mode_steps_per_tick": FAST_STEPS_PER_TICK})
 
     def level_start(self, position) -> np.ndarray:
         return self.robot.ik_tray_nearest(level_tray_pose(position), seed=self.client.wait_for_joint_state())
@@ -167,7 +186,7 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                 objects=[transport_object_to_msg(o) for o in believed], friction_model=model,
                 duration=capped if is_capped else 0.0,
             )
-            plan = call_service(session.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
+            plan = session.plan(request)
             if not plan.success:  # reported, not executed
                 failures.append({"configuration": configuration.name, "method": method, "message": plan.message})
                 progress(f"  {configuration.label:16s} {method:14s} planning failed: {plan.message}")
@@ -202,6 +221,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     """The whole protocol; returns the results (also written to out_dir/results.json) and writes the report."""
     import rclpy
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from tray_transport.nodes.driver_client import spin_in_background
     from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
@@ -218,10 +238,11 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     progress("starting the suite: mock driver (fast mode), mic capture, slip detector, trainer, planner")
     audio_topic = start_simulated_workcell(processes, out_dir, fast=True,
                                            driver_parameters={"reject_friction_violations": False})
-    processes.start("trainer", "tray_transport.nodes.trainer_node", "trainer up", None,
-                    {"data_dir": str(out_dir / "trainer"), "use_sim_time": True})
-    processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml", {"use_sim_time": True})
-    rclpy.init()
+    # The trainer reads no clock that matters here (stamps come with the messages): on wall
+    # time it skips /clock. The planner starts before the transports (see below).
+    processes.start("trainer", "tray_transport.nodes.trainer_node", "trainer up", "trainer.yaml",
+                    {"data_dir": str(out_dir / "trainer")})
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_demo", parameter_overrides=[Parameter("use_sim_time", value=True)])
     executor, _ = spin_in_background(node)
     try:
@@ -252,9 +273,13 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
                                        "validation_rmse": model.validation_error, "alpha_min": min(model.alphas),
                                        "alpha_max": max(model.alphas)}
             progress(f"  {answer.message}")
-        time.sleep(1.0)  # the planner takes the models from /friction_model
-
-        progress("4. transports")
+        # The planner starts only now: its executor wakes for every /joint_states message, and
+        # in fast mode those come at 5x the controller rate; during collection it would take
+        # most of a core for nothing. It gets the trained models from /friction_model
+        # (transient local) as it starts, as it would after any restart (DemoSession.plan waits
+        # for them).
+        progress("4. transports: starting planner_node")
+        processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml")
         results["planning_failures"] = []
         results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
         results["wall_time_s"] = time.monotonic() - started

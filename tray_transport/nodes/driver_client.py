@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 
 import numpy as np
 from rcl_interfaces.msg import ParameterType
@@ -16,6 +17,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.serialization import deserialize_message
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -30,13 +32,13 @@ from tray_transport.trajectory import JointTrajectoryData
 
 
 class JointStateRecord:
-    """Joint states received, in arrival order: stamps (ns) and positions/velocities in joint order."""
+    """The latest joint states received (up to `keep`), in arrival order: stamps (ns), positions, velocities."""
 
-    def __init__(self, joint_names=UR_JOINT_NAMES):
+    def __init__(self, joint_names=UR_JOINT_NAMES, keep: int = 30_000):
         self.joint_names = tuple(joint_names)
-        self.stamps_ns: list[int] = []
-        self.positions: list[np.ndarray] = []
-        self.velocities: list[np.ndarray] = []
+        self.stamps_ns: deque[int] = deque(maxlen=keep)  # 60 s at 500 Hz
+        self.positions: deque[np.ndarray] = deque(maxlen=keep)
+        self.velocities: deque[np.ndarray] = deque(maxlen=keep)
         self._lock = threading.Lock()
 
     def add(self, msg: JointState) -> None:
@@ -63,26 +65,43 @@ class JointStateRecord:
 
 
 class DriverClient:
+    """The driver's topic interface. `keep_history` records every joint state (`record`); without
+    it only the latest is kept, undecoded until asked for (cheap at the fast mode's rates)."""
+
     def __init__(
         self,
         node: Node,
         joint_states_topic: str = "/joint_states",
         trajectory_topic: str = "/scaled_joint_trajectory_controller/joint_trajectory",
         joint_names=UR_JOINT_NAMES,
+        keep_history: bool = True,
     ):
         self.node = node
         self.record = JointStateRecord(joint_names)
+        self._latest_raw: bytes | None = None
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(JointState, joint_states_topic, self.record.add, reliable)
+        if keep_history:
+            node.create_subscription(JointState, joint_states_topic, self.record.add, reliable)
+        else:
+            node.create_subscription(JointState, joint_states_topic, self._keep_latest, reliable, raw=True)
         self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
+
+    def _keep_latest(self, raw: bytes) -> None:
+        self._latest_raw = raw
+
+    def _latest_positions(self) -> np.ndarray | None:
+        if self._latest_raw is not None:
+            self.record.add(deserialize_message(self._latest_raw, JointState))
+        latest = self.record.latest()
+        return None if latest is None else latest[1]
 
     def wait_for_joint_state(self, timeout: float = 10.0) -> np.ndarray:
         """The latest joint positions (rad); raises TimeoutError if none arrive in time."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            latest = self.record.latest()
-            if latest is not None:
-                return latest[1]
+            positions = self._latest_positions()
+            if positions is not None:
+                return positions
             time.sleep(0.01)
         raise TimeoutError(f"no /joint_states within {timeout} s: is the driver running?")
 
@@ -150,8 +169,10 @@ def spin_in_background(node: Node) -> tuple[SingleThreadedExecutor, threading.Th
 
 
 def wait_until(node: Node, t_ns: int) -> None:
-    """Sleep until the node's clock reaches t_ns."""
+    """Sleep until the node's clock reaches t_ns; RuntimeError if ROS shuts down first."""
     while node.get_clock().now().nanoseconds < t_ns:
+        if not node.context.ok():
+            raise RuntimeError("ROS was shut down while waiting")
         time.sleep(0.005)
 
 

@@ -9,7 +9,8 @@ Fast mode (`fast_mode: true`) runs on simulated time: every 2 ms of wall time th
 advances the clock by `fast_mode_steps_per_tick` controller periods, as fast as the machine
 allows, publishing /clock once at the tick's end time and then the tick's joint states (so
 the clock never lags the data, and the other nodes, on use_sim_time, get one /clock message
-per tick rather than one per state).
+per tick rather than one per state). The rate can be changed at run time: a client that
+needs the CPU for a while (the demo, while it plans) sets it to 1, real time.
 
 With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
 objects set through /mock/set_objects slide under the tray physics, a synthetic contact
@@ -29,7 +30,7 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import Point
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -76,7 +77,11 @@ class MockUR5eDriver(Node):
         self.arm = MockArm(config.joint_names, initial, *limits)
         self._period_ns = int(round(1e9 / rate))
         self._fast = param("fast_mode", False, "Run on simulated time, publishing /clock, faster than real time")
-        steps_per_tick = param("fast_mode_steps_per_tick", 10, "Fast mode: controller periods per 2 ms of wall time")
+        self.declare_parameter(
+            "fast_mode_steps_per_tick", 10,
+            ParameterDescriptor(description="Fast mode: controller periods per 2 ms of wall time (settable at run time; "
+                                            "1 is real time)", integer_range=[IntegerRange(from_value=1, to_value=100)]),
+        )
         # Simulated time starts at 1000 s (0 reads as 'unset' to ROS time users).
         self._sim_ns = 1_000_000_000_000
         # Times handed to the arm are seconds since this epoch, so float64 keeps ns resolution.
@@ -96,7 +101,7 @@ class MockUR5eDriver(Node):
             self._start_workcell(config, param, reliable)
         if self._fast:
             self._clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-            self.create_timer(0.002, lambda: self._fast_tick(steps_per_tick))
+            self.create_timer(0.002, lambda: self._fast_tick(self.get_parameter("fast_mode_steps_per_tick").value))
         else:
             self.create_timer(1.0 / rate, self._publish_state)
         self.get_logger().info(

@@ -88,16 +88,16 @@ def start_simulated_workcell(processes: NodeProcesses, data_dir: Path, fast: boo
 
     The microphone path is the real one: the driver's synthetic signal on /mock/contact_mic,
     republished by mic_capture_node (source 'sim') on /audio/contact_mic, heard by the detector.
-    Returns the audio topic. In fast mode the driver publishes /clock and the nodes run on
-    simulated time; the caller's own node must set use_sim_time too.
+    Returns the audio topic. In fast mode the driver publishes /clock and the detector runs on
+    simulated time (mic_capture_node keeps the source's stamps and needs no clock); the
+    caller's own node must set use_sim_time too.
     """
     processes.start("mock_ur5e_driver", "tray_transport.nodes.mock_ur5e_driver", "driver up",
                     "mock_ur5e_driver.yaml", {"fast_mode": fast, **(driver_parameters or {})})
     audio_topic = "/mock/contact_mic"
     if mic_capture:
         processes.start("mic_capture", "tray_transport.nodes.mic_capture_node", "mic capture up", "mic_capture.yaml",
-                        {"source": "sim", "sim_topic": audio_topic, "use_sim_time": fast,
-                         "record_dir": str(Path(data_dir) / "recordings")})
+                        {"source": "sim", "sim_topic": audio_topic, "record_dir": str(Path(data_dir) / "recordings")})
         audio_topic = "/audio/contact_mic"
     if detector:
         processes.start("slip_detector", "tray_transport.nodes.slip_detector_node", "slip detector up", None,
