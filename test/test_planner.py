@@ -122,6 +122,17 @@ def test_fixed_duration_request_returns_that_duration(robot, planner, endpoints)
     check_executed_motion(robot, plan, endpoints[0], [CUBE], FrictionModel.coulomb())
 
 
+def test_fixed_duration_just_above_the_fastest_is_found(robot, planner, endpoints):
+    # The AS ablations ask for durations a few per cent above the Coulomb optimum, where one
+    # SQP from the initial guess finds no feasible point: the search shrinks to it instead.
+    fastest = planner.plan(TransportProblem(*endpoints, [CUBE], FrictionModel.coulomb()))
+    requested = fastest.duration * 1.017
+    plan = planner.plan(TransportProblem(*endpoints, [CUBE], FrictionModel.coulomb(), duration=requested))
+    assert plan.success, plan.message
+    assert plan.duration == pytest.approx(requested, abs=1e-6)
+    check_executed_motion(robot, plan, endpoints[0], [CUBE], FrictionModel.coulomb())
+
+
 def test_impossible_duration_and_bad_states_fail_clearly(planner, endpoints):
     too_short = planner.plan(TransportProblem(*endpoints, [CUBE], FrictionModel.coulomb(), duration=0.3))
     assert not too_short.success and "0.3000 s" in too_short.message

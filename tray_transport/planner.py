@@ -244,18 +244,21 @@ class TransportPlanner:
 
         if problem.duration < 0 or not math.isfinite(problem.duration):
             return result(False, f"duration must be >= 0 s (0: time-optimal), got {problem.duration}")
-        if problem.duration > 0:
-            t_step = problem.duration / settings.horizon
-            outcome = attempt(t_step, self._initial_guess(q_start, q_goal, t_step))
-            if outcome.feasible:
-                return result(True, f"planned the requested {problem.duration:.4f} s", t_step, outcome)
-            return result(False, f"no trajectory of {problem.duration:.4f} s satisfies the constraints: {outcome.reason}")
+        target = problem.duration / settings.horizon  # 0: time-optimal
+        if target > 0:
+            # The requested duration straight from the initial guess; near the fastest possible
+            # duration that SQP may not find a feasible point, and the search below shrinks to
+            # it from a feasible longer trajectory instead (the paper: "stop shrinking there").
+            outcome = attempt(target, self._initial_guess(q_start, q_goal, target))
+            below_bound = problem.duration < self.joint_limit_bound(q_start, q_goal)  # provably infeasible
+            if outcome.feasible or below_bound or target >= settings.initial_t_step or outcome.reason == _TIME_LIMIT:
+                return self._requested(result, problem.duration, target, outcome)
 
         high = settings.initial_t_step
         best = attempt(high, self._initial_guess(q_start, q_goal, high))
         if not best.feasible:
             return result(False, f"no feasible trajectory even at t_step = {high} s: {best.reason}")
-        best_t, low = high, 0.0
+        best_t, low = high, target
         bound = self.joint_limit_bound(q_start, q_goal) / settings.horizon
         while high - low >= settings.t_step_tolerance:
             mid = 0.5 * (low + high)
@@ -273,10 +276,18 @@ class TransportPlanner:
                 best, best_t, high = outcome, mid, mid
             else:
                 low = mid
+        if target > 0:  # the requested duration itself, from the feasible trajectory just above it
+            return self._requested(result, problem.duration, target, attempt(target, best.u * (best_t / target) ** 2))
         polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
         if polished is not None:
             best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
         return result(True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best)
+
+    @staticmethod
+    def _requested(result, duration: float, t_step: float, outcome: _Outcome) -> PlanResult:
+        if outcome.feasible:
+            return result(True, f"planned the requested {duration:.4f} s", t_step, outcome)
+        return result(False, f"no trajectory of {duration:.4f} s satisfies the constraints: {outcome.reason}")
 
     def states(self, q_start: np.ndarray, u: np.ndarray, t_step: float):
         """(q, qd, qdd) at the H+1 waypoints for the free accelerations u (K, 6)."""
