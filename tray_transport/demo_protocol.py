@@ -85,6 +85,29 @@ class DemoProtocol:
                    float(raw["tilt_step"]), dict(raw["training"]), dict(raw["materials"]), configurations)
 
 
+def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
+    """A trained model against the simulator's alpha_true(v) over the model's trained speeds.
+
+    The vibration is the mock driver's (its parameters file, `driver_config`); alpha_true is
+    taken at the simulator's mu_s of the material (tray_physics.VibrationModel.alpha_true).
+    """
+    import yaml
+
+    from tray_transport.learning import load_alpha
+    from tray_transport.sim.tray_physics import VibrationModel
+
+    with open(driver_config, encoding="utf-8") as stream:
+        parameters = yaml.safe_load(stream)["mock_ur5e_driver"]["ros__parameters"]
+    vibration = VibrationModel(normal_gain=parameters["vibration_normal_gain"],
+                               tangential_gain=parameters["vibration_tangential_gain"],
+                               exponent=parameters["vibration_exponent"])
+    trained = load_alpha(weights_path)
+    low, high = trained.info.speed_range
+    speeds = np.linspace(low, high, 100)
+    error = trained.exported()(speeds)[0] - vibration.alpha_true(speeds, mu_s_true)
+    return {"rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))), "speed_range_m_s": [float(low), float(high)]}
+
+
 def summarise(transports: list[dict]) -> dict:
     """Per configuration and method: mean displacement (mm, all objects and executions), falls, duration, planning.
 
@@ -152,9 +175,12 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
     for material, measured in results["mu_s"].items():
         lines.append(f"| {material} | {measured:.3f} | {protocol.materials[material]:.3f} |")
     lines += ["", "## Friction models learned from heard slips", "",
-              "| model | material | slip events | validation RMSE | α range |", "|---|---|---|---|---|"]
+              "| model | material | slip events | trained speeds | validation RMSE | RMSE vs the simulator's α_true | α range |",
+              "|---|---|---|---|---|---|---|"]
     for name, model in results["models"].items():
-        lines.append(f"| {name} | {model['material']} | {model['samples']} | {model['validation_rmse']:.4f} | "
+        low, high = model["speed_range_m_s"]
+        lines.append(f"| {name} | {model['material']} | {model['samples']} | {low:.2f}–{high:.2f} m/s | "
+                     f"{model['validation_rmse']:.4f} | {model['rmse_vs_alpha_true']:.4f} | "
                      f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} |")
     header = "| method | " + " | ".join(c.label for c in configurations) + " |"
     rule = "|---|" + "---|" * len(configurations)

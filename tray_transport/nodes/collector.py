@@ -32,7 +32,6 @@ import yaml
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
@@ -65,17 +64,21 @@ REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves 
 
 
 class GridCollector:
-    """Runs a CollectionGrid on the driver behind `node`, recording each execution (see module doc)."""
+    """Runs a CollectionGrid on the driver behind `node`, recording each execution (see module doc).
+
+    `client`: the node's DriverClient if it has one already (keep_history=False), so that the
+    joint states are received once.
+    """
 
     def __init__(self, node: Node, grid: CollectionGrid, out_dir, robot: TrayRobot | None = None,
                  audio_topic: str = "/audio/contact_mic", mock: bool = True, detector: str | None = "slip_detector",
                  driver: str = "mock_ur5e_driver", progress: Callable[[str], None] = print,
-                 ask: Callable[[str], object] = input):
+                 ask: Callable[[str], object] = input, client: DriverClient | None = None):
         self.node, self.grid, self.robot = node, grid, robot or TrayRobot()
         self.out_dir = Path(out_dir)
         self.mock, self.detector, self.driver_name = mock, detector, driver
         self.progress, self.ask = progress, ask
-        self.client = DriverClient(node, keep_history=False)
+        self.client = client or DriverClient(node, keep_history=False)
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
@@ -88,7 +91,7 @@ class GridCollector:
         # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         node.create_subscription(AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
-        node.create_subscription(JointState, "/joint_states", self._recorded("/joint_states"), reliable, raw=True)
+        self.client.add_raw_listener(self._recorded("/joint_states"))
         node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
         if mock:
             node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)

@@ -40,7 +40,7 @@ from tray_transport_interfaces.msg import ObjectTruth
 from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
 
 from tray_transport.collection import CollectionGrid
-from tray_transport.demo_protocol import CAPPED_AT, METHODS, DemoProtocol, write_report
+from tray_transport.demo_protocol import CAPPED_AT, METHODS, DemoProtocol, alpha_against_truth, write_report
 from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.friction import TransportedObject, measure_static_friction
 from tray_transport.nodes.collector import GridCollector
@@ -54,12 +54,14 @@ from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import minimum_jerk
 
 START_DELAY = 0.3  # s from sending a trajectory to its start
-SETTLE = 0.3  # s after a motion before the objects are read
+SETTLE = 0.2  # s after a motion before the objects are read
+REPOSITION_SPEED = 2.0  # rad/s, peak of the farthest joint on the way back to the start (UR5e: pi)
 TILT_MOVE = 0.3  # s per tilt step of the mu_s measurement
 TILT_HOLD = 0.2  # s held at each tilt
 SLID_MM = 0.1  # displacement that counts as sliding in the tilt test, mm
 PLAN_TIMEOUT = 60.0  # s to wait for /plan_transport
-MODEL_WAIT = 20.0  # s a just-started planner may take to receive the trained models
+STARTUP_WAIT = 20.0  # s a just-started planner may take to receive the trained models and /joint_states
+STARTUP_REFUSALS = ("unknown friction_model", "no /joint_states has arrived")  # planner_node's words for those
 FAST_STEPS_PER_TICK = 10  # the mock driver's fast-mode rate between plans (config/mock_ur5e_driver.yaml)
 
 
@@ -102,7 +104,7 @@ class DemoSession:
         """A minimum-jerk move to q_target (rad); returns its end time (ns, driver clock)."""
         q_now = self.client.wait_for_joint_state()
         distance = float(np.abs(q_target - q_now).max())
-        duration = duration or max(1.0, 1.875 * distance / 0.5)  # the farthest joint at most 0.5 rad/s
+        duration = duration or max(1.0, 1.875 * distance / REPOSITION_SPEED)
         move = minimum_jerk(self.robot.joint_names, q_now, q_target, duration)
         start_ns = self.client.send(move.with_start_state(q_now), start_in=START_DELAY)
         end_ns = start_ns + int(duration * 1e9)
@@ -112,15 +114,17 @@ class DemoSession:
     def plan(self, request: PlanTransport.Request) -> PlanTransport.Response:
         """/plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.
 
-        A model the planner does not know yet (it has just started and /friction_model is on
-        its way) is asked for again, for up to MODEL_WAIT s.
+        While the planner has just started (the trained models on /friction_model and the first
+        /joint_states are on their way), a refusal for either is asked again, for up to
+        STARTUP_WAIT s.
         """
         set_node_parameters(self.node, "mock_ur5e_driver", {"fast_mode_steps_per_tick": 1})
         try:
-            deadline = time.monotonic() + MODEL_WAIT
+            deadline = time.monotonic() + STARTUP_WAIT
             while True:
                 answer = call_service(self.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
-                if answer.success or "unknown friction_model" not in answer.message or time.monotonic() > deadline:
+                starting = any(reason in answer.message for reason in STARTUP_REFUSALS)
+                if answer.success or not starting or time.monotonic() > deadline:
                     return answer
                 time.sleep(0.2)
         finally:
@@ -235,7 +239,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     env = isolated_ros_environment()
     processes = NodeProcesses(out_dir / "logs")
     progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
-    progress("starting the suite: mock driver (fast mode), mic capture, slip detector, trainer, planner")
+    progress("starting the suite: mock driver (fast mode), mic capture, slip detector, trainer (the planner joins for the transports)")
     audio_topic = start_simulated_workcell(processes, out_dir, fast=True,
                                            driver_parameters={"reject_friction_violations": False})
     # The trainer reads no clock that matters here (stamps come with the messages): on wall
@@ -259,7 +263,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
 
         progress(f"2. collecting slip data on the grid of {grid_path.name}")
         collector = GridCollector(node, CollectionGrid.load(grid_path), out_dir / "collection", robot,
-                                  audio_topic=audio_topic, mock=True, progress=progress)
+                                  audio_topic=audio_topic, mock=True, progress=progress, client=session.client)
         results["collection"] = collector.run()
 
         progress("3. training the friction models")
@@ -269,9 +273,11 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             if not answer.success:
                 raise RuntimeError(f"training {name} failed: {answer.message}")
             model = answer.model
-            results["models"][name] = {"material": material, "samples": model.num_training_samples,
-                                       "validation_rmse": model.validation_error, "alpha_min": min(model.alphas),
-                                       "alpha_max": max(model.alphas)}
+            results["models"][name] = {
+                "material": material, "samples": model.num_training_samples, "validation_rmse": model.validation_error,
+                "alpha_min": min(model.alphas), "alpha_max": max(model.alphas), "weights_path": model.weights_path,
+                **alpha_against_truth(model.weights_path, protocol.materials[material], CONFIG_DIR / "mock_ur5e_driver.yaml"),
+            }
             progress(f"  {answer.message}")
         # The planner starts only now: its executor wakes for every /joint_states message, and
         # in fast mode those come at 5x the controller rate; during collection it would take

@@ -79,6 +79,7 @@ class DriverClient:
         self.node = node
         self.record = JointStateRecord(joint_names)
         self._latest_raw: bytes | None = None
+        self._raw_listeners: list = []
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         if keep_history:
             node.create_subscription(JointState, joint_states_topic, self.record.add, reliable)
@@ -86,8 +87,14 @@ class DriverClient:
             node.create_subscription(JointState, joint_states_topic, self._keep_latest, reliable, raw=True)
         self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
 
+    def add_raw_listener(self, listener) -> None:
+        """Also hand every joint state, as received (CDR bytes), to `listener` (needs keep_history=False)."""
+        self._raw_listeners.append(listener)
+
     def _keep_latest(self, raw: bytes) -> None:
         self._latest_raw = raw
+        for listener in self._raw_listeners:
+            listener(raw)
 
     def _latest_positions(self) -> np.ndarray | None:
         if self._latest_raw is not None:
