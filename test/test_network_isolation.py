@@ -7,9 +7,9 @@ transport could otherwise join processes of one machine whatever the network say
 (a) Under the project's settings (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, as
     tray_transport.ros_env sets) a participant on B, with the same settings or multicasting on
     its subnet, neither sees A's nodes nor reaches the driver's trajectory topic or
-    /plan_transport; a probe on A itself (the control) does all three. A participant on B that
-    names A's address in ROS_STATIC_PEERS does reach them (a strict xfail: LOCALHOST is no
-    firewall); with security/fastdds_loopback_only.xml it does not.
+    /plan_transport; a probe on A itself (the control) does all three. Nor does a participant
+    on B that names A's address in ROS_STATIC_PEERS: LOCALHOST alone would answer it, the
+    loopback profile that ros_env also sets (config/fastdds_loopback_only.xml) does not.
 (b) With the multi-host opt-in (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both hosts, or
     ROS_STATIC_PEERS=<the other host's address> on both) a planner_node on A plans the paper's
     task for a client on B.
@@ -32,6 +32,7 @@ import pytest
 from ros_helpers import NodeProcess
 
 from tray_transport.description import CONFIG_DIR
+from tray_transport.ros_env import LOOPBACK_PROFILE
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"  # config/mock_ur5e_driver.yaml
 DRIVER_RECEIVED = r"executing a trajectory|trajectory rejected"  # the driver logs one of these per message
@@ -46,7 +47,6 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-    from tray_transport_interfaces.msg import TransportObject
     from tray_transport_interfaces.srv import PlanTransport
 
     from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
@@ -63,14 +63,9 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     move.points = [JointTrajectoryPoint(positions=target, velocities=[0.0] * 6)]
     move.points[0].time_from_start.sec = 1
 
-    request = PlanTransport.Request()
-    for stamped, (x, y, z) in ((request.start, (0.75, 0.30, 0.20)), (request.goal, (0.15, 0.80, 0.20))):
-        stamped.header.frame_id = "base"
-        stamped.pose.position.x, stamped.pose.position.y, stamped.pose.position.z = x, y, z
-        stamped.pose.orientation.w = 1.0
-    cube = TransportObject(name="cube", material="PLA", mass=0.05, mu_s=0.21)
-    cube.centroid.z = 0.025
-    request.objects, request.friction_model = [cube], "coulomb"
+    from test_planner_node import paper_request  # the probe runs with test/ on its path
+
+    request = paper_request("coulomb")
 
     seen = {"nodes": set(), "topics": set(), "trajectory_subscribers": 0, "published": False, "plan": None}
     published_to = 0  # subscribers matched when the trajectory was last published
@@ -107,7 +102,6 @@ def probe(wait_s: float, goals: set[str]) -> dict:
 
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-LOOPBACK_PROFILE = os.path.join(REPO, "security", "fastdds_loopback_only.xml")
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess:
@@ -219,7 +213,7 @@ def test_project_settings_hide_host_a_from_host_b(hosts, host_a_default):
     driver, _ = host_a_default
     before = received(driver)
     # B with the project's settings, and B with ROS 2's stock setting (multicast on the subnet).
-    for settings in ({}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}):
+    for settings in ({}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTRTPS_DEFAULT_PROFILES_FILE": None}):
         remote = hosts["B"].probe(WINDOW, **settings)
         assert_unreachable(remote, {"planner", "mock_ur5e_driver"})
         assert not {"/joint_states", "/friction_model"} & set(remote["topics"]), (settings, remote)  # A's topics
@@ -227,38 +221,29 @@ def test_project_settings_hide_host_a_from_host_b(hosts, host_a_default):
     assert received(driver) == before, "the driver on A received a trajectory from B"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="LOCALHOST only stops announcements: Fast DDS still listens on every interface and answers "
-    "unicast discovery, so a host naming A in ROS_STATIC_PEERS reaches its nodes; "
-    "security/fastdds_loopback_only.xml closes this (next test), tray_transport.ros_env does not use it yet",
-)
 def test_project_settings_keep_out_a_host_that_names_host_a_as_static_peer(hosts, host_a_default):
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LOOPBACK_PROFILE)  # inherited by A's nodes
     driver, _ = host_a_default
     before = received(driver)
-    remote = hosts["B"].probe(WINDOW, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=hosts["A"].address)
+    remote = hosts["B"].probe(WINDOW, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=hosts["A"].address,
+                              FASTRTPS_DEFAULT_PROFILES_FILE=None)
     time.sleep(1.0)
     assert received(driver) == before, f"the driver on A received {received(driver) - before} trajectories from B"
     assert_unreachable(remote, {"planner", "mock_ur5e_driver"})
 
 
-def test_loopback_profile_keeps_out_a_host_that_names_host_a_as_static_peer(hosts, host_a_default):
+def test_without_the_loopback_profile_a_static_peer_gets_in(hosts):
+    """The control for the test above: LOCALHOST alone is no boundary (why ros_env sets the profile)."""
     driver = hosts["A"].node("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "--params-file",
                              str(CONFIG_DIR / "mock_ur5e_driver.yaml"), "-p", "simulate_workcell:=false",
-                             "-r", "__node:=guarded_driver", FASTRTPS_DEFAULT_PROFILES_FILE=LOOPBACK_PROFILE)
+                             "-r", "__node:=unguarded_driver", FASTRTPS_DEFAULT_PROFILES_FILE=None)
     try:
         driver.wait_for_line("driver up", timeout=60)
-        # On A, a participant without the profile still reaches it (over loopback).
-        local = hosts["A"].probe(30.0, goals=("node:guarded_driver", "published"))
-        assert "guarded_driver" in local["nodes"], local
-        driver.wait_for_line(DRIVER_RECEIVED, timeout=10)
-        before = received(driver)
-        remote = hosts["B"].probe(WINDOW, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=hosts["A"].address)
-        time.sleep(1.0)
+        remote = hosts["B"].probe(30.0, goals=("node:unguarded_driver",), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+                                  ROS_STATIC_PEERS=hosts["A"].address, FASTRTPS_DEFAULT_PROFILES_FILE=None)
     finally:
         assert driver.stop() == 0
-    assert "guarded_driver" not in remote["nodes"], remote
-    assert received(driver) == before, "the guarded driver received a trajectory from B"
+    assert "unguarded_driver" in remote["nodes"], remote
 
 
 @pytest.mark.parametrize(
@@ -267,8 +252,9 @@ def test_loopback_profile_keeps_out_a_host_that_names_host_a_as_static_peer(host
     ids=["subnet", "static_peers"],
 )
 def test_multi_host_opt_in_serves_plans_across_hosts(hosts, host_a_default, opt_in):
-    def settings(peer: Host) -> dict[str, str]:
-        return {k: (peer.address if v == "<peer>" else v) for k, v in opt_in.items()}
+    def settings(peer: Host) -> dict[str, str | None]:
+        # The opt-in: the variables set, and the loopback profile (which ros_env sets) left out.
+        return {**{k: (peer.address if v == "<peer>" else v) for k, v in opt_in.items()}, "FASTRTPS_DEFAULT_PROFILES_FILE": None}
 
     _, default_planner = host_a_default
     planner = hosts["A"].node("tray_transport.nodes.planner_node", "--ros-args", "--params-file",
@@ -284,11 +270,7 @@ def test_multi_host_opt_in_serves_plans_across_hosts(hosts, host_a_default, opt_
     assert plan["points"] == 32 and 0.7 < plan["duration"] < 1.3 and plan["min_friction_margin"] >= 0.0, plan
     by_remote = any("planned 'coulomb'" in line for line in planner.lines)
     by_default = any("planned 'coulomb'" in line for line in default_planner.lines[served_before:])
-    if "ROS_STATIC_PEERS" in opt_in:
-        # Naming A as a static peer also reaches A's loopback-only planner (see the xfail above).
-        assert by_remote or by_default, "no planner on A logged the plan"
-    else:
-        assert by_remote and not by_default, "the plan did not come from A's opted-in remote_planner"
+    assert by_remote and not by_default, "the plan did not come from A's opted-in remote_planner"
 
 
 if __name__ == "__main__":

@@ -2,10 +2,13 @@
 
 By default Fast DDS announces itself by multicast on every interface. Tests, benchmarks and
 the demo call `isolated_ros_environment()` before rclpy starts: discovery stays on this host
-(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) and the process group gets a ROS_DOMAIN_ID that no
-other concurrent group holds (an exclusive lock file per domain id). Child processes inherit
-both through the environment. Multi-host use is an explicit opt-in: set
-ROS_AUTOMATIC_DISCOVERY_RANGE yourself and pass `respect_user_settings=True` (see README).
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), Fast DDS's transports are bound to loopback and
+shared memory (FASTRTPS_DEFAULT_PROFILES_FILE=config/fastdds_loopback_only.xml: LOCALHOST
+alone stops announcements but still answers a host that names this one in its
+ROS_STATIC_PEERS), and the process group gets a ROS_DOMAIN_ID that no other concurrent group
+holds (an exclusive lock file per domain id). Child processes inherit all of it through the
+environment. Multi-host use is an explicit opt-in: set ROS_AUTOMATIC_DISCOVERY_RANGE (or
+ROS_STATIC_PEERS) yourself and pass `respect_user_settings=True` (see README).
 """
 
 from __future__ import annotations
@@ -15,6 +18,9 @@ import os
 import tempfile
 from pathlib import Path
 
+from tray_transport.description import CONFIG_DIR
+
+LOOPBACK_PROFILE = CONFIG_DIR / "fastdds_loopback_only.xml"
 _LOCK_DIR = Path(tempfile.gettempdir()) / "tray_transport_ros_domains"
 _held_lock = None  # keeps the domain's lock file open for the life of the process
 # Domain ids 0..101 are safe on Linux with the default port mapping; 0 is left to users.
@@ -47,6 +53,7 @@ def isolated_ros_environment(respect_user_settings: bool = False) -> dict[str, s
     if not respect_user_settings:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ.pop("ROS_STATIC_PEERS", None)
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
     else:
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if _held_lock is None and not (respect_user_settings and "ROS_DOMAIN_ID" in os.environ):
@@ -54,6 +61,6 @@ def isolated_ros_environment(respect_user_settings: bool = False) -> dict[str, s
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     return {
         key: os.environ[key]
-        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION")
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE")
         if key in os.environ
     }
