@@ -121,6 +121,8 @@ def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
         call = node.value  # self.get_parameter("x").value
         if getattr(call.func, "attr", "") == "get_parameter":
             return defaults.get(call.args[0].value)
+    if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "resolve_topic_name":
+        return _literal(node.args[0], defaults, names)  # self.resolve_topic_name(x): x with remaps applied
     if isinstance(node, ast.Call) and len(node.args) >= 2:  # param("x", "/default", ...)
         return _literal(node.args[1], defaults, names)
     return None

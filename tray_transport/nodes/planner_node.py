@@ -6,8 +6,10 @@ state") and to /friction_model (transient local) for learned friction models, wh
 effect for the next request without a restart.
 
 Callback groups: the service runs in its own mutually exclusive group (one plan at a time),
-the subscriptions in another, on a multi-threaded executor, so a long plan never delays
-joint states or a newly trained model.
+/friction_model in another, on a multi-threaded executor, so a long plan never delays a
+newly trained model. /joint_states (500 Hz, 2,850 Hz from the mock in fast mode) arrive on a
+listener node of this process spun by its own single-threaded executor thread: rclpy's
+multi-threaded executor costs ~3x more per message, and the states never wait for a plan.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -112,13 +114,20 @@ class PlannerNode(Node):
         self._current_model: str | None = None
 
         topics = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(
+        # Named after this node and deaf to the command line's remaps (a `__node:=` remap would
+        # give it this node's name); its topic is this node's, remaps applied.
+        self._state_listener = Node(f"{self.get_name()}_joint_states", namespace=self.get_namespace(),
+                                    context=self.context, use_global_arguments=False, start_parameter_services=False)
+        self._state_listener.create_subscription(
             JointState,
-            self.get_parameter("joint_states_topic").value,
+            self.resolve_topic_name(self.get_parameter("joint_states_topic").value),
             self._on_joint_state,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
-            callback_group=topics,
         )
+        self._state_executor = SingleThreadedExecutor(context=self.context)
+        self._state_executor.add_node(self._state_listener)
+        self._state_thread = threading.Thread(target=self._spin_state_listener, daemon=True)
+        self._state_thread.start()
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(FrictionModelMsg, "/friction_model", self._on_friction_model, latched, callback_group=topics)
         self.create_service(
@@ -212,6 +221,20 @@ class PlannerNode(Node):
             response.message = result.message
             self.get_logger().warn(f"planning failed: {result.message}")
         return response
+
+
+    def _spin_state_listener(self) -> None:
+        try:
+            self._state_executor.spin()
+        except ExternalShutdownException:  # Ctrl-C shut the context down: destroy_node follows
+            pass
+
+    def destroy_node(self):
+        # The listener's thread must be out of its wait before its subscription is freed.
+        self._state_executor.shutdown()
+        self._state_thread.join(timeout=5.0)
+        self._state_listener.destroy_node()
+        return super().destroy_node()
 
 
 def main(args=None):
