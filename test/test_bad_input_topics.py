@@ -122,7 +122,8 @@ def slip(**changes):
 
 
 @pytest.mark.parametrize("field, value", [("speed", math.nan), ("speed", -0.1), ("acceleration", math.inf),
-                                          ("alpha", -1.0), ("mu_s", 0.0), ("mu_s", math.nan), ("score", math.nan)])
+                                          ("acceleration", 0.0), ("alpha", 0.0), ("alpha", -1.0), ("mu_s", 0.0),
+                                          ("mu_s", math.nan), ("score", math.nan)])
 def test_an_untrainable_slip_event_names_its_field(field, value):
     check_slip(slip())
     with pytest.raises(ValueError, match=field):

@@ -77,12 +77,16 @@ class LoggedSlip:
 def check_slip(event: LoggedSlip) -> None:
     """ValueError naming the field if the event cannot be trained on (NaN, negative speed, ...).
 
-    score may be inf (ground truth); mu_s must be in (0, 2].
+    score may be inf (ground truth); mu_s must be in (0, 2]. The planned acceleration (and so
+    alpha) must be > 0: nothing slides on a tray that is not accelerating, so an onset heard
+    there (at the very start of a motion, say) is a false alarm, not a friction limit.
     """
-    for field in ("speed", "acceleration", "alpha"):
+    if not (math.isfinite(event.speed) and event.speed >= 0.0):
+        raise ValueError(f"speed must be finite and >= 0, got {event.speed}")
+    for field in ("acceleration", "alpha"):
         value = getattr(event, field)
-        if not (math.isfinite(value) and value >= 0.0):
-            raise ValueError(f"{field} must be finite and >= 0, got {value}")
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{field} must be finite and > 0 (no slip without acceleration), got {value}")
     if not 0.0 < event.mu_s <= 2.0:  # False for NaN too
         raise ValueError(f"mu_s must be in (0, 2], got {event.mu_s}")
     if math.isnan(event.score):

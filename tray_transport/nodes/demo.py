@@ -54,7 +54,7 @@ from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import minimum_jerk
 
 START_DELAY = 0.3  # s from sending a trajectory to its start
-SETTLE = 0.2  # s after a motion before the objects are read
+SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
 REPOSITION_SPEED = 2.0  # rad/s, peak of the farthest joint on the way back to the start (UR5e: pi)
 TILT_MOVE = 0.3  # s per tilt step of the mu_s measurement
 TILT_HOLD = 0.2  # s held at each tilt
@@ -90,6 +90,18 @@ class DemoSession:
                 return truth
             time.sleep(0.005)
         raise TimeoutError("no /mock/object_truth: is the mock driver running with its workcell?")
+
+    def truth_at_rest(self, t_ns: int, limit: float = 2.0) -> ObjectTruth:
+        """The first /mock/object_truth after t_ns (driver clock) with no object sliding any more,
+        or the one `limit` s later: the displacement is read once the objects have come to rest."""
+        step_ns = int(0.05e9)
+        for _ in range(int(limit / 0.05)):
+            truth = self.truth_after(t_ns)
+            if not any(truth.sliding):
+                return truth
+            t_ns += step_ns
+            wait_until(self.node, t_ns)
+        return self.truth_after(t_ns)
 
     def set_objects(self, objects: list[TransportedObject]) -> None:
         answer = call_service(self.node, SetObjects, "/mock/set_objects",
@@ -206,7 +218,7 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                 session.client.publish(plan.trajectory)
                 end_ns = time_to_nanoseconds(plan.trajectory.header.stamp) + int((plan.duration + SETTLE) * 1e9)
                 wait_until(session.node, end_ns)
-                truth = session.truth_after(end_ns)
+                truth = session.truth_at_rest(end_ns)
                 transports.append({
                     "configuration": configuration.name, "method": method, "execution": execution,
                     "duration_s": plan.duration, "planning_time_s": plan.planning_time,
