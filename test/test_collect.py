@@ -70,12 +70,12 @@ def test_bag_holds_the_planned_trajectory_the_audio_and_the_joint_states(collect
     record = next(r for r in manifest(out) if r["purpose"] == "object" and r["direction"] == "out")
     messages = list(read_bag(out / record["bag"]))
     topics = {topic for topic, _, _ in messages}
-    assert topics == {"/mock/contact_mic", "/joint_states", TRAJECTORY_TOPIC}
+    assert topics == {"/audio/contact_mic", "/joint_states", TRAJECTORY_TOPIC}  # the microphone via mic_capture_node
     (planned,) = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
     robot = TrayRobot()
     final = np.array(planned.points[-1].positions)
     np.testing.assert_allclose(robot.tray_pose(final)[:3, 3], grid.line_goal, atol=1e-6)  # the line's end
-    audio = [m for t, _, m in messages if t == "/mock/contact_mic"]
+    audio = [m for t, _, m in messages if t == "/audio/contact_mic"]
     frames = [len(m.data) for m in audio]
     starts = [m.first_sample_index for m in audio]
     assert np.all(np.diff(starts) == frames[:-1])  # gapless
@@ -98,3 +98,23 @@ def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
     assert len(heard) >= len(cube) - 1
     errors = [abs(r["heard"][0]["onset_s"] - r["truth_onsets_s"][0]) for r in heard]
     assert np.median(errors) <= 0.005
+
+
+def test_kill_stops_the_nodes_it_started_and_keeps_what_was_recorded(tmp_path):
+    raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
+    raw.update(acceleration_limits=[2.5], jerk_limits=[10.0], executions_per_direction=3, objects=[])
+    grid_path = tmp_path / "grid.yaml"
+    grid_path.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "out"
+    command = subprocess.Popen(collect_command(out, grid_path), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 240
+    while not manifest(out) and command.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    children = subprocess.run(["pgrep", "-P", str(command.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) >= 3  # driver, mic capture, detector
+    command.send_signal(signal.SIGTERM)
+    assert command.wait(timeout=60) == 130
+    alive = [pid for pid in children if os.path.exists(f"/proc/{pid}") and
+             "zombie" not in open(f"/proc/{pid}/status").read().lower()]
+    assert not alive, f"nodes left running: {alive}"
+    assert manifest(out) and all((out / r["bag"]).is_dir() for r in manifest(out))

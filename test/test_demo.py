@@ -1,0 +1,84 @@
+"""`tray-transport demo --quick` end to end: the paper's evaluation reproduced in simulation.
+
+The whole suite in separate processes on loopback DDS; the outcome is checked against what
+the simulated physics must give (issue: main job): unconstrained transports drop objects,
+Coulomb keeps them on the tray, both learned models lower the mean displacement against
+Coulomb at longer durations, and AS-Coulomb displaces more than Learned-Glass at the same
+duration.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    run = subprocess.run([sys.executable, "-m", "tray_transport.cli", "demo", "--quick", "--out", str(out)],
+                         capture_output=True, text=True, timeout=1500)
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
+    return out, json.loads((out / "results.json").read_text()), run.stdout
+
+
+def cells(results):
+    from tray_transport.demo_protocol import summarise
+
+    return summarise(results["transports"])
+
+
+def test_measured_mu_s_is_the_first_tilt_past_the_true_one(demo):
+    _, results, _ = demo
+    import math
+
+    from tray_transport.demo_protocol import DemoProtocol
+    from tray_transport.description import CONFIG_DIR
+
+    protocol = DemoProtocol.load(CONFIG_DIR / "demo.yaml", quick=True)
+    for material, measured in results["mu_s"].items():
+        true = protocol.materials[material]
+        assert math.atan(true) < math.atan(measured) <= math.atan(true) + protocol.tilt_step + 1e-9
+
+
+def test_unconstrained_drops_and_coulomb_keeps_the_objects(demo):
+    _, results, _ = demo
+    assert not results["planning_failures"], results["planning_failures"]
+    for configuration, methods in cells(results).items():
+        assert methods["none"]["falls"] > 0, configuration
+        assert methods["coulomb"]["falls"] == 0, configuration
+
+
+def test_learned_models_displace_less_than_coulomb_and_take_longer(demo):
+    _, results, _ = demo
+    for configuration, methods in cells(results).items():
+        coulomb = methods["coulomb"]
+        for learned in ("learned_pla", "learned_glass"):
+            assert methods[learned]["mean_displacement_mm"] < coulomb["mean_displacement_mm"], (configuration, learned)
+            assert methods[learned]["duration_s"] > coulomb["duration_s"], (configuration, learned)
+
+
+def test_as_coulomb_displaces_more_than_learned_glass_at_the_same_duration(demo):
+    _, results, _ = demo
+    for configuration, methods in cells(results).items():
+        assert methods["as_coulomb"]["duration_s"] == pytest.approx(methods["learned_glass"]["duration_s"], abs=1e-6)
+        assert methods["as_coulomb"]["mean_displacement_mm"] > methods["learned_glass"]["mean_displacement_mm"]
+
+
+def test_report_has_both_tables_beside_the_paper_and_the_plots(demo):
+    out, _, stdout = demo
+    report = (out / "report.md").read_text()
+    for heading in ("Table I", "Table II", "Against Coulomb", "Planning time"):
+        assert heading in report
+    assert "/ 18.3" in report  # the paper's Coulomb cube displacement beside ours
+    assert (out / "displacement.png").stat().st_size > 10_000 and (out / "durations.png").stat().st_size > 10_000
+    for step in ("1. measuring mu_s", "2. collecting", "3. training", "4. transports", "5. report"):
+        assert step in stdout  # progress is shown while it runs
+
+
+def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):
+    _, results, _ = demo
+    for name, model in results["models"].items():
+        assert model["samples"] >= 5, name
+        assert model["rmse_vs_alpha_true"] <= 0.05, (name, model)
