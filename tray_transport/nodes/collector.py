@@ -57,7 +57,7 @@ from tray_transport.nodes.driver_client import (
 )
 from tray_transport.recording import BagRecorder
 from tray_transport.robot import TrayRobot, level_tray_pose
-from tray_transport.trajectory import JointTrajectoryData, minimum_jerk
+from tray_transport.trajectory import JointTrajectoryData
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
@@ -195,14 +195,8 @@ class GridCollector:
         return self._trajectories[key]
 
     def _move_to(self, q_target: np.ndarray) -> None:
-        """An unrecorded, slow minimum-jerk move to q_target, if the arm is not there already."""
-        q_now = self.client.wait_for_joint_state()
-        distance = float(np.abs(q_target - q_now).max())
-        if distance < 1e-4:
-            return
-        move = minimum_jerk(self.robot.joint_names, q_now, q_target, max(1.0, 1.875 * distance / REPOSITION_SPEED))
-        start_ns = self.client.send(move.with_start_state(q_now), start_in=self.grid.start_delay)
-        wait_until(self.node, start_ns + int((move.duration + self.grid.settle_time) * 1e9))
+        """An unrecorded, slow move to q_target (rad), if the arm is not there already."""
+        self.client.move_to(q_target, REPOSITION_SPEED, start_in=self.grid.start_delay, settle=self.grid.settle_time)
 
     def _line_start(self, execution: GridExecution) -> np.ndarray:
         """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""

@@ -51,7 +51,6 @@ from tray_transport.nodes.conversions import (
 )
 from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
 from tray_transport.robot import TrayRobot, level_tray_pose
-from tray_transport.trajectory import minimum_jerk
 
 START_DELAY = 0.3  # s from sending a trajectory to its start
 SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
@@ -114,14 +113,7 @@ class DemoSession:
 
     def move_to(self, q_target: np.ndarray, duration: float | None = None) -> int:
         """A minimum-jerk move to q_target (rad); returns its end time (ns, driver clock)."""
-        q_now = self.client.wait_for_joint_state()
-        distance = float(np.abs(q_target - q_now).max())
-        duration = duration or max(1.0, 1.875 * distance / REPOSITION_SPEED)
-        move = minimum_jerk(self.robot.joint_names, q_now, q_target, duration)
-        start_ns = self.client.send(move.with_start_state(q_now), start_in=START_DELAY)
-        end_ns = start_ns + int(duration * 1e9)
-        wait_until(self.node, end_ns + int(0.05e9))
-        return end_ns
+        return self.client.move_to(q_target, REPOSITION_SPEED, duration, start_in=START_DELAY)
 
     def plan(self, request: PlanTransport.Request) -> PlanTransport.Response:
         """/plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.

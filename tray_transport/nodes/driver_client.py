@@ -28,7 +28,7 @@ from tray_transport.nodes.conversions import (
     time_to_nanoseconds,
     trajectory_to_msg,
 )
-from tray_transport.trajectory import JointTrajectoryData
+from tray_transport.trajectory import JointTrajectoryData, minimum_jerk
 
 
 class JointStateRecord:
@@ -125,6 +125,26 @@ class DriverClient:
         start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
         self.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
         return start_ns
+
+    def move_to(self, q_target, peak_speed: float, duration: float | None = None, start_in: float = 0.3,
+                settle: float = 0.05) -> int:
+        """A minimum-jerk move from the arm's state to q_target (rad), waited for `settle` s past its end.
+
+        Its duration is `duration` (s), or the time that keeps the farthest joint under
+        `peak_speed` (rad/s; at least 1 s). No move when the arm is already there (1e-4 rad).
+        Returns the move's end time (ns, node clock).
+        """
+        q_now = self.wait_for_joint_state()
+        q_target = np.asarray(q_target, dtype=float)
+        distance = float(np.abs(q_target - q_now).max())
+        if distance < 1e-4:
+            return self.node.get_clock().now().nanoseconds
+        # A minimum-jerk move peaks at 1.875 times its mean speed.
+        duration = duration or max(1.0, 1.875 * distance / peak_speed)
+        move = minimum_jerk(self.record.joint_names, q_now, q_target, duration)
+        end_ns = self.send(move.with_start_state(q_now), start_in=start_in) + int(duration * 1e9)
+        wait_until(self.node, end_ns + int(settle * 1e9))
+        return end_ns
 
     def publish(self, msg: JointTrajectory) -> None:
         """Publish a JointTrajectory message as it is."""
