@@ -131,6 +131,8 @@ class GridCollector:
         pending = [e for e in executions if e.id not in done]
         self.progress(f"{len(executions)} executions in the grid, {len(done)} already recorded, {len(pending)} to run")
         self.client.wait_for_joint_state(timeout=30.0)
+        if self.detector:
+            self._wait_for_detector()
         if self.mock:
             # Collection makes objects slide on purpose: the mock driver's friction check is off for it.
             friction_check = get_node_parameter(self.node, self.driver_name, "reject_friction_violations")
@@ -162,6 +164,17 @@ class GridCollector:
             if self.mock:
                 set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": friction_check})
         return {"executions": len(executions), "ran": ran, "wall_time_s": time.monotonic() - started}
+
+    def _wait_for_detector(self, timeout: float = 30.0) -> None:
+        """Until the detector is subscribed to the trajectories and the joint states, plus a moment
+        for the first states to reach it: one it hears before it has a joint state is ignored,
+        and a calibration execution lost that way leaves its trajectory uncalibrated."""
+        deadline = time.monotonic() + timeout
+        while not (self.node.count_subscribers(TRAJECTORY_TOPIC) >= 2 and self.node.count_subscribers("/joint_states") >= 2):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"the slip detector '{self.detector}' does not subscribe to the trajectories and joint states")
+            time.sleep(0.05)
+        time.sleep(0.5)
 
     def _check_same_grid(self) -> None:
         saved = self.out_dir / "grid.yaml"
