@@ -90,12 +90,13 @@ class PlannerSettings:
     search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
     polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
     line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
-    infeasible_slack_iterations: int = 3  # QPs in a row needing more slack than this: infeasible
+    infeasible_slack_iterations: int = 2  # QPs in a row needing more slack than this: infeasible
     infeasible_slack_buffers: float = 1.0  # that slack, in friction buffers (more: the cone fails at 0 margin)
     max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
     qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
+    qp_equilibration_iterations: int = 5  # ProxSuite's Ruiz passes (its default 10 costs 10 % more)
     working_band: float = 0.3  # rows this close to a bound (in their unit) enter the QP
     friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
 
@@ -566,6 +567,7 @@ class _FixedStepSQP:
             qp = proxsuite.proxqp.dense.QP(n_u + 1, 2 * self.n, int(working.sum()), False)
             qp.settings.eps_abs = self.settings.qp_eps_abs
             qp.settings.max_iter = 1000
+            qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
             qp.init(hessian, gradient, self.equality, self.equality_rhs, rows[working], low[working], high[working])
             if cold:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
