@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected, minimum_jerk, sample, validate
+from tray_transport.trajectory import Interpolant, JointTrajectoryData, TrajectoryRejected, minimum_jerk, sample, validate
 
 LOWER, UPPER = -2 * np.pi * np.ones(6), 2 * np.pi * np.ones(6)
 VELOCITY = np.pi * np.ones(6)
@@ -47,6 +47,21 @@ def test_quintic_velocity_and_acceleration_are_the_derivatives_of_position():
     _, qd, qdd = sample(trajectory, t)
     np.testing.assert_allclose((q_plus - q_minus) / (2 * h), qd, atol=1e-6)
     np.testing.assert_allclose((qd_plus - qd_minus) / (2 * h), qdd, atol=1e-4)
+
+
+@pytest.mark.parametrize("order", ["linear", "cubic", "quintic", "one point"])
+def test_the_interpolant_samples_one_time_as_sample_does(order):
+    rng = np.random.default_rng(2)
+    trajectory = random_trajectory(rng, "quintic" if order == "one point" else order, 1 if order == "one point" else 6)
+    interpolant = Interpolant(trajectory)
+    # Before the first point, on and between the knots, and after the end.
+    times = np.concatenate([[-0.5, 0.0], trajectory.times, rng.uniform(0.0, trajectory.duration, 40), [trajectory.duration + 1.0]])
+    q, qd, qdd = sample(trajectory, times)
+    for k, t in enumerate(times):
+        q_at, qd_at, qdd_at = interpolant.at(float(t))
+        np.testing.assert_allclose(q_at, q[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qd_at, qd[k], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(qdd_at, qdd[k], rtol=0, atol=1e-8)
 
 
 def test_minimum_jerk_is_the_closed_form_profile():

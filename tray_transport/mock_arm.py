@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from tray_transport import trajectory as jtc
-from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected
+from tray_transport.trajectory import Interpolant, JointTrajectoryData, TrajectoryRejected
 
 StateObserver = Callable[[float, np.ndarray, np.ndarray, np.ndarray], None]
 
@@ -33,8 +33,8 @@ class MockArm:
         if initial.shape != (len(self.joint_names),):
             raise ValueError(f"initial positions need {len(self.joint_names)} values, got {initial.shape}")
         self._hold = initial  # state held when no trajectory runs
-        # Accepted trajectories as (start time, trajectory); each takes over from its start.
-        self._plans: list[tuple[float, JointTrajectoryData]] = []
+        # Accepted trajectories as (start time, trajectory, its interpolant); each takes over from its start.
+        self._plans: list[tuple[float, JointTrajectoryData, Interpolant]] = []
         self._observers: list[StateObserver] = []
 
     def add_observer(self, observer: StateObserver) -> None:
@@ -54,18 +54,18 @@ class MockArm:
         ordered = trajectory.reordered(self.joint_names)
         q, qd, qdd = self.sample_at(start_time)
         # A trajectory replaces whatever would run from its start time on.
-        self._plans = [(t0, plan) for t0, plan in self._plans if t0 < start_time]
-        self._plans.append((start_time, ordered.with_start_state(q, qd, qdd)))
+        self._plans = [entry for entry in self._plans if entry[0] < start_time]
+        executed = ordered.with_start_state(q, qd, qdd)
+        self._plans.append((start_time, executed, Interpolant(executed)))
 
     def sample_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The state at time t without advancing the arm (any t, for sub-stepping physics)."""
-        running = [(t0, plan) for t0, plan in self._plans if t0 <= t]
+        running = [(t0, interpolant) for t0, _, interpolant in self._plans if t0 <= t]
         if not running:
             zeros = np.zeros_like(self._hold)
             return self._hold.copy(), zeros, zeros.copy()
-        t0, plan = running[-1]
-        q, qd, qdd = jtc.sample(plan, t - t0)
-        return q[0], qd[0], qdd[0]
+        t0, interpolant = running[-1]
+        return interpolant.at(t - t0)
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint positions (rad), velocities (rad/s) and accelerations (rad/s^2) at time t.
@@ -74,13 +74,16 @@ class MockArm:
         holds its final position and forgets the trajectory.
         """
         q, qd, qdd = self.sample_at(t)
-        if self._plans and t >= self._plans[-1][0] + self._plans[-1][1].duration:
-            self._hold = q
-            self._plans = []
+        self._forget_finished(t, q)
         return q, qd, qdd
 
+    def _forget_finished(self, t: float, q: np.ndarray) -> None:
+        if self._plans and t >= self._plans[-1][0] + self._plans[-1][1].duration:
+            self._hold = q.copy()
+            self._plans = []
+
     def executing(self, t: float) -> bool:
-        return any(t0 <= t < t0 + plan.duration for t0, plan in self._plans[-1:])
+        return any(t0 <= t < t0 + plan.duration for t0, plan, _ in self._plans[-1:])
 
     def report(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The state at t, passed on to every observer (call once per published sample).
@@ -91,4 +94,5 @@ class MockArm:
         q, qd, qdd = self.sample_at(t)
         for observer in self._observers:
             observer(t, q, qd, qdd)
-        return self.state(t)
+        self._forget_finished(t, q)
+        return q, qd, qdd

@@ -10,6 +10,7 @@ velocities, quintic with velocities and accelerations.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from typing import Sequence
@@ -177,12 +178,50 @@ def validate(
             )
 
 
-def _segment_order(trajectory: JointTrajectoryData) -> str:
+def _segment_coefficients(trajectory: JointTrajectoryData, segments: np.ndarray) -> np.ndarray:
+    """(len(segments), 6, n) coefficients c_k of q(tau) = sum_k c_k tau^k on each segment, tau in s from its start.
+
+    Segment i runs from point i to point i + 1. The JTC's interpolation: linear with
+    positions only, cubic (Hermite) with velocities, quintic with velocities and accelerations.
+    """
+    p, times = trajectory.positions, trajectory.times
+    span = (times[segments + 1] - times[segments])[:, None]
+    p0, p1 = p[segments], p[segments + 1]
+    coefficients = np.zeros((len(segments), 6, p.shape[1]))
+    coefficients[:, 0] = p0
     if trajectory.velocities is None:
-        return "linear"
+        coefficients[:, 1] = (p1 - p0) / span
+        return coefficients
+    v0, v1 = trajectory.velocities[segments], trajectory.velocities[segments + 1]
+    coefficients[:, 1] = v0
     if trajectory.accelerations is None:
-        return "cubic"
-    return "quintic"
+        coefficients[:, 2] = (3 * (p1 - p0) - (2 * v0 + v1) * span) / span**2
+        coefficients[:, 3] = (2 * (p0 - p1) + (v0 + v1) * span) / span**3
+        return coefficients
+    a0, a1, T = trajectory.accelerations[segments], trajectory.accelerations[segments + 1], span
+    coefficients[:, 2] = 0.5 * a0
+    coefficients[:, 3] = (20 * (p1 - p0) - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
+    coefficients[:, 4] = (30 * (p0 - p1) + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
+    coefficients[:, 5] = (12 * (p1 - p0) - 6 * (v1 + v0) * T - (a0 - a1) * T**2) / (2 * T**5)
+    return coefficients
+
+
+def _powers(tau: np.ndarray) -> np.ndarray:
+    """(N, 3, 6): rows that map a segment's coefficients to (q, qd, qdd) at tau (N,)."""
+    tau = tau[:, None]
+    k = np.arange(6.0)
+    powers = np.zeros((len(tau), 3, 6))
+    powers[:, 0] = tau**k
+    powers[:, 1, 1:] = k[1:] * tau ** k[:-1]
+    powers[:, 2, 2:] = k[2:] * k[1:-1] * tau ** k[:-2]
+    return powers
+
+
+def _rest_states(trajectory: JointTrajectoryData):
+    """(first position, velocity, acceleration) held before the first point."""
+    zeros = np.zeros(trajectory.positions.shape[1])
+    v, a = trajectory.velocities, trajectory.accelerations
+    return trajectory.positions[0], zeros if v is None else v[0], zeros if a is None else a[0]
 
 
 def sample(trajectory: JointTrajectoryData, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -193,44 +232,52 @@ def sample(trajectory: JointTrajectoryData, t) -> tuple[np.ndarray, np.ndarray, 
     """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     times, p = trajectory.times, trajectory.positions
-    order = _segment_order(trajectory)
     n = p.shape[1]
-    zeros = np.zeros_like(p)
-    v = trajectory.velocities if trajectory.velocities is not None else zeros
-    a = trajectory.accelerations if trajectory.accelerations is not None else zeros
-
-    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, max(len(times) - 2, 0))
     if len(times) == 1:
         q = np.repeat(p[:1], len(t), axis=0)
         return q, np.zeros((len(t), n)), np.zeros((len(t), n))
-    t0, t1 = times[segment], times[segment + 1]
-    span = (t1 - t0)[:, None]
-    tau = np.clip(t - t0, 0.0, t1 - t0)[:, None]
-    p0, p1, v0, v1, a0, a1 = p[segment], p[segment + 1], v[segment], v[segment + 1], a[segment], a[segment + 1]
-
-    if order == "linear":
-        slope = (p1 - p0) / span
-        q, qd, qdd = p0 + slope * tau, np.broadcast_to(slope, p0.shape).copy(), np.zeros_like(p0)
-    elif order == "cubic":
-        c2 = (3 * (p1 - p0) - (2 * v0 + v1) * span) / span**2
-        c3 = (2 * (p0 - p1) + (v0 + v1) * span) / span**3
-        q = p0 + v0 * tau + c2 * tau**2 + c3 * tau**3
-        qd = v0 + 2 * c2 * tau + 3 * c3 * tau**2
-        qdd = 2 * c2 + 6 * c3 * tau
-    else:
-        T = span
-        c3 = (20 * (p1 - p0) - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
-        c4 = (30 * (p0 - p1) + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
-        c5 = (12 * (p1 - p0) - 6 * (v1 + v0) * T - (a0 - a1) * T**2) / (2 * T**5)
-        q = p0 + v0 * tau + 0.5 * a0 * tau**2 + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
-        qd = v0 + a0 * tau + 3 * c3 * tau**2 + 4 * c4 * tau**3 + 5 * c5 * tau**4
-        qdd = a0 + 6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3
-
-    before = t < times[0]
-    after = t >= times[-1]
-    q[before], qd[before], qdd[before] = p[0], v[0], a[0]
+    segment = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    tau = np.clip(t - times[segment], 0.0, times[segment + 1] - times[segment])
+    q, qd, qdd = np.einsum("trk,tkj->rtj", _powers(tau), _segment_coefficients(trajectory, segment))
+    before, after = t < times[0], t >= times[-1]
+    q[before], qd[before], qdd[before] = _rest_states(trajectory)
     q[after], qd[after], qdd[after] = p[-1], 0.0, 0.0
     return q, qd, qdd
+
+
+class Interpolant:
+    """`sample` for one time at a time: the segments' coefficients built once, ~5 us a call.
+
+    For a simulated controller stepping through a trajectory (the mock driver samples it at
+    2 kHz); `at(t)` equals `sample(trajectory, t)` to rounding.
+    """
+
+    def __init__(self, trajectory: JointTrajectoryData):
+        self._knots = trajectory.times.tolist()
+        self._first = _rest_states(trajectory)
+        self._last = trajectory.positions[-1]
+        segments = np.arange(len(self._knots) - 1)
+        self._coefficients = _segment_coefficients(trajectory, segments) if len(segments) else None
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, qd, qdd), each (n,), at time t (s from the trajectory start)."""
+        zeros = np.zeros_like(self._last)
+        if self._coefficients is None:
+            return self._last.copy(), zeros, zeros.copy()
+        if t < self._knots[0]:
+            return tuple(x.copy() for x in self._first)
+        if t >= self._knots[-1]:
+            return self._last.copy(), zeros, zeros.copy()
+        segment = bisect.bisect_right(self._knots, t) - 1
+        tau = t - self._knots[segment]
+        t2, t3 = tau * tau, tau * tau * tau
+        powers = np.array([
+            [1.0, tau, t2, t3, t2 * t2, t3 * t2],
+            [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t2 * t2],
+            [0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3],
+        ])
+        q, qd, qdd = powers @ self._coefficients[segment]
+        return q, qd, qdd
 
 
 def minimum_jerk(joint_names: Sequence[str], start, goal, duration: float, n_points: int = 50) -> JointTrajectoryData:

@@ -38,14 +38,9 @@ from tray_transport.friction import STANDARD_GRAVITY, TransportedObject
 GRAVITY = np.array([0.0, 0.0, -STANDARD_GRAVITY])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (numpy.cross costs ~30 us a call on arrays this small)."""
-    a, b = np.broadcast_arrays(a, b)
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+def _skew(w: np.ndarray) -> np.ndarray:
+    """[w]x, the 3x3 matrix with [w]x @ u = w x u (rows x: x @ [w]x.T = w x x)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 _STOPPED = 1e-9  # m/s: relative speeds below this count as at rest
 
 
@@ -179,8 +174,10 @@ class TrayPhysics:
         r = centroids @ rotation.T  # (m, 3) world offsets of the centroids
         w, dw = motion.angular_velocity, motion.angular_acceleration
         relative_velocity = np.column_stack([self.velocity, np.zeros(len(self.objects))]) @ rotation.T
+        # a + dw x r + w x (w x r) + 2 w x v_rel - g, for every centroid at once.
+        spin, spin_rate = _skew(w), _skew(dw)
         specific = (
-            motion.acceleration + _cross(dw, r) + _cross(w, _cross(w, r)) + 2.0 * _cross(w, relative_velocity) - GRAVITY
+            motion.acceleration - GRAVITY + r @ (spin_rate + spin @ spin).T + 2.0 * relative_velocity @ spin.T
         )
         in_tray = specific @ rotation  # tray frame
         normal = in_tray[:, 2].copy()
