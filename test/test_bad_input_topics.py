@@ -33,6 +33,7 @@ from tray_transport.description import CONFIG_DIR, PAPER_START_POSITIONS, UR_JOI
 from tray_transport.event_log import LoggedSlip, check_slip
 from tray_transport.learning import train_alpha
 from tray_transport.nodes.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.trajectory import BadJointState, JointStateCheck, minimum_jerk
 
 FS = 44100
@@ -254,7 +255,7 @@ def train(node, name="pla", mu_s=0.21):
 
 def test_bad_slip_events_are_not_logged_and_good_ones_are(ros_node, nodes):
     trainer = nodes["trainer"]
-    pub = publisher(ros_node, SlipEvent, "/slip_events")
+    pub = publisher(ros_node, SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())  # what the trainer matches
     pub.publish(SlipEvent(object_name="cube", mu_s=0.21, speed=math.nan))
     pub.publish(SlipEvent(object_name="cube", mu_s=0.0, speed=0.3))
     assert "speed must be finite" in trainer.wait_for_line("not logging a slip event")

@@ -1,8 +1,9 @@
 """The slip-event log: durable appends, torn last lines skipped."""
 
+import dataclasses
 import math
 
-from tray_transport.event_log import LoggedSlip, SlipLog
+from tray_transport.event_log import LoggedSlip, SlipLog, slip_identity
 
 
 def event(i, score=4.0):
@@ -25,3 +26,14 @@ def test_round_trip_with_infinite_scores_and_a_torn_tail(tmp_path):
     reopened.close()
     assert SlipLog.read(path)[0][-1] == event(7)
     assert SlipLog.read(tmp_path / "absent.jsonl") == ([], 0)
+
+
+def test_an_event_read_back_is_the_same_event_and_another_slip_is_not(tmp_path):
+    path = tmp_path / "slips.jsonl"
+    log = SlipLog(path)
+    log.append(event(5, math.inf))
+    log.close()
+    (read_back,), _ = SlipLog.read(path)
+    assert slip_identity(read_back) == slip_identity(event(5, math.inf)) == slip_identity(dataclasses.replace(event(5), speed=0.9))
+    others = [event(6), dataclasses.replace(event(5), onset_ns=3), dataclasses.replace(event(5), object_name="glass")]
+    assert len({slip_identity(e) for e in [event(5), *others]}) == 4

@@ -1,8 +1,15 @@
 """Faults: kill -9 of any node mid-operation (the others keep running and recover when it
-returns), a stalled /joint_states, a corrupt model file, a plan over its time limit.
+returns), slip events published while the trainer is down, a stalled /joint_states, a
+corrupt model file, a plan over its time limit.
 
-Recovery times are printed (run with -s to see them)."""
+Recovery times are printed (run with -s to see them).
 
+Deadlines: this runs on a shared 2-core machine where a node takes 1-3 s to start and DDS
+matching after a restart a few s more; the waits below are for conditions, with deadlines
+(30-60 s) far above what a working system needs, so they only fail when the property does.
+"""
+
+import collections
 import signal
 import time
 
@@ -21,6 +28,7 @@ from tray_transport.event_log import SlipLog
 from tray_transport.friction import FrictionModel, TransportedObject
 from tray_transport.learning import train_alpha
 from tray_transport.nodes.driver_client import DriverClient
+from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
 from tray_transport.robot import TrayRobot, level_tray_pose
 
@@ -96,6 +104,42 @@ def all_alive(cell, *names):
     return all(cell[name].alive for name in names)
 
 
+def wait_until(condition, within, what):
+    """Polls `condition` until it holds; fails with `what` after `within` s."""
+    deadline = time.monotonic() + within
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} (waited {within} s)"
+        time.sleep(0.02)
+
+
+def qos_of(infos, node_name):
+    """The QoS of a node's endpoints (a killed node's may linger until its DDS lease ends: all of them)."""
+    profiles = {(i.qos_profile.reliability, i.qos_profile.durability) for i in infos if i.node_name == node_name}
+    assert len(profiles) == 1, f"{node_name}: {profiles} among {[(i.node_name, i.node_namespace) for i in infos]}"
+    return profiles.pop()
+
+
+def test_slip_events_qos_lets_a_restarted_trainer_catch_up(ros_node, cell):
+    """The detector keeps its events for late joiners and the trainer asks for them; the
+    simulator's ground truth (/mock/slip_onsets) stays volatile, as its subscribers expect."""
+    def endpoints():
+        pubs = ros_node.get_publishers_info_by_topic(SLIP_EVENTS_TOPIC)
+        subs = ros_node.get_subscriptions_info_by_topic(SLIP_EVENTS_TOPIC)
+        truth = ros_node.get_publishers_info_by_topic("/mock/slip_onsets")
+        return pubs, subs, truth
+
+    def named():  # an endpoint may be seen before its node's name (_NODE_NAME_UNKNOWN_ until then)
+        pubs, subs, truth = endpoints()
+        return all(any(i.node_name == name for i in infos)
+                   for infos, name in ((pubs, "slip_detector"), (subs, "trainer"), (truth, "mock_ur5e_driver")))
+
+    wait_until(named, 30, "the detector, the trainer or the driver not discovered")
+    pubs, subs, truth = endpoints()
+    durable = (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
+    assert qos_of(pubs, "slip_detector") == durable and qos_of(subs, "trainer") == durable
+    assert qos_of(truth, "mock_ur5e_driver") == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE)
+
+
 def test_the_trainer_republishes_the_last_readable_model(cell):
     trainer = cell["trainer"]
     assert any("skipping saved model" in line and "pla_v2.pt" in line for line in trainer.lines)
@@ -167,46 +211,51 @@ def test_kill_9_of_the_planner_mid_plan_and_it_serves_again(ros_node, cell):
     cell["planner"].wait_for_line("friction model 'pla' v1", timeout=20)  # transient local: the model is back
 
 
-def test_kill_9_of_the_trainer_mid_write_loses_no_logged_event(ros_node, cell):
+def test_kill_9_of_the_trainer_mid_write_loses_no_event_and_logs_none_twice(ros_node, cell):
+    """200 events, the trainer killed while logging them, 100 more while it is down, 100 after
+    its restart: each of the 400 is in the log exactly once, in order, the ones logged before
+    the kill untouched. The stand-in publisher offers the detector's QoS (same helper)."""
     log_path = cell["data"] / "trainer" / "slip_events.jsonl"
-    publisher = ros_node.create_publisher(SlipEvent, "/slip_events", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    deadline = time.monotonic() + 20
-    while publisher.get_subscription_count() == 0:
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
+    publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
+    wait_until(lambda: publisher.get_subscription_count() > 0, 30, "the trainer does not subscribe")
     events = list(slip_events(400, seed=3))
     for i, event in enumerate(events):
         event.header.stamp.sec = 1000 + i
     for event in events[:200]:
         publisher.publish(event)
-    while len(SlipLog.read(log_path)[0]) < 60:  # the trainer is writing now
-        time.sleep(0.001)
+    wait_until(lambda: len(SlipLog.read(log_path)[0]) >= 60, 30, "the trainer is not logging")  # it is writing now
     kill_9(cell["trainer"])
     logged, torn = SlipLog.read(log_path)
     assert 60 <= len(logged) and torn <= 1
     assert [e.stamp_ns for e in logged] == [int((1000 + i) * 1e9) for i in range(len(logged))]
+    for event in events[200:300]:  # nobody is logging these
+        publisher.publish(event)
 
     restarted_at = time.monotonic()
     cell["trainer"] = start(trainer_args(cell["data"] / "trainer"))
     line = cell["trainer"].wait_for_line("trainer up", timeout=60)
     assert f"{len(logged)} slip events" in line
-    deadline = time.monotonic() + 30
-    while publisher.get_subscription_count() == 0 or not cell["trainer"].alive:
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.5)  # matched both ways
     up = time.monotonic() - restarted_at
-    for event in events[200:]:
+    # On matching, the publisher's history (all 300 so far) comes: the missed ones are logged,
+    # the ones logged before the kill skipped.
+    wait_until(lambda: len(SlipLog.read(log_path)[0]) >= 300, 60, "the events missed while down were not logged")
+    caught_up = time.monotonic() - restarted_at
+    for event in events[300:]:
         publisher.publish(event)
-    deadline = time.monotonic() + 20
-    while len(SlipLog.read(log_path)[0]) < len(logged) + 200:
-        assert time.monotonic() < deadline, "events after the restart not logged"
-        time.sleep(0.05)
-    after, _ = SlipLog.read(log_path)
+    # One writer's samples arrive in order: once the last one is logged, any duplicate of the
+    # history would be in the log already.
+    wait_until(lambda: len(SlipLog.read(log_path)[0]) >= 400, 30, "events after the restart not logged")
+    after, torn_after = SlipLog.read(log_path)
     assert after[: len(logged)] == logged, "an event logged before the kill was lost or changed"
-    assert [e.stamp_ns for e in after[len(logged) :]] == [int((1200 + i) * 1e9) for i in range(200)]
-    print(f"\ntrainer kill -9 mid-write: {len(logged)} of 200 events logged before the kill, all {len(logged)} kept "
-          f"({torn} torn line skipped), logging again {up:.2f} s after the restart")
+    stamps = [e.stamp_ns for e in after]
+    twice = [s for s, n in collections.Counter(stamps).items() if n > 1]
+    assert not twice, f"{len(twice)} events logged twice"
+    assert stamps == [int((1000 + i) * 1e9) for i in range(400)], "an event was lost or logged out of order"
+    assert torn_after == torn
+    assert "already in the log not logged again" in cell["trainer"].wait_for_line("already in the log", timeout=10)
+    print(f"\ntrainer kill -9 mid-write: {len(logged)} of 200 events logged before the kill, all kept ({torn} torn line "
+          f"skipped); the {300 - len(logged)} missed (100 published while down) logged once {caught_up:.2f} s after the "
+          f"restart (node up {up:.2f} s), none twice")
     ros_node.destroy_publisher(publisher)
 
 

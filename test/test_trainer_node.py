@@ -5,16 +5,15 @@ import time
 
 import numpy as np
 import pytest
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from tray_transport_interfaces.msg import SlipEvent
-from tray_transport_interfaces.srv import TrainFrictionModel
-
 from ros_helpers import NodeProcess
 from test_planner_node import call, paper_request
+from tray_transport_interfaces.msg import SlipEvent
+from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
+
 from tray_transport.description import CONFIG_DIR
 from tray_transport.event_log import SlipLog
+from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.sim.tray_physics import VibrationModel
-from tray_transport_interfaces.srv import PlanTransport
 
 N_EVENTS = 30
 
@@ -67,7 +66,8 @@ def call_service(node, kind, name, request, timeout=30.0):
 
 
 def test_events_are_logged_trained_and_the_planner_slows_down(ros_node, processes):
-    publisher = ros_node.create_publisher(SlipEvent, "/slip_events", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    # The detector's QoS (transient local): the trainer's transient-local subscription matches no volatile publisher.
+    publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
     deadline = time.monotonic() + 20
     while publisher.get_subscription_count() == 0:
         assert time.monotonic() < deadline
@@ -120,4 +120,11 @@ def test_kill_9_loses_no_logged_event_and_the_model_comes_back(ros_node, process
             break
         except AssertionError:
             assert time.monotonic() < deadline, "the restarted trainer never answered"
-    assert second.success and second.model.version == 2
+    # The versions go on from the saved ones. A retried request whose answer was lost (the client
+    # not yet matched to the new server's replies) was still trained: each try is a version of its own.
+    assert second.success and second.model.version >= 2
+    saved = sorted(int(p.stem.rsplit("_v", 1)[1]) for p in (processes["data_dir"] / "models").glob("pla_v*.pt"))
+    assert saved == list(range(1, second.model.version + 1))
+    # The publisher of the first test is still up and sends its history to the restarted trainer,
+    # which has logged all of it: none of it is logged again, whenever it arrives.
+    assert second.model.num_training_samples == before == len(SlipLog.read(log_path)[0])

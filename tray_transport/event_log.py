@@ -74,6 +74,19 @@ class LoggedSlip:
     score: float
 
 
+def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
+    """What tells one slip event from another, for de-duplication (SlipEvent has no id field).
+
+    (header stamp, onset time, object name): the detector publishes at most one event per
+    execution and per object, its onset time is that execution's start plus the onset heard
+    in it (ROS time, ns), and the stamp is the /joint_states sample nearest that onset; two
+    different slips share all three only if the same object slid at the same nanosecond twice.
+    The measured values (speed, score, ...) are not part of it: a redelivered event carries the
+    same ones anyway, and floats make poor keys.
+    """
+    return event.stamp_ns, event.onset_ns, event.object_name
+
+
 def check_slip(event: LoggedSlip) -> None:
     """ValueError naming the field if the event cannot be trained on (NaN, negative speed, ...).
 

@@ -12,6 +12,9 @@ trajectory runs, its bins are scored causally (tray_transport.acoustics.Streamin
 first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
 /joint_states stamp, that joint state, the planned tray velocity and acceleration at the
 onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
+/slip_events is reliable and transient local: the last `slip_event_history` events are kept
+and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
+the events it missed (it skips those it has logged); volatile subscribers get only new ones.
 
 Bad input is dropped with a rate-limited warning (tray_transport.acoustics.AudioStreamCheck,
 tray_transport.trajectory.JointStateCheck): chunks of another sample rate or channel count,
@@ -54,6 +57,7 @@ from tray_transport.acoustics import (
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
 from tray_transport.friction import TransportedObject
 from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
@@ -86,6 +90,11 @@ class SlipDetectorNode(Node):
             material=self._settable("material", "", "Its material"),
             mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
         )
+        event_history = param("slip_event_history", DEFAULT_SLIP_EVENT_HISTORY,
+                              "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)")
+        if event_history < 1:
+            self.get_logger().fatal(f"bad parameters: slip_event_history must be >= 1, got {event_history}")
+            raise SystemExit(2)
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
         self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"),
                                    "Noise references ('~' is expanded)")).expanduser()
@@ -113,7 +122,7 @@ class SlipDetectorNode(Node):
         self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self._event_pub = self.create_publisher(SlipEvent, "/slip_events", reliable)
+        self._event_pub = self.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(event_history))
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         self.create_subscription(AudioChunk, audio_topic, self._on_audio, audio_qos)

@@ -1,7 +1,9 @@
 """trainer_node: logs every slip event durably and trains friction models on request.
 
-Subscribes /slip_events (SlipEvent, reliable) and appends each event to a JSON-lines log,
-fsynced per event. /train_friction_model (TrainFrictionModel) selects logged events, fits
+Subscribes /slip_events (SlipEvent, reliable, transient local: the slip detector's history
+brings the events published while this node was down) and appends each event to a JSON-lines
+log, fsynced per event; an event the log already holds (tray_transport.event_log.slip_identity)
+is not appended again, so a restart never logs one twice. /train_friction_model (TrainFrictionModel) selects logged events, fits
 alpha(|v|) (tray_transport.learning), saves the weights and publishes a FrictionModel on
 /friction_model (reliable, transient local), which the planner takes without a restart.
 Degenerate data is refused with the reason and the previous model stays in force. At start
@@ -19,15 +21,16 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.event_log import LoggedSlip, SlipLog, check_slip
+from tray_transport.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
 from tray_transport.friction import STANDARD_GRAVITY
 from tray_transport.learning import DegenerateData, TrainedAlpha, load_alpha, train_alpha
 from tray_transport.nodes.conversions import time_to_nanoseconds
+from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.nodes.runner import run_node
 
 RESERVED_NAMES = ("none", "coulomb", "learned")
@@ -47,20 +50,22 @@ class TrainerNode(Node):
         self.epochs = param("epochs", 1500, "Training epochs (full batch)")
         self.seed = param("seed", 0, "Training seed (split, initialisation, dropout)")
         self.log = SlipLog(self.log_path)
+        events, torn = SlipLog.read(self.log_path)
+        # What the log holds already: the detector's transient-local history sends a restarted
+        # trainer every event it still keeps, logged or not. Only _on_slip adds to it, and it
+        # runs in the node's default (mutually exclusive) callback group: one at a time.
+        self._logged = {slip_identity(e) for e in events}
+        self.duplicates = 0
         self.models_dir.mkdir(parents=True, exist_ok=True)
 
         latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._model_pub = self.create_publisher(FrictionModelMsg, "/friction_model", latched)
-        # Keep-all: a burst of events waits in the queue instead of overwriting the oldest unlogged ones.
-        self.create_subscription(
-            SlipEvent, "/slip_events", self._on_slip,
-            QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
-        )
+        # Keep-all (a burst waits in the queue), transient local (the events missed while down).
+        self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip, slip_events_subscriber_qos())
         self.create_service(
             TrainFrictionModel, "/train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
         )
         republished = self._republish_saved_models()
-        events, torn = SlipLog.read(self.log_path)
         self.get_logger().info(
             f"trainer up: {len(events)} slip events in {self.log_path}"
             + (f" ({torn} torn lines skipped)" if torn else "")
@@ -87,7 +92,15 @@ class TrainerNode(Node):
         except ValueError as error:
             self.get_logger().warning(f"not logging a slip event of '{msg.object_name}': {error}", throttle_duration_sec=2.0)
             return
+        identity = slip_identity(event)
+        if identity in self._logged:
+            self.duplicates += 1
+            self.get_logger().info(
+                f"{self.duplicates} slip events already in the log not logged again", throttle_duration_sec=5.0
+            )
+            return
         self.log.append(event)
+        self._logged.add(identity)
 
     def _saved(self) -> dict[str, list[tuple[int, Path]]]:
         saved: dict[str, list[tuple[int, Path]]] = {}
