@@ -2,7 +2,8 @@
 returns), slip events published while the trainer is down, a stalled /joint_states, a
 corrupt model file, a plan over its time limit.
 
-Recovery times are printed (run with -s to see them).
+The cell is wired as the mock workcell launch file wires it: driver -> mic_capture_node (sim
+source) -> slip detector. Recovery times are printed (run with -s to see them).
 
 Deadlines: this runs on a shared 2-core machine where a node takes 1-3 s to start and DDS
 matching after a restart a few s more; the waits below are for conditions, with deadlines
@@ -10,17 +11,21 @@ matching after a restart a few s more; the waits below are for conditions, with 
 """
 
 import collections
+import re
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import NodeProcess
+from std_srvs.srv import SetBool
 from test_planner_node import paper_request
 from test_trainer_node import call_service, slip_events
+from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TransportObject
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
-from tray_transport_interfaces.msg import SlipEvent, TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
 from tray_transport.description import CONFIG_DIR, PAPER_START_POSITIONS
@@ -30,6 +35,7 @@ from tray_transport.learning import train_alpha
 from tray_transport.nodes.driver_client import DriverClient
 from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.recording import bag_paths, read_bag
 from tray_transport.robot import TrayRobot, level_tray_pose
 
 DRIVER = ("tray_transport.nodes.mock_ur5e_driver",)
@@ -41,12 +47,19 @@ def trainer_args(data_dir):
 
 
 def detector_args(data_dir):
-    return ("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/mock/contact_mic",
+    return ("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/audio/contact_mic",
             "-p", f"data_dir:={data_dir}")
 
 
+def mic_args(record_dir):
+    """The simulator's microphone re-chunked onto /audio/contact_mic (sensor-data QoS), as in the mock launch."""
+    return ("tray_transport.nodes.mic_capture_node", "--ros-args", "-p", "source:=sim", "-p", "sim_topic:=/mock/contact_mic",
+            "-p", f"record_dir:={record_dir}", "-p", "record_segment_s:=0.5", "-p", "report_period:=1.0")
+
+
 READY = {"mock_ur5e_driver": "mock ur5e driver up", "planner_node": "serving /plan_transport",
-         "trainer_node": "trainer up", "slip_detector_node": "slip detector up"}
+         "trainer_node": "trainer up", "slip_detector_node": "slip detector up", "mic_capture_node": "mic capture up"}
+RATE = 44100  # Hz, the simulated contact microphone
 
 
 def start(args):
@@ -70,14 +83,14 @@ def cell(tmp_path_factory):
     model.save(data / "trainer" / "models" / "pla_v1.pt")
     (data / "trainer" / "models" / "pla_v2.pt").write_bytes(b"not a model")
     procs = {
-        "driver": start(DRIVER), "planner": start(PLANNER),
+        "driver": start(DRIVER), "planner": start(PLANNER), "mic": start(mic_args(data / "recordings")),
         "trainer": start(trainer_args(data / "trainer")), "detector": start(detector_args(data / "noise")),
     }
     for process in procs.values():
         process.wait_for_line(process.ready_line, timeout=60)
     procs["data"] = data
     yield procs
-    for name in ("detector", "trainer", "planner", "driver"):
+    for name in ("detector", "mic", "trainer", "planner", "driver"):
         procs[name].stop()
 
 
@@ -164,13 +177,18 @@ def test_kill_9_of_the_driver_stalls_joint_states_and_the_planner_recovers(ros_n
     client = DriverClient(ros_node)
     client.wait_for_joint_state(timeout=30)
     current = request(start_from_current_state=True)
-    assert plan(ros_node, current).success
+    # The planner's own /joint_states may match after the test's, or lag 0.5 s on the loaded
+    # machine: until it plans from the current state (as after the restart below), 30 s at most.
+    deadline = time.monotonic() + 30
+    while not (first := plan(ros_node, current)).success:
+        assert "current state asked for" in first.message and time.monotonic() < deadline, first.message
+        time.sleep(0.05)
     kill_9(cell["driver"])
     time.sleep(0.7)  # past the planner's joint_state_timeout (0.5 s)
     stalled = plan(ros_node, current)
     assert not stalled.success and "s old" in stalled.message and "is the driver running" in stalled.message
     assert plan(ros_node, request()).success, "the planner must keep planning from given poses"
-    assert all_alive(cell, "planner", "trainer", "detector")
+    assert all_alive(cell, "planner", "mic", "trainer", "detector")
 
     restarted_at = time.monotonic()
     cell["driver"] = start(DRIVER)
@@ -202,7 +220,7 @@ def test_kill_9_of_the_planner_mid_plan_and_it_serves_again(ros_node, cell):
     time.sleep(0.5)
     assert not pending.done()  # the caller's timeout is the only answer a killed server gives
     ros_node.destroy_client(client)
-    assert all_alive(cell, "driver", "trainer", "detector")
+    assert all_alive(cell, "driver", "mic", "trainer", "detector")
     restarted_at = time.monotonic()
     cell["planner"] = start(PLANNER)
     response = until_answered(ros_node, request())
@@ -262,7 +280,7 @@ def test_kill_9_of_the_trainer_mid_write_loses_no_event_and_logs_none_twice(ros_
 def test_kill_9_of_the_detector_and_it_comes_back(cell):
     kill_9(cell["detector"])
     time.sleep(0.3)
-    assert all_alive(cell, "driver", "planner", "trainer")
+    assert all_alive(cell, "driver", "planner", "mic", "trainer")
     restarted_at = time.monotonic()
     cell["detector"] = start(detector_args(cell["data"] / "noise"))
     cell["detector"].wait_for_line("slip detector up", timeout=60)
@@ -270,6 +288,67 @@ def test_kill_9_of_the_detector_and_it_comes_back(cell):
     time.sleep(0.5)  # audio from the driver flows in: nothing is wrong with it
     assert cell["detector"].alive
     assert not any("dropping an AudioChunk" in line for line in cell["detector"].lines)
+
+
+def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell):
+    """kill -9 of mic_capture_node while it streams to the detector and records: the others
+    keep running and answering, the recording's closed segments stay readable, and after the
+    restart audio flows again and the detector processes it (it reports the gap the kill left)."""
+    arrivals = []  # (time.monotonic(), first_sample_index) of the chunks on /audio/contact_mic
+    audio = ros_node.create_subscription(
+        AudioChunk, "/audio/contact_mic", lambda m: arrivals.append((time.monotonic(), m.first_sample_index)),
+        QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT),  # as the microphone publishes
+    )
+    wait_until(lambda: len(arrivals) >= 20, 30, "no audio from mic_capture_node")
+    started = call_service(ros_node, SetBool, "/mic_capture/record", SetBool.Request(data=True))
+    assert started.success, started.message
+    folder = Path(started.message)
+    def closed_segments():
+        return [p for p in folder.glob("segment_*") if p.is_dir() and not p.name.endswith(".partial")]
+
+    wait_until(lambda: len(closed_segments()) >= 3, 30, "the recording closed no 3 segments of 0.5 s")
+    kill_9(cell["mic"])
+    killed_at = time.monotonic()
+    last_index = max(index for _, index in arrivals)
+
+    # The recording: every segment closed before the kill reads back, the audio in it contiguous.
+    segments = bag_paths(folder)
+    assert len(segments) >= 3
+    for segment in segments:
+        chunks = [m for topic, _, m in read_bag(segment) if topic == "/audio/contact_mic"]
+        assert chunks, f"{segment.name} is empty"
+        indices = [c.first_sample_index for c in chunks]
+        assert indices == sorted(set(indices))
+    recorded = [m.first_sample_index for _, _, m in read_bag(folder)]
+    assert recorded == sorted(set(recorded)), "the segments do not follow each other"
+
+    # The others keep running and answering. 2 s: more than the detector's 2 s throttle of its
+    # dropout warning, so the gap after the restart is reported even if a chunk was lost before.
+    time.sleep(2.0)
+    assert all_alive(cell, "driver", "planner", "trainer", "detector")
+    answer = call_service(ros_node, GetParameters, "/slip_detector/get_parameters", GetParameters.Request(names=["object_name"]))
+    assert answer.values[0].string_value == "object"
+    assert plan(ros_node, request()).success
+
+    seen = len(cell["detector"].lines)
+    restarted_at = time.monotonic()
+    cell["mic"] = start(mic_args(cell["data"] / "recordings"))
+    cell["mic"].wait_for_line(cell["mic"].ready_line, timeout=60)
+    up = time.monotonic() - restarted_at
+    wait_until(lambda: arrivals[-1][0] > restarted_at, 30, "no audio from the restarted mic_capture_node")
+    flowing = time.monotonic() - restarted_at
+    # The detector heard the restarted stream: its first chunk comes after the frames the kill cost.
+    line = cell["detector"].wait_for_line(r"audio dropout: \d+ frames", timeout=30, after=seen)
+    heard = time.monotonic() - restarted_at
+    missing = int(re.search(r"audio dropout: (\d+) frames", line)[1])
+    first_after = int(re.search(r"first_sample_index (\d+)", line)[1])
+    # Down for over 2 s of wall time: at least 1 s of the simulator's audio, even if it lags on a loaded machine.
+    assert first_after > last_index and missing >= RATE
+    assert all_alive(cell, "driver", "planner", "trainer", "detector")
+    print(f"\nmic_capture kill -9: {len(segments)} closed segments ({len(recorded)} chunks) readable; "
+          f"node up {up:.2f} s, audio again {flowing:.2f} s, the detector on it {heard:.2f} s after the restart "
+          f"({missing / RATE:.2f} s of audio missed, {time.monotonic() - killed_at:.2f} s since the kill)")
+    ros_node.destroy_subscription(audio)
 
 
 def test_a_plan_over_its_time_limit_fails_clearly_and_on_time():
