@@ -34,11 +34,11 @@ class Topic:
         self.messages.append(msg)
         self.arrivals.append(self.node.get_clock().now().nanoseconds)
 
-    def wait_for(self, condition, timeout=20.0):
+    def wait_for(self, condition, timeout=20.0, about=None):
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                pytest.fail(f"timed out with {len(self.messages)} messages")
+                pytest.fail(f"timed out after {timeout} s with {len(self.messages)} messages" + (f": {about()}" if about else ""))
             time.sleep(0.02)
 
     def close(self):
@@ -94,19 +94,37 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
 
 
 def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
-    driver = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock")
     mock = Topic(ros_node, AudioChunk, "/mic_sim/mock", QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
     audio = Topic(ros_node, AudioChunk, "/mic_sim/audio", RELIABLE)
     diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
-    driver.wait_for_line("simulated workcell on", timeout=30)
+    # The node first, the simulator after: the node publishes only what the simulator sends, and
+    # the reliable stream must reach the test from the first chunk on, since the node's counters
+    # below must equal what the test received. A chunk published before the node's publisher has
+    # matched the test's subscription is lost to the test (volatile) but counted by the node:
+    # starting the simulator while the node was already streaming made that count never match
+    # on the loaded 2-core machine. The simulator's start-up (seconds) and its own matching with
+    # the node come after the node has matched the test.
     node = mic_node("mic_sim", "source:=sim", "sim_topic:=/mic_sim/mock", "chunk_frames:=2048")
+    driver = None
     try:
-        audio.wait_for(lambda: len(audio.messages) >= 30)
+        deadline = time.monotonic() + 30
+        while not (ros_node.count_publishers("/mic_sim/audio") and ros_node.count_subscribers("/mic_sim/mock")):
+            assert time.monotonic() < deadline, "mic_sim's topics not discovered"
+            time.sleep(0.05)
+        driver = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock")
+        driver.wait_for_line("simulated workcell on", timeout=60)
+        # Deadlines: 60 chunks are 2.8 s of audio, a report comes every 0.3 s; 60 s leave room
+        # for the start-up and a machine busy with other work without hiding a count that never
+        # matches (the wait fails then, showing both counts).
+        audio.wait_for(lambda: len(audio.messages) >= 60, timeout=60)
         driver.stop()  # no more audio: the node's last report then counts every chunk the test received
-        diagnostics.wait_for(lambda: last_counters(diagnostics, "mic_sim").get("chunks") == str(len(audio.messages)))
+        diagnostics.wait_for(lambda: last_counters(diagnostics, "mic_sim").get("chunks") == str(len(audio.messages)),
+                             timeout=30, about=lambda: f"node counters {last_counters(diagnostics, 'mic_sim')}, "
+                                                       f"{len(audio.messages)} chunks received")
     finally:
         node.stop()
-        driver.stop()
+        if driver is not None:
+            driver.stop()
         for topic in (mock, audio, diagnostics):
             topic.close()
     chunks = audio.messages
@@ -119,16 +137,21 @@ def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
     assert counters["restarts"] == "0"
     assert all(len(c.data) == 2048 for c, gap in zip(chunks, gaps) if gap == 0)
     by_index = {m.first_sample_index: m for m in mock.messages}  # the simulator's 1024-frame chunks
+    # The test's subscription to the simulator matches it at about the time the node's does (the
+    # simulator starts last): chunks from before the test's first simulator message cannot be compared.
+    comparable = [c for c in chunks if c.first_sample_index >= min(by_index)]
+    assert len(comparable) >= 20
     compared = 0
-    for chunk in chunks:
+    for chunk in comparable:
         pieces = [by_index.get(chunk.first_sample_index + k) for k in range(0, len(chunk.data), 1024)]
         if None in pieces:
             continue  # a best-effort message the test's own subscription missed
         np.testing.assert_array_equal(np.asarray(chunk.data), np.concatenate([p.data for p in pieces]))
         assert chunk.header.stamp == pieces[0].header.stamp
         compared += 1
-    print(f"sim source: {len(chunks)} chunks, {compared} compared with the simulator's, {sum(gaps)} frames lost")
-    assert compared >= 0.8 * len(chunks)
+    print(f"sim source: {len(chunks)} chunks, {compared} of {len(comparable)} compared with the simulator's, "
+          f"{sum(gaps)} frames lost")
+    assert compared >= 0.8 * len(comparable)
 
 
 def test_a_forced_gap_counts_as_dropped_frames_and_a_recording_holds_what_was_published(ros_node, tmp_path):
