@@ -48,6 +48,7 @@ from tray_transport.nodes.conversions import (
     trajectory_to_msg,
     transport_object_to_msg,
 )
+from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.driver_client import (
     DriverClient,
     call_service,
@@ -90,7 +91,7 @@ class GridCollector:
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
-        node.create_subscription(AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
+        create_draining_subscription(node, AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
         self.client.add_raw_listener(self._recorded("/joint_states"))
         node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
         if mock:

@@ -28,6 +28,7 @@ from tray_transport.nodes.conversions import (
     time_to_nanoseconds,
     trajectory_to_msg,
 )
+from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.trajectory import JointTrajectoryData, minimum_jerk
 
 
@@ -82,9 +83,9 @@ class DriverClient:
         self._raw_listeners: list = []
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         if keep_history:
-            node.create_subscription(JointState, joint_states_topic, self.record.add, reliable)
+            create_draining_subscription(node, JointState, joint_states_topic, self.record.add, reliable)
         else:
-            node.create_subscription(JointState, joint_states_topic, self._keep_latest, reliable, raw=True)
+            create_draining_subscription(node, JointState, joint_states_topic, self._keep_latest, reliable, raw=True)
         self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
 
     def add_raw_listener(self, listener) -> None:

@@ -42,6 +42,7 @@ from tray_transport.audio_sources import (
     check_chunk_frames,
 )
 from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
+from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.runner import run_node
 from tray_transport.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder
 
@@ -103,7 +104,7 @@ class MicCaptureNode(Node):
                 self.hardware_id = file_path
             else:
                 self.rechunker = Rechunker(chunk_frames)
-                self.create_subscription(AudioChunk, sim_topic, self._on_sim_chunk,
+                create_draining_subscription(self, AudioChunk, sim_topic, self._on_sim_chunk,
                                          QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
                 self.hardware_id = sim_topic
         except ValueError as error:

@@ -26,6 +26,7 @@ Data collection, which makes objects slide on purpose, switches it off.
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -220,7 +221,8 @@ class MockUR5eDriver(Node):
             chunk.sample_rate = self.workcell.sample_rate
             chunk.channels = 1
             chunk.first_sample_index = block.first_sample_index
-            chunk.data = (block.samples.astype(np.float32) / 32768.0).tolist()
+            # array('f') is taken as is; a list would be range-checked element by element (6x slower).
+            chunk.data = array.array("f", (block.samples.astype(np.float32) / 32768.0).tobytes())
             self._audio_pub.publish(chunk)
 
     def _publish_new_onsets(self) -> None:

@@ -33,6 +33,7 @@ from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIO
 from tray_transport.friction import FrictionModel, SampledFrictionScale
 from tray_transport.learning import load_alpha
 from tray_transport.nodes.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
+from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.runner import run_node
 from tray_transport.planner import PlannerSettings, TransportPlanner
 from tray_transport.robot import TrayRobot
@@ -118,7 +119,8 @@ class PlannerNode(Node):
         # give it this node's name); its topic is this node's, remaps applied.
         self._state_listener = Node(f"{self.get_name()}_joint_states", namespace=self.get_namespace(),
                                     context=self.context, use_global_arguments=False, start_parameter_services=False)
-        self._state_listener.create_subscription(
+        create_draining_subscription(
+            self._state_listener,
             JointState,
             self.resolve_topic_name(self.get_parameter("joint_states_topic").value),
             self._on_joint_state,

@@ -58,6 +58,7 @@ from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
 from tray_transport.friction import TransportedObject
 from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
@@ -125,8 +126,9 @@ class SlipDetectorNode(Node):
         self._event_pub = self.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(event_history))
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
-        self.create_subscription(AudioChunk, audio_topic, self._on_audio, audio_qos)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
+        create_draining_subscription(self, JointState, "/joint_states", self._on_joint_state,
+                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
         self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
         self.get_logger().info(f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}")
