@@ -167,7 +167,9 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "# tray_transport demo: the paper's evaluation on the simulated workcell", "",
         f"Protocol: config/demo.yaml; {protocol.executions} executions per configuration and method; "
         f"tray level from {protocol.start} to {protocol.goal} m in `base`. "
-        f"Wall time {results['wall_time_s']:.0f} s (collection {results['collection']['wall_time_s']:.0f} s).", "",
+        f"Wall time {results['wall_time_s']:.0f} s ("
+        + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in results.get("phase_wall_time_s", {}).items())
+        + ").", "",
         "## Static friction measured by tilting (mu_s = tan θ_min, steps of "
         f"{protocol.tilt_step} rad)", "",
         "| material | measured mu_s | simulator's mu_s |", "|---|---|---|",

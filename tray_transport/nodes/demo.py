@@ -257,7 +257,13 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         robot = TrayRobot()
         session = DemoSession(node, robot)
         session.client.wait_for_joint_state(timeout=30.0)
-        results: dict = {"quick": quick, "mu_s": {}, "models": {}}
+        results: dict = {"quick": quick, "mu_s": {}, "models": {}, "phase_wall_time_s": {}}
+        phase_start = [started]  # of the phase running
+
+        def phase_done(name: str) -> None:
+            now = time.monotonic()
+            results["phase_wall_time_s"][name] = round(now - phase_start[0], 1)
+            phase_start[0] = now
 
         progress("1. measuring mu_s by tilting the tray")
         for material in sorted({c.material for c in protocol.configurations} | set(protocol.training.values())):
@@ -265,11 +271,13 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             results["mu_s"][material] = measure_mu_s(session, probe, protocol.start, protocol.tilt_step)
             progress(f"  {material}: mu_s = {results['mu_s'][material]:.3f} (simulator: {protocol.materials[material]})")
 
+        phase_done("start-up and tilt test")
         progress(f"2. collecting slip data on the grid of {grid_path.name}")
         collector = GridCollector(node, CollectionGrid.load(grid_path), out_dir / "collection", robot,
                                   audio_topic=audio_topic, mock=True, progress=progress, client=session.client)
         results["collection"] = collector.run()
 
+        phase_done("collection")
         progress("3. training the friction models")
         for name, material in protocol.training.items():
             answer = call_service(node, TrainFrictionModel, "/train_friction_model", TrainFrictionModel.Request(
@@ -288,10 +296,12 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         # most of a core for nothing. It gets the trained models from /friction_model
         # (transient local) as it starts, as it would after any restart (DemoSession.plan waits
         # for them).
+        phase_done("training")
         progress("4. transports: starting planner_node")
         processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml")
         results["planning_failures"] = []
         results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
+        phase_done("transports")
         results["wall_time_s"] = time.monotonic() - started
         (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         report = write_report(protocol, results, out_dir)
