@@ -17,7 +17,9 @@ planner:
     friction_buffer: 0.02       # m/s^2 asked of the linearised cone
     lift_off_epsilon: 0.5       # m/s^2, lower bound on a.n
     penalty: 100.0              # exact-penalty weight per m/s^2 of friction violation
-    proximal_weight: 1.0
+    proximal_weight: 1.0        # and its floor
+    proximal_shrink: 0.5        # its factor after a full QP step
+    proximal_growth: 1.5        # after a step shortened to fraction f: factor growth / f
     max_sqp_iterations: 15
     search_jerk_weight: 1.0
     polish_iterations: 8
@@ -26,5 +28,5 @@ planner:
     max_planning_time: 10.0     # s
     infeasible_slack_iterations: 2   # QPs in a row needing more slack than one friction buffer: infeasible
     qp_equilibration_iterations: 5   # ProxSuite's Ruiz equilibration passes per QP
-    working_band: 0.3
+    working_band: 0.15
     friction_band_unit: 1.0     # m/s^2

@@ -26,9 +26,11 @@ rho * sigma, so every QP stays feasible when the linearisations conflict; joint-
 constraints (limits, goal, rest) stay hard, so an infeasible QP proves the t_step
 infeasible at once. A proximal term (on accelerations and waypoint positions) and a
 backtracking line search on the merit f + rho * (max violation) keep steps where the
-linearisation holds; when no fraction of the QP step lowers the merit, the proximal weight
-grows. The search itself minimises jerk only as much as `search_jerk_weight` says; at the
-chosen t_step the jerk is then lowered further while the trajectory stays feasible.
+linearisation holds. The proximal weight works as an inverse trust-region radius: halved
+after a full step, grown after a shortened one so that the next QP step is about as long as
+the accepted one, and grown tenfold when no fraction of the QP step lowers the merit. The
+search itself minimises jerk only as much as `search_jerk_weight` says; at the chosen t_step
+the jerk is then lowered further while the trajectory stays feasible.
 
 Friction is enforced at the waypoints and at `interior_points` evenly spaced points in every
 step, and the accepted trajectory is verified at the controller's 500 Hz: a violating sample
@@ -84,7 +86,9 @@ class PlannerSettings:
     friction_buffer: float = 0.02  # m/s^2, the linearised cone asks h >= this
     lift_off_epsilon: float = LIFT_OFF_EPSILON  # m/s^2, a . n >= this
     penalty: float = 1e2  # rho of the l-infinity penalty on the shared slack (per m/s^2)
-    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2 + kappa ||q - q_k||^2
+    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2 + kappa ||q - q_k||^2, and its floor
+    proximal_shrink: float = 0.5  # the weight's factor after a full QP step was accepted
+    proximal_growth: float = 1.5  # after a shortened step of this fraction: factor growth / fraction
     position_proximal_weight: float = 10.0  # kappa, per rad^2 of waypoint position change
     max_sqp_iterations: int = 15  # 25 finds up to 2 % shorter durations at 1.5-3x the planning time
     search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
@@ -97,7 +101,7 @@ class PlannerSettings:
     max_planning_time: float = 10.0  # s
     qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
     qp_equilibration_iterations: int = 5  # ProxSuite's Ruiz passes (its default 10 costs 10 % more)
-    working_band: float = 0.3  # rows this close to a bound (in their unit) enter the QP
+    working_band: float = 0.15  # rows this close to a bound (in their unit) enter the QP
     friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
 
 
@@ -636,7 +640,10 @@ class _FixedStepSQP:
                         u, values, accepted = u_try, values_try, True
                         break
                 if accepted:
-                    proximal = max(settings.proximal_weight, proximal * 0.3)
+                    # The proximal weight acts as an inverse trust-region radius: after a
+                    # shortened step the next QP is asked for a step about as long as this one.
+                    factor = settings.proximal_shrink if fraction == 1.0 else settings.proximal_growth / fraction
+                    proximal = max(settings.proximal_weight, proximal * factor)
                     break
                 proximal *= 10.0
             if not accepted:
