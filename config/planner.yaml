@@ -27,6 +27,7 @@ planner:
     check_rate: 500.0           # Hz: the controller's rate, at which the result is verified
     max_planning_time: 10.0     # s
     infeasible_slack_iterations: 2   # QPs in a row needing more slack than one friction buffer: infeasible
+    infeasible_slack_at_once: 10.0   # one QP needing more than this many buffers of slack: infeasible
     qp_equilibration_iterations: 5   # ProxSuite's Ruiz equilibration passes per QP
     working_band: 0.15
     friction_band_unit: 1.0     # m/s^2

@@ -96,6 +96,7 @@ class PlannerSettings:
     line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
     infeasible_slack_iterations: int = 2  # QPs in a row needing more slack than this: infeasible
     infeasible_slack_buffers: float = 1.0  # that slack, in friction buffers (more: the cone fails at 0 margin)
+    infeasible_slack_at_once: float = 10.0  # a QP needing this many buffers of slack: infeasible at once
     max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
@@ -627,6 +628,11 @@ class _FixedStepSQP:
                 if w_new is None:
                     proximal *= 10.0
                     continue
+                if sigma > settings.infeasible_slack_at_once * settings.friction_buffer:
+                    return _Outcome(
+                        False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
+                        iterations, qp_solves,
+                    )
                 # Backtracking along the QP step on the merit f + rho * violation. Every point
                 # of the segment satisfies the (linear) joint-space constraints if u does.
                 step = (w_new * self.scale).reshape(self.k, self.n) - u
