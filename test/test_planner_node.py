@@ -129,19 +129,28 @@ def test_learned_model_takes_effect_without_restart_and_while_planning(node, cli
     model = FrictionModelMsg(name="pla", version=1, material="PLA", mu_s=0.21)
     model.speeds = np.linspace(0.0, 1.5, 16).tolist()
     model.alphas = (1.0 - 0.3 * np.linspace(0.0, 1.5, 16) ** 2).tolist()
-    # Publish while a plan is running: the subscription must not wait for the plan.
+    # Publish while a plan is running (four objects, ~0.2 s): the subscription must not wait
+    # for it. The publisher is matched first, so discovery cannot delay the model past the plan.
+    deadline = time.monotonic() + 20.0
+    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    four = paper_request("coulomb")
+    four.objects = [TransportObject(name=f"o{i}", mass=0.05, mu_s=0.17) for i in range(4)]
+    for i, item in enumerate(four.objects):
+        item.centroid.x, item.centroid.y, item.centroid.z = 0.08 * math.cos(i * math.pi / 2), 0.08 * math.sin(i * math.pi / 2), 0.025
     seen = len(planner_process.lines)
-    future = client.call_async(paper_request("coulomb"))
+    future = client.call_async(four)
     time.sleep(0.05)
     publisher.publish(model)
     planner_process.wait_for_line("friction model 'pla' v1", timeout=20, after=seen)
-    received_at = len(planner_process.lines)
     while not future.done():
         time.sleep(0.01)
-    coulomb = future.result()
-    assert coulomb.success
-    answered = [i for i, line in enumerate(planner_process.lines) if "planned 'coulomb'" in line]
-    assert answered and answered[-1] >= received_at - 1, "the model arrived only after the plan finished"
+    assert future.result().success
+    lines = list(enumerate(planner_process.lines[seen:], seen))
+    received = next(i for i, line in lines if "friction model 'pla' v1" in line)
+    answered = next(i for i, line in lines if "planned 'coulomb'" in line)
+    assert received < answered, "the model arrived only after the plan finished"
+    coulomb = call(client, paper_request("coulomb"))
     learned = call(client, paper_request("learned"))
     by_name = call(client, paper_request("pla"))
     assert learned.success and by_name.success, learned.message
