@@ -48,6 +48,7 @@ solution rescaled in time (same path, accelerations times (t_old / t_new)^2).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
@@ -157,23 +158,33 @@ def _per_joint(matrix: np.ndarray, n: int) -> np.ndarray:
     return blocks.reshape(rows * n, columns * n)
 
 
+@functools.lru_cache(maxsize=4)
+def _unit_step_maps(horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(acc, vel, pos) waypoint maps of `_Grid` for t_step = 1 s (read-only, shared)."""
+    k = horizon - 1
+    acc = np.zeros((horizon + 1, k))
+    acc[1:horizon] = np.eye(k)
+    vel = np.zeros((horizon + 1, k))
+    pos = np.zeros((horizon + 1, k))
+    for i in range(horizon):
+        vel[i + 1] = vel[i] + (acc[i] + acc[i + 1]) / 2
+        pos[i + 1] = pos[i] + vel[i] + acc[i] / 3 + acc[i + 1] / 6
+    for array in (acc, vel, pos):
+        array.flags.writeable = False
+    return acc, vel, pos
+
+
 class _Grid:
     """Affine maps from u (K = H-1 free accelerations of one joint) to states at times s * t.
 
     For points s (in steps), q(s) = q0 + Eq[s] @ U, qd = Ev @ U, qdd = Ea @ U, with U (K, 6).
+    The maps scale with the step: accelerations as t^0, velocities t, positions t^2, jerks 1/t.
     """
 
     def __init__(self, horizon: int, t_step: float):
         self.horizon, self.t = horizon, t_step
-        k = horizon - 1
-        self.acc = np.zeros((horizon + 1, k))
-        self.acc[1:horizon] = np.eye(k)
-        self.vel = np.zeros((horizon + 1, k))
-        self.pos = np.zeros((horizon + 1, k))
-        for i in range(horizon):
-            a0, a1 = self.acc[i], self.acc[i + 1]
-            self.vel[i + 1] = self.vel[i] + t_step * (a0 + a1) / 2
-            self.pos[i + 1] = self.pos[i] + t_step * self.vel[i] + t_step**2 * (a0 / 3 + a1 / 6)
+        self.acc, unit_vel, unit_pos = _unit_step_maps(horizon)
+        self.vel, self.pos = t_step * unit_vel, t_step**2 * unit_pos
         self.jerk = (self.acc[1:] - self.acc[:-1]) / t_step
 
     def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
