@@ -180,6 +180,18 @@ def full_state_qp(sqp: _FixedStepSQP, u: np.ndarray):
     return hessian, select.T @ gradient_c, np.vstack(equality), np.concatenate(rhs), matrix, low, high, select, working
 
 
+def null_space(problem, sqp: _FixedStepSQP):
+    """The condensed problem in the goal rows' null space (w = w_goal + Z y), no equalities: the planner's form."""
+    hessian, gradient, _, _, rows, low, high = problem[:7]
+    n_u, basis = sqp.n_u, sqp.null_basis
+    reduce = np.zeros((n_u + 1, basis.shape[1] + 1))  # (w, sigma) = reduce @ (y, sigma) + (w_goal, 0)
+    reduce[:n_u, :-1], reduce[n_u, -1] = basis, 1.0
+    shift = np.append(sqp.w_goal, 0.0)
+    offset = rows @ shift
+    return (reduce.T @ hessian @ reduce, reduce.T @ (hessian @ shift + gradient), np.zeros((0, reduce.shape[1])),
+            np.zeros(0), rows @ reduce, low - offset, high - offset, None, problem[8]), reduce, shift
+
+
 def restricted(problem):
     """The problem with only its working-set rows (the planner's strategy)."""
     working = problem[8]
@@ -230,6 +242,9 @@ def main() -> dict:
     full_dense_time, full_dense_x, full_dense_status = solve_dense(full, 5)
     sparse_time, sparse_x, sparse_status = solve_sparse(full, 5)
     working_dense_time, working_dense_x, _ = solve_dense(restricted(condensed), 20)
+    reduced, reduce, shift = null_space(condensed, sqp)
+    reduced_time, reduced_y, reduced_status = solve_dense(reduced, 20)
+    working_reduced_time, working_reduced_y, _ = solve_dense(restricted(reduced), 20)
     working_sparse_time, working_sparse_x, _ = solve_sparse(restricted(full), 5)
     select = full[7]
     report = {
@@ -241,6 +256,14 @@ def main() -> dict:
             "equality_rows": int(condensed[2].shape[0]),
             "median_ms": round(dense_time * 1e3, 2),
             "status": dense_status,
+        },
+        "condensed_null_space_dense": {
+            "variables": int(reduced[0].shape[0]),
+            "inequality_rows": int(reduced[4].shape[0]),
+            "equality_rows": 0,
+            "median_ms": round(reduced_time * 1e3, 2),
+            "status": reduced_status,
+            "solution_difference": float(np.abs(reduce @ reduced_y + shift - dense_x).max()),
         },
         "full_state_dense": {
             "variables": int(full[0].shape[0]),
@@ -260,11 +283,13 @@ def main() -> dict:
         "working_set": {
             "condensed_dense_rows": int(condensed[8].sum()),
             "condensed_dense_median_ms": round(working_dense_time * 1e3, 2),
+            "condensed_null_space_dense_median_ms": round(working_reduced_time * 1e3, 2),
+            "condensed_null_space_solution_difference": float(np.abs(reduce @ working_reduced_y + shift - working_dense_x).max()),
             "full_state_sparse_rows": int(full[8].sum()),
             "full_state_sparse_median_ms": round(working_sparse_time * 1e3, 2),
             "solution_difference": float(np.abs(select @ working_sparse_x - working_dense_x).max()),
         },
-        "kept": "condensed dense on a working set of rows (what the planner does)",
+        "kept": "condensed dense in the goal's null space on a working set of rows (what the planner does)",
         "command": "python bench/bench_qp_formulations.py",
         "date": time.strftime("%Y-%m-%d"),
     }

@@ -102,7 +102,7 @@ class PlannerSettings:
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
     qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
-    qp_equilibration_iterations: int = 5  # ProxSuite's Ruiz passes (its default 10 costs 10 % more)
+    qp_equilibration_iterations: int = 1  # ProxSuite's Ruiz passes (its default 10: 25 % slower QPs, same plans)
     working_band: float = 0.15  # rows this close to a bound (in their unit) enter the QP
     friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
 
@@ -216,7 +216,8 @@ class TransportPlanner:
         self.robot = robot or TrayRobot()
         self.settings = settings or PlannerSettings()
         self.n_joints = len(self.robot.joint_names)
-        self._multipliers = None  # (equality, inequality) multipliers of the last QP solved
+        self._multipliers = None  # inequality multipliers of the last QP solved
+        self._goal_space_cache = None
 
     # Public API ----------------------------------------------------------------------------
     def plan(self, problem: TransportProblem) -> PlanResult:
@@ -336,6 +337,28 @@ class TransportPlanner:
             return 0.0
         return float(max(trajectory.independent_min_durations))
 
+    def goal_space(self):
+        """The goal and rest rows' null space, which no t_step changes; cached per horizon and limits.
+
+        Those rows, in the scaled accelerations w, are E(t) = diag(t^2 I, t I) E_1 with E_1 their
+        matrix at t_step = 1 s: every E(t) has E_1's null space. Returns (Z, Q_1, R_1, the unit
+        step's reduced jerk Hessian Z' H_1 Z, and Z' P_1' P_1 Z for the proximal metric), Z with
+        orthonormal columns and E_1' = Q_1 R_1.
+        """
+        settings, n = self.settings, self.n_joints
+        key = (settings.horizon, settings.acceleration_limit, settings.jerk_limit, n)
+        if self._goal_space_cache is None or self._goal_space_cache[0] != key:
+            grid = _Grid(settings.horizon, 1.0)
+            scale = np.tile(settings.acceleration_limit * np.ones(n), settings.horizon - 1)
+            unit_rows = np.vstack([_per_joint(grid.pos[settings.horizon], n), _per_joint(grid.vel[settings.horizon], n)]) * scale
+            q_factor, r_factor = np.linalg.qr(unit_rows.T, mode="complete")
+            basis = q_factor[:, 2 * n :]
+            jerk_rows = _per_joint(grid.jerk, n) * scale / settings.jerk_limit
+            positions = _per_joint(grid.pos[1 : settings.horizon], n) * scale @ basis
+            reduced_jerk = 2.0 * (jerk_rows @ basis).T @ (jerk_rows @ basis)
+            self._goal_space_cache = (key, (basis, q_factor[:, : 2 * n], r_factor[: 2 * n], reduced_jerk, positions.T @ positions))
+        return self._goal_space_cache[1]
+
     # One SQP at a fixed t_step ---------------------------------------------------------------
     def _initial_guess(self, q_start, q_goal, t_step) -> np.ndarray:
         """Accelerations of a minimum-jerk joint move over the horizon at the waypoints."""
@@ -417,6 +440,14 @@ class _FixedStepSQP:
         self.equality[:n, : self.n_u] = _per_joint(self.grid.pos[self.horizon], n) * self.scale
         self.equality[n:, : self.n_u] = _per_joint(self.grid.vel[self.horizon], n) * self.scale
         self.equality_rhs = np.concatenate([q_goal - q_start, np.zeros(n)])
+        # The QPs run in the null space of those rows: w = w_goal + Z y meets them exactly for
+        # every y, so each QP has 2n fewer variables, no equality rows, and the goal holds to
+        # rounding whatever the QP's tolerance.
+        basis, q_unit, r_unit, reduced_jerk, reduced_positions = planner.goal_space()
+        self.null_basis = basis
+        self.w_goal = q_unit @ np.linalg.solve(r_unit.T, self.equality_rhs / np.repeat([t_step**2, t_step], n))
+        self.reduced_jerk = reduced_jerk / t_step**2
+        self.reduced_proximal = np.eye(basis.shape[1]) + settings.position_proximal_weight * t_step**4 * reduced_positions
 
         self.objects = problem.objects if problem.friction is not None else []
         self.centroids = np.array([o.centroid for o in self.objects], dtype=float).reshape(-1, 3)
@@ -553,58 +584,66 @@ class _FixedStepSQP:
 
     # The QP on a working set of rows -----------------------------------------------------------
     def _solve_qp(self, u, values, proximal, rows, low, high, unit):
-        """Solve the linearised QP; returns (status, w, sigma, qp solves)."""
-        n_u = self.n_u
+        """Solve the linearised QP on a working set of rows; returns (status, w, sigma, qp solves).
+
+        ProxSuite sees (y, sigma) with w = w_goal + Z y; rows, bounds and the returned w are in
+        (w, sigma), as `_rows` builds them.
+        """
+        n_u, basis = self.n_u, self.null_basis
+        n_reduced = basis.shape[1]
         w = u.ravel() / self.scale
-        hessian = np.zeros((n_u + 1, n_u + 1))
-        hessian[:n_u, :n_u] = self.jerk_weight * self.hessian_jerk + proximal * self.proximal_metric
-        hessian[n_u, n_u] = 1e-6
-        gradient = np.zeros(n_u + 1)
-        gradient[:n_u] = -proximal * (self.proximal_metric @ w)
-        gradient[n_u] = self.settings.penalty if self.objects else 0.0
-        if self.duals is None or len(self.duals[2]) != len(low):
+        hessian = np.zeros((n_reduced + 1, n_reduced + 1))
+        hessian[:n_reduced, :n_reduced] = self.jerk_weight * self.reduced_jerk + proximal * self.reduced_proximal
+        hessian[n_reduced, n_reduced] = 1e-6
+        gradient = np.zeros(n_reduced + 1)
+        gradient[:n_reduced] = basis.T @ (
+            self.jerk_weight * (self.hessian_jerk @ self.w_goal) + proximal * (self.proximal_metric @ (self.w_goal - w))
+        )
+        gradient[n_reduced] = self.settings.penalty if self.objects else 0.0
+        if self.duals is None or len(self.duals[1]) != len(low):
             inherited = self.planner._multipliers
-            if inherited is not None and len(inherited[1]) == len(low):
-                # Multipliers of the last t_step's QP, where the rows are the same constraints.
-                self.duals = (np.append(w, self._violation(values)), inherited[0], inherited[1])
-                cold = False
-            else:
-                self.duals = (np.append(w, self._violation(values)), np.zeros(2 * self.n), np.zeros(len(low)))
-                cold = True
+            cold = inherited is None or len(inherited) != len(low)
+            # Multipliers of the last t_step's QP, where the rows are the same constraints.
+            self.duals = (np.append(w, self._violation(values)), np.zeros(len(low)) if cold else inherited)
         else:
             cold = False
-        x_guess, y_guess, z_full = self.duals
+        x_guess, z_full = self.duals
         activity = rows @ x_guess
         slack = np.minimum(activity - low, high - activity) / unit
         working = (slack < self.settings.working_band) | (z_full != 0.0)
         working[-1] = True  # sigma >= 0
+        offset = rows[:, :n_u] @ self.w_goal  # what w_goal contributes to each row
         solves = 0
         for _ in range(6):
-            qp = proxsuite.proxqp.dense.QP(n_u + 1, 2 * self.n, int(working.sum()), False)
+            selected = rows[working]
+            reduced_rows = np.empty((len(selected), n_reduced + 1))
+            reduced_rows[:, :n_reduced] = selected[:, :n_u] @ basis
+            reduced_rows[:, n_reduced] = selected[:, n_u]
+            qp = proxsuite.proxqp.dense.QP(n_reduced + 1, 0, int(working.sum()), False)
             qp.settings.eps_abs = self.settings.qp_eps_abs
             qp.settings.max_iter = 1000
             qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
-            qp.init(hessian, gradient, self.equality, self.equality_rhs, rows[working], low[working], high[working])
+            qp.init(hessian, gradient, None, None, reduced_rows, low[working] - offset[working], high[working] - offset[working])
             if cold:
-                qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+                qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
                 qp.solve()
             else:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-                qp.solve(x_guess, y_guess, z_full[working])
+                qp.solve(np.append(basis.T @ (x_guess[:n_u] - self.w_goal), x_guess[n_u]), None, z_full[working])
             solves += 1
             status = qp.results.info.status
             if status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
                 self.duals = None
                 return status, None, None, solves
-            x = qp.results.x
+            x = np.append(self.w_goal + basis @ qp.results.x[:n_reduced], qp.results.x[n_reduced])
             activity = rows @ x
             violated = ((activity < low - 1e-6 * unit) | (activity > high + 1e-6 * unit)) & ~working
             z_full = np.zeros(len(low))
             z_full[working] = qp.results.z
-            x_guess, y_guess, cold = x.copy(), qp.results.y.copy(), False
+            x_guess, cold = x, False
             if not np.any(violated):
-                self.duals = (x_guess, y_guess, z_full)
-                self.planner._multipliers = (y_guess, z_full)
+                self.duals = (x_guess, z_full)
+                self.planner._multipliers = z_full
                 return status, x[:n_u], x[n_u], solves
             working |= violated
         self.duals = None
