@@ -28,6 +28,6 @@ planner:
     max_planning_time: 10.0     # s
     infeasible_slack_iterations: 2   # QPs in a row needing more slack than one friction buffer: infeasible
     infeasible_slack_at_once: 10.0   # one QP needing more than this many buffers of slack: infeasible
-    qp_equilibration_iterations: 1   # ProxSuite's Ruiz equilibration passes per QP
+    qp_equilibration_iterations: 5   # ProxSuite's Ruiz equilibration passes per QP
     working_band: 0.15
     friction_band_unit: 1.0     # m/s^2

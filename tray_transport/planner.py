@@ -16,9 +16,10 @@ quintic then overshoots the waypoint accelerations and about half of the 500 Hz 
 broke the friction cone in a first implementation.)
 
 Condensing: the robot starts and ends at rest (qd_0 = qdd_0 = qd_H = qdd_H = 0), so the free
-variables are u = (qdd_1 ... qdd_{H-1}) and every state is an affine map of u. Each QP is
-dense in its 6(H-1) + 1 variables, solved by ProxSuite with native box constraints for the
-acceleration limits and warm-started from the previous iterate.
+variables are u = (qdd_1 ... qdd_{H-1}) and every state is an affine map of u. The goal and
+rest rows (q_H = q_goal, qd_H = 0) are eliminated: u ranges over their affine set
+w_goal + Z y, so each QP is dense in 6(H-1) - 12 + 1 variables with inequality rows only,
+solved by ProxSuite and warm-started from the previous iterate.
 
 Nonlinear constraints (friction cone and lift-off of every object) are linearised at the
 iterate and made elastic with one shared slack sigma >= 0 under an exact l-infinity penalty
@@ -102,7 +103,7 @@ class PlannerSettings:
     check_rate: float = 500.0  # Hz, the controller rate of the final check
     max_planning_time: float = 10.0  # s
     qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
-    qp_equilibration_iterations: int = 1  # ProxSuite's Ruiz passes (its default 10: 25 % slower QPs, same plans)
+    qp_equilibration_iterations: int = 5  # ProxSuite's Ruiz passes (1 and 10 made some unconstrained QPs 3x slower)
     working_band: float = 0.15  # rows this close to a bound (in their unit) enter the QP
     friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
 
@@ -398,7 +399,8 @@ class TransportPlanner:
 class _FixedStepSQP:
     """The SQP at one t_step: linearise, solve one warm-started QP, accept or shrink the step.
 
-    Variables are scaled, w = u / a_max (each in [-1, 1]), plus the shared slack sigma.
+    Variables are scaled, w = u / a_max (each in [-1, 1]), plus the shared slack sigma; the
+    QPs see (y, sigma) with w = w_goal + Z y.
     Constraint points are the waypoints 1..H-1, `interior_points` per step, and the points
     the 500 Hz check added (the end points are fixed states at rest).
 
