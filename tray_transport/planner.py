@@ -212,13 +212,50 @@ class _Outcome:
     min_normal: float = math.inf
 
 
+@dataclasses.dataclass(frozen=True)
+class _UnitStep:
+    """The SQP's matrices in the scaled accelerations w at t_step = 1 s, from which every t_step's follow.
+
+    Jerk rows go as 1/t, waypoint positions as t^2 and velocities as t, so at t_step t the
+    jerk Hessian is hessian_jerk / t^2 and the position Gram matrix position_gram * t^4. The
+    goal and rest rows are E(t) = diag(t^2 I, t I) E_1: every E(t) has the null space of
+    E_1, spanned by the orthonormal columns of null_basis (E_1' = goal_q goal_r).
+    """
+
+    goal_rows: np.ndarray  # E_1 (2n, K n): final positions, then final velocities
+    goal_q: np.ndarray
+    goal_r: np.ndarray
+    null_basis: np.ndarray  # Z (K n, K n - 2n)
+    jerk_rows: np.ndarray  # (H n, K n), jerk in rad/s^3 per unit w
+    hessian_jerk: np.ndarray  # of sum((jerk / j_max)^2)
+    position_gram: np.ndarray  # P' P, P the waypoint positions 1..H-1 per unit w
+    reduced_hessian_jerk: np.ndarray  # Z' hessian_jerk Z
+    reduced_position_gram: np.ndarray  # Z' P' P Z
+
+    @classmethod
+    def build(cls, horizon: int, n: int, acceleration_limit: float, jerk_limit: float) -> _UnitStep:
+        grid = _Grid(horizon, 1.0)
+        scale = np.tile(acceleration_limit * np.ones(n), horizon - 1)
+        goal_rows = np.vstack([_per_joint(grid.pos[horizon], n), _per_joint(grid.vel[horizon], n)]) * scale
+        q_factor, r_factor = np.linalg.qr(goal_rows.T, mode="complete")
+        basis = q_factor[:, 2 * n :]
+        jerk_rows = _per_joint(grid.jerk, n) * scale
+        hessian_jerk = 2.0 * jerk_rows.T @ jerk_rows / jerk_limit**2
+        positions = _per_joint(grid.pos[1:horizon], n) * scale
+        reduced_positions = positions @ basis
+        return cls(
+            goal_rows, q_factor[:, : 2 * n], r_factor[: 2 * n], basis, jerk_rows, hessian_jerk, positions.T @ positions,
+            basis.T @ hessian_jerk @ basis, reduced_positions.T @ reduced_positions,
+        )
+
+
 class TransportPlanner:
     def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None):
         self.robot = robot or TrayRobot()
         self.settings = settings or PlannerSettings()
         self.n_joints = len(self.robot.joint_names)
         self._multipliers = None  # inequality multipliers of the last QP solved
-        self._goal_space_cache = None
+        self._unit_step_cache = None
 
     # Public API ----------------------------------------------------------------------------
     def plan(self, problem: TransportProblem) -> PlanResult:
@@ -338,27 +375,13 @@ class TransportPlanner:
             return 0.0
         return float(max(trajectory.independent_min_durations))
 
-    def goal_space(self):
-        """The goal and rest rows' null space, which no t_step changes; cached per horizon and limits.
-
-        Those rows, in the scaled accelerations w, are E(t) = diag(t^2 I, t I) E_1 with E_1 their
-        matrix at t_step = 1 s: every E(t) has E_1's null space. Returns (Z, Q_1, R_1, the unit
-        step's reduced jerk Hessian Z' H_1 Z, and Z' P_1' P_1 Z for the proximal metric), Z with
-        orthonormal columns and E_1' = Q_1 R_1.
-        """
+    def _unit_step(self) -> _UnitStep:
+        """The t_step-independent matrices of the SQP, cached per horizon and limits."""
         settings, n = self.settings, self.n_joints
         key = (settings.horizon, settings.acceleration_limit, settings.jerk_limit, n)
-        if self._goal_space_cache is None or self._goal_space_cache[0] != key:
-            grid = _Grid(settings.horizon, 1.0)
-            scale = np.tile(settings.acceleration_limit * np.ones(n), settings.horizon - 1)
-            unit_rows = np.vstack([_per_joint(grid.pos[settings.horizon], n), _per_joint(grid.vel[settings.horizon], n)]) * scale
-            q_factor, r_factor = np.linalg.qr(unit_rows.T, mode="complete")
-            basis = q_factor[:, 2 * n :]
-            jerk_rows = _per_joint(grid.jerk, n) * scale / settings.jerk_limit
-            positions = _per_joint(grid.pos[1 : settings.horizon], n) * scale @ basis
-            reduced_jerk = 2.0 * (jerk_rows @ basis).T @ (jerk_rows @ basis)
-            self._goal_space_cache = (key, (basis, q_factor[:, : 2 * n], r_factor[: 2 * n], reduced_jerk, positions.T @ positions))
-        return self._goal_space_cache[1]
+        if self._unit_step_cache is None or self._unit_step_cache[0] != key:
+            self._unit_step_cache = (key, _UnitStep.build(settings.horizon, n, settings.acceleration_limit, settings.jerk_limit))
+        return self._unit_step_cache[1]
 
     # One SQP at a fixed t_step ---------------------------------------------------------------
     def _initial_guess(self, q_start, q_goal, t_step) -> np.ndarray:
@@ -428,28 +451,24 @@ class _FixedStepSQP:
         self.lower, self.upper = self.robot.lower + 1e-3, self.robot.upper - 1e-3
         self.scale = np.tile(self.a_max, self.k)  # u = scale * w
 
-        self.jerk_rows = _per_joint(self.grid.jerk, n) * self.scale  # (H n, K n) in w
-        jerk_weight = np.tile(1.0 / self.j_max**2, self.horizon)
-        self.hessian_jerk = 2.0 * self.jerk_rows.T @ (jerk_weight[:, None] * self.jerk_rows)
+        unit = planner._unit_step()
+        self.jerk_rows = unit.jerk_rows / t_step  # (H n, K n) in w
+        self.hessian_jerk = unit.hessian_jerk / t_step**2
         # Proximal metric: step length in scaled accelerations plus, weighted, in joint positions
         # at the waypoints; position changes tilt the tray, and that is where the
         # linearisation of the friction cone fails first.
-        waypoint_positions = _per_joint(self.grid.pos[1 : self.horizon], n) * self.scale
-        self.proximal_metric = np.eye(self.n_u) + settings.position_proximal_weight * (
-            waypoint_positions.T @ waypoint_positions
-        )
-        self.equality = np.zeros((2 * n, self.n_u + 1))
-        self.equality[:n, : self.n_u] = _per_joint(self.grid.pos[self.horizon], n) * self.scale
-        self.equality[n:, : self.n_u] = _per_joint(self.grid.vel[self.horizon], n) * self.scale
+        kappa = settings.position_proximal_weight * t_step**4
+        self.proximal_metric = np.eye(self.n_u) + kappa * unit.position_gram
+        self.equality = np.zeros((2 * n, self.n_u + 1))  # goal and rest rows
+        self.equality[:, : self.n_u] = unit.goal_rows * np.repeat([t_step**2, t_step], n)[:, None]
         self.equality_rhs = np.concatenate([q_goal - q_start, np.zeros(n)])
         # The QPs run in the null space of those rows: w = w_goal + Z y meets them exactly for
         # every y, so each QP has 2n fewer variables, no equality rows, and the goal holds to
         # rounding whatever the QP's tolerance.
-        basis, q_unit, r_unit, reduced_jerk, reduced_positions = planner.goal_space()
-        self.null_basis = basis
-        self.w_goal = q_unit @ np.linalg.solve(r_unit.T, self.equality_rhs / np.repeat([t_step**2, t_step], n))
-        self.reduced_jerk = reduced_jerk / t_step**2
-        self.reduced_proximal = np.eye(basis.shape[1]) + settings.position_proximal_weight * t_step**4 * reduced_positions
+        self.null_basis = unit.null_basis
+        self.w_goal = unit.goal_q @ np.linalg.solve(unit.goal_r.T, self.equality_rhs / np.repeat([t_step**2, t_step], n))
+        self.reduced_jerk = unit.reduced_hessian_jerk / t_step**2
+        self.reduced_proximal = np.eye(unit.null_basis.shape[1]) + kappa * unit.reduced_position_gram
 
         self.objects = problem.objects if problem.friction is not None else []
         self.centroids = np.array([o.centroid for o in self.objects], dtype=float).reshape(-1, 3)
@@ -471,16 +490,14 @@ class _FixedStepSQP:
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
         self.state_maps = np.stack([self.eq_map, self.ev_map, self.ea_map], axis=2)  # (P, K, 3)
-        linear_rows = np.vstack(
-            [
-                self.jerk_rows,
-                _per_joint(self.ev_map, self.n) * self.scale,
-                _per_joint(self.eq_map, self.n) * self.scale,
-                np.eye(self.n_u),
-            ]
-        )
-        self.linear_matrix = np.zeros((len(linear_rows), self.n_u + 1))  # the slack column is 0
-        self.linear_matrix[:, : self.n_u] = linear_rows
+        n, n_u, n_jerk = self.n, self.n_u, len(self.jerk_rows)
+        self.linear_matrix = np.zeros((n_jerk + 2 * count * n + n_u, n_u + 1))  # the slack column is 0
+        self.linear_matrix[:n_jerk, :n_u] = self.jerk_rows
+        for block, state_map in enumerate((self.ev_map, self.eq_map)):
+            start = n_jerk + block * count * n
+            rows = self.linear_matrix[start : start + count * n, :n_u].reshape(count, n, self.k, n)
+            rows[:, np.arange(n), :, np.arange(n)] = state_map * self.a_max[:, None, None]  # = _per_joint(map) * scale
+        self.linear_matrix[-n_u:, :n_u] = np.eye(n_u)
         self.linear_low = np.concatenate(
             [
                 np.tile(-self.j_max, self.horizon),
