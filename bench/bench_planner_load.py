@@ -6,10 +6,12 @@ node: first one client making 1,000 sequential calls, then 4 clients at once mak
 each. The requests mix the paper's task (one cube, mu_s cycling over 0.17 / 0.21 / 0.30) with
 an invalid request every 25th call (NaN goal, unknown frame, mu_s = 0, negative duration).
 
-Checked on every answer: a valid request succeeds with the duration of the core planner's
-own plan of the same request, computed here beforehand without ROS (the planner is
-deterministic), within 1e-6 s, and a non-negative friction margin; an invalid one fails with
-its reason in the message. Recorded: client-side latency (median, p95, max, histogram), the
+Checked on every answer: a valid request succeeds, with a non-negative friction margin at
+500 Hz and a duration within 0.5 % of the core planner's own plan of the same request,
+computed here beforehand without ROS; an invalid one fails with its reason in the message.
+How many durations equal the reference to 1e-6 s is counted beside it: not all do, because
+ProxSuite (its AVX-512 build) returns a different last bit for the same QP in about one solve
+in four, and at mu_s 0.30 the SQP then ends on one of two feasible durations 0.1 % apart. Recorded: client-side latency (median, p95, max, histogram), the
 planner's own planning_time, planner RSS (VmRSS, VmHWM from /proc/<pid>/status) before, between
 and after the phases, its CPU time, and the machine's load average (others share the cores).
 
@@ -47,7 +49,8 @@ PLANNER_CONFIG = REPO / "config" / "planner.yaml"
 START, GOAL = (0.75, 0.30, 0.20), (0.15, 0.80, 0.20)
 MU_S_VALUES = (0.17, 0.21, 0.30)
 INVALID_EVERY = 25  # every 25th call is an invalid request
-DURATION_TOLERANCE = 1e-6  # s
+DURATION_TOLERANCE = 0.005  # relative to the reference: a correct answer
+IDENTICAL_TOLERANCE = 1e-6  # s: an answer equal to the reference
 CALL_TIMEOUT = 120.0  # s, one answer (queueing behind other clients included)
 # Invalid requests: what is changed, and what the answer's message must say.
 INVALID = {
@@ -204,13 +207,27 @@ def check(records: list[dict], reference: dict[float, float]) -> list[str]:
         elif r["kind"] == "valid":
             if not r["success"]:
                 problems.append(f"{where}: failed: {r['message']}")
-            elif abs(r["duration_s"] - reference[r["value"]]) > DURATION_TOLERANCE:
+            elif abs(r["duration_s"] - reference[r["value"]]) > DURATION_TOLERANCE * reference[r["value"]]:
                 problems.append(f"{where}: duration {r['duration_s']!r} s, reference {reference[r['value']]!r} s")
             elif r["min_friction_margin"] < 0.0:
                 problems.append(f"{where}: friction margin {r['min_friction_margin']}")
         elif r["success"] or INVALID[r["value"]] not in r["message"]:
             problems.append(f"{where}: expected failure with '{INVALID[r['value']]}', got {r['success']} '{r['message']}'")
     return problems
+
+
+def durations_seen(records: list[dict], reference: dict[float, float]) -> dict:
+    """Per mu_s: the distinct durations answered (s, with counts) and how many equal the reference."""
+    seen = {}
+    for mu_s, expected in reference.items():
+        durations = [r["duration_s"] for r in records if r["kind"] == "valid" and r["value"] == mu_s and r.get("success")]
+        values, counts = np.unique(np.round(durations, 6), return_counts=True)
+        seen[str(mu_s)] = {
+            "answers": len(durations),
+            "equal_to_reference": int(sum(abs(d - expected) <= IDENTICAL_TOLERANCE for d in durations)),
+            "distinct_durations_s": {f"{v:.6f}": int(c) for v, c in zip(values, counts)},
+        }
+    return seen
 
 
 def latency_stats(records: list[dict]) -> dict:
@@ -310,15 +327,17 @@ def main() -> int:
         "request": "paper's task, one cube at the tray centre, coulomb, mu_s cycling 0.17/0.21/0.30; "
         f"every {INVALID_EVERY}th call invalid ({', '.join(INVALID)})",
         "reference_durations_s": {str(k): v for k, v in reference.items()},
-        "duration_tolerance_s": DURATION_TOLERANCE,
+        "duration_tolerance_relative": DURATION_TOLERANCE,
         "sequential": {
             "calls": sequential_calls, "wall_s": round(sequential_wall, 1), "planner_cpu_s": round(sequential_cpu, 1),
             **latency_stats(sequential), "wrong_answers": len(problems["sequential"]),
+            "durations": durations_seen(sequential, reference),
         },
         "concurrent": {
             "clients": clients, "calls_per_client": calls_per_client, "wall_s": round(concurrent_wall, 1),
             "planner_cpu_s": round(concurrent_cpu, 1), **latency_stats(concurrent),
             "wrong_answers": len(problems["concurrent"]),
+            "durations": durations_seen(concurrent, reference),
         },
         "planner_memory_mib": {phase: {k: round(v, 1) for k, v in m.items()} for phase, m in memory.items()},
         "planner_rss_trace_s_mib": rss_trace[:: max(1, len(rss_trace) // 60)],
