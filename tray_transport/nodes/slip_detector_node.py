@@ -66,6 +66,8 @@ from tray_transport.trajectory import BadJointState, JointStateCheck, Trajectory
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
+RECENT_AUDIO_CHUNKS = 400  # kept for executions registered late: 9 s of 1024-frame chunks at 44.1 kHz
+LEAD = 0.1  # s of audio before a motion's start given to its execution
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 
 
@@ -113,7 +115,10 @@ class SlipDetectorNode(Node):
 
         self._lock = threading.Lock()
         self.add_on_set_parameters_callback(self._on_set_object)
-        self._audio: deque = deque(maxlen=4000)  # (first index, stamp ns, sample rate, samples) of recent chunks
+        # The last seconds of audio, (first index, stamp ns, sample rate, samples, frames missing
+        # before it): an execution registered after its first chunks were taken (callbacks of
+        # different topics run in any order) is given them when it registers.
+        self._audio: deque = deque(maxlen=RECENT_AUDIO_CHUNKS)
         self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
         self._calibrating = False
         # Executions being listened to, oldest first: audio lags the trajectories, so the next one
@@ -259,10 +264,16 @@ class SlipDetectorNode(Node):
         with self._lock:
             if len(self._runs) == MAX_RUNS:
                 self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
-            self._runs.append({
+            run = {
                 "key": key, "start_ns": start_ns, "trajectory": executed, "bin_times": times,
                 "until": float(times[int(np.argmax(speeds))]), "audio": [], "stream": None, "sample_rate": None,
-            })
+            }
+            self._runs.append(run)
+            # Audio of this execution that was taken before the trajectory's callback ran.
+            for chunk in [c for c in self._audio if c[1] + len(c[3]) / c[2] * 1e9 >= start_ns - LEAD * 1e9]:
+                if run not in self._runs:
+                    break
+                self._deliver(run, *chunk)
 
     def _on_audio(self, msg: AudioChunk) -> None:
         stamp = time_to_nanoseconds(msg.header.stamp)
@@ -288,27 +299,35 @@ class SlipDetectorNode(Node):
                     + ("; the executions being listened to are ignored" if self._runs else "")
                 )
                 self._runs.clear()
+                self._audio.clear()
+            recent = (msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap)
+            self._audio.append(recent)
             for run in list(self._runs):
-                if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
-                    self._finish(run)
-                else:
-                    self._listen(run, msg, stamp, samples)
+                self._deliver(run, *recent, count_gap=False)  # counted above for every run
 
-    def _listen(self, run, msg: AudioChunk, stamp: int, samples: np.ndarray) -> None:
+    def _deliver(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True) -> None:
+        """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
+        if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
+            self._finish(run)
+            return
+        if count_gap and gap:
+            run["gaps"] = run.get("gaps", 0) + gap
+        self._listen(run, first_index, stamp, fs, samples)
+
+    def _listen(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
         """Called with the lock held: one chunk of an execution's audio."""
-        fs = msg.sample_rate
-        motion_index = msg.first_sample_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
+        motion_index = first_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
         if self._calibrating:
             run["sample_rate"] = fs
             run.setdefault("motion_index", motion_index)
-            run["audio"].append((msg.first_sample_index, samples))
+            run["audio"].append((first_index, samples))
             return
         reference = self._detectors.get(run["key"])
         if reference is None:
             return
         if run["stream"] is None:
             run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
-        if run["stream"].onset is None and run["stream"].feed(msg.first_sample_index, samples) is not None:
+        if run["stream"].onset is None and run["stream"].feed(first_index, samples) is not None:
             self._publish(run, run["stream"].onset, max(run["stream"].scores))
 
     def _finish(self, run) -> None:
