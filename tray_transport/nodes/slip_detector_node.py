@@ -57,8 +57,8 @@ from tray_transport.acoustics import (
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
 from tray_transport.friction import TransportedObject
 from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
-from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.nodes.draining import create_draining_subscription
+from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
