@@ -62,6 +62,7 @@ from tray_transport.trajectory import JointTrajectoryData
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
+HEARING_GRACE = 2.0  # s the detector may lag the simulation before a slid execution counts as unheard
 
 
 class GridCollector:
@@ -83,6 +84,7 @@ class GridCollector:
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
+        self._hearing = False  # from an execution's start until its events are collected
         self._truth_onsets: list[SlipEvent] = []
         self._truth: ObjectTruth | None = None
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
@@ -93,7 +95,7 @@ class GridCollector:
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(node, AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
         self.client.add_raw_listener(self._recorded("/joint_states"))
-        node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
+        node.create_subscription(SlipEvent, "/slip_events", self._on_heard, reliable)
         if mock:
             node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)
             node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth, reliable)
@@ -112,6 +114,11 @@ class GridCollector:
                 if self._recorder is not None:
                     sink.append(msg)
         return keep
+
+    def _on_heard(self, msg: SlipEvent) -> None:
+        with self._lock:
+            if self._hearing:
+                self._heard.append(msg)
 
     def _on_truth(self, msg: ObjectTruth) -> None:
         with self._lock:
@@ -236,17 +243,20 @@ class GridCollector:
             self._heard.clear()
             self._truth_onsets.clear()
             self._recorder = recorder
+            self._hearing = True
         start_ns = self.node.get_clock().now().nanoseconds + int(self.grid.start_delay * 1e9)
         msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
         self.client.wait_for_trajectory_subscriber()
         self.client.publish(msg)
         with self._lock:
             recorder.write(TRAJECTORY_TOPIC, self.node.get_clock().now().nanoseconds, serialize_message(msg))
-        wait_until(self.node, start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9))
+        end_ns = start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9)
+        wait_until(self.node, end_ns)
         with self._lock:
             self._recorder = None
-            heard, onsets, truth = list(self._heard), list(self._truth_onsets), self._truth
+            onsets, truth = list(self._truth_onsets), self._truth
         recorder.close()
+        heard = self._events_heard(start_ns, end_ns, wait=self.mock and bool(onsets))
 
         def since_start(stamp) -> float:
             return (time_to_nanoseconds(stamp) - start_ns) * 1e-9
@@ -272,6 +282,25 @@ class GridCollector:
         self._last_summary = (f"heard at {record['heard'][0]['onset_s']:.3f} s" if heard else "nothing heard") + (
             "" if not self.mock else f", slid at {record['truth_onsets_s'][0]:.3f} s" if onsets else ", no slip")
         return record
+
+
+    def _events_heard(self, start_ns: int, end_ns: int, wait: bool) -> list[SlipEvent]:
+        """The detector's events with onsets in [start_ns, end_ns] (ROS time).
+
+        With `wait` (the simulator says the object slid), up to HEARING_GRACE s for the first:
+        in fast mode the simulation can run ahead of the detector, whose event then arrives
+        after the execution's end.
+        """
+        deadline = time.monotonic() + (HEARING_GRACE if wait else 0.0)
+        while True:
+            with self._lock:
+                heard = [e for e in self._heard if start_ns <= time_to_nanoseconds(e.onset_time) <= end_ns]
+            if heard or time.monotonic() >= deadline:
+                break
+            time.sleep(0.01)
+        with self._lock:
+            self._hearing = False
+        return heard
 
 
 def _blocks(executions: list[GridExecution]) -> list[list[GridExecution]]:

@@ -82,10 +82,12 @@ class DriverClient:
         self._latest_raw: bytes | None = None
         self._raw_listeners: list = []
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # 2 s at 500 Hz queued: a listener that records every state loses none while it lags.
+        states_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         if keep_history:
-            create_draining_subscription(node, JointState, joint_states_topic, self.record.add, reliable)
+            create_draining_subscription(node, JointState, joint_states_topic, self.record.add, states_qos)
         else:
-            create_draining_subscription(node, JointState, joint_states_topic, self._keep_latest, reliable, raw=True)
+            create_draining_subscription(node, JointState, joint_states_topic, self._keep_latest, states_qos, raw=True)
         self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
 
     def add_raw_listener(self, listener) -> None:
