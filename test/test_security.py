@@ -128,10 +128,27 @@ def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
     return None
 
 
+def _imported_names(tree: ast.Module, package_dir: Path) -> dict[str, str]:
+    """Module-level string constants imported from the project's own modules (`from tray_transport.x import NAME`)."""
+    names = {}
+    for statement in tree.body:
+        if isinstance(statement, ast.ImportFrom) and (statement.module or "").startswith("tray_transport."):
+            source = package_dir.joinpath(*statement.module.split(".")[1:]).with_suffix(".py")
+            constants = {
+                target.id: assign.value.value
+                for assign in ast.parse(source.read_text()).body if isinstance(assign, ast.Assign)
+                for target in assign.targets
+                if isinstance(target, ast.Name) and isinstance(assign.value, ast.Constant) and isinstance(assign.value.value, str)
+            }
+            names.update({alias.asname or alias.name: constants[alias.name] for alias in statement.names if alias.name in constants})
+    return names
+
+
 def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
     """(node name, {'publish'/'subscribe': DDS topics}) read off a node's source."""
     tree = ast.parse(path.read_text())
-    defaults, names, node_name = {}, {}, None
+    defaults, node_name = {}, None
+    names = _imported_names(tree, path.resolve().parents[1])
     used = {"publish": set(), "subscribe": set()}
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     for call in calls:  # parameter defaults: declare_parameter / param helpers with a string default
@@ -146,10 +163,14 @@ def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
             if value and value.startswith("/") and (isinstance(target, (ast.Name, ast.Attribute))):
                 names[key] = value
     for call in calls:
-        kind = getattr(call.func, "attr", "")
-        if kind not in ("create_publisher", "create_subscription", "create_service", "create_client"):
+        kind = getattr(call.func, "attr", "") or getattr(call.func, "id", "")
+        if kind == "create_draining_subscription":  # (node, msg_type, topic, ...): a subscription
+            kind, topic = "create_subscription", call.args[2]
+        elif kind in ("create_publisher", "create_subscription", "create_service", "create_client"):
+            topic = call.args[1]
+        else:
             continue
-        name = _literal(call.args[1], defaults, names)
+        name = _literal(topic, defaults, names)
         if name and name.startswith("~/"):  # private to the node
             name = f"/{node_name}/{name[2:]}"
         assert name and name.startswith("/"), f"{path.name}: cannot read the name of {ast.unparse(call)}"
