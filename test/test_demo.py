@@ -52,11 +52,17 @@ def test_unconstrained_drops_and_coulomb_keeps_the_objects(demo):
 
 def test_learned_models_displace_less_than_coulomb_and_take_longer(demo):
     _, results, _ = demo
-    for configuration, methods in cells(results).items():
-        coulomb = methods["coulomb"]
-        for learned in ("learned_pla", "learned_glass"):
+    table = cells(results)
+    for learned in ("learned_pla", "learned_glass"):
+        for configuration, methods in table.items():
+            coulomb = methods["coulomb"]
             assert methods[learned]["mean_displacement_mm"] < coulomb["mean_displacement_mm"], (configuration, learned)
-            assert methods[learned]["duration_s"] > coulomb["duration_s"], (configuration, learned)
+            # Never faster; a slightly lower friction can also be met at the same t_step by another
+            # shape of the motion (the search resolves 50 us per step), so equal is allowed here ...
+            assert methods[learned]["duration_s"] >= coulomb["duration_s"] - 1e-9, (configuration, learned)
+        # ... and longer on average over the configurations, as in the paper (+12.6 %, +27.0 %).
+        mean = {m: sum(methods[m]["duration_s"] for methods in table.values()) for m in ("coulomb", learned)}
+        assert mean[learned] > mean["coulomb"], learned
 
 
 def test_as_coulomb_displaces_more_than_learned_glass_at_the_same_duration(demo):
