@@ -84,7 +84,7 @@ class GridCollector:
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
-        self._hearing = False  # from an execution's start until its events are collected
+        self._hearing = False  # from an execution's start until its events are collected: heard and truth are kept
         self._truth_onsets: list[SlipEvent] = []
         self._truth: ObjectTruth | None = None
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
@@ -95,7 +95,7 @@ class GridCollector:
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(node, AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
         self.client.add_raw_listener(self._recorded("/joint_states"))
-        node.create_subscription(SlipEvent, "/slip_events", self._on_heard, reliable)
+        node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
         if mock:
             node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)
             node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth, reliable)
@@ -111,14 +111,9 @@ class GridCollector:
     def _during(self, sink: list):
         def keep(msg) -> None:
             with self._lock:
-                if self._recorder is not None:
+                if self._hearing:
                     sink.append(msg)
         return keep
-
-    def _on_heard(self, msg: SlipEvent) -> None:
-        with self._lock:
-            if self._hearing:
-                self._heard.append(msg)
 
     def _on_truth(self, msg: ObjectTruth) -> None:
         with self._lock:
