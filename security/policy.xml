@@ -76,6 +76,7 @@
         <profile ns="/" node="slip_detector">
           <topics publish="ALLOW">
             <topic>/slip_events</topic>
+            <topic>/diagnostics</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>

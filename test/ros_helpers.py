@@ -66,3 +66,40 @@ class NodeProcess:
                 self.process.kill()
                 self.process.wait()
         return self.process.returncode
+
+
+class Topic:
+    """Messages of a topic with their arrival times (ns, ROS clock of the test node)."""
+
+    def __init__(self, node, msg_type, name, qos):
+        self.node, self.messages, self.arrivals = node, [], []
+        self.subscription = node.create_subscription(msg_type, name, self._on_message, qos)
+
+    def _on_message(self, msg):
+        self.messages.append(msg)
+        self.arrivals.append(self.node.get_clock().now().nanoseconds)
+
+    def wait_for(self, condition, timeout=20.0, about=None):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                pytest.fail(f"timed out after {timeout} s with {len(self.messages)} messages" + (f": {about()}" if about else ""))
+            time.sleep(0.02)
+
+    def close(self):
+        self.node.destroy_subscription(self.subscription)
+
+
+def last_status(diagnostics: Topic, name: str):
+    """The latest DiagnosticStatus named '<name>: ...' on a /diagnostics Topic (None before any)."""
+    for report in reversed(diagnostics.messages):
+        for status in report.status:
+            if status.name.startswith(name + ":"):
+                return status
+    return None
+
+
+def last_counters(diagnostics: Topic, name: str) -> dict[str, str]:
+    """The values of that status ({} before any)."""
+    status = last_status(diagnostics, name)
+    return {kv.key: kv.value for kv in status.values} if status else {}

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.qos import (
@@ -19,7 +20,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from ros_helpers import NodeProcess
+from ros_helpers import NodeProcess, Topic, last_counters, last_status
 from sensor_msgs.msg import JointState
 from test_planner_node import paper_request
 from test_trainer_node import call_service, slip_events
@@ -137,7 +138,7 @@ def nodes(tmp_path_factory):
     data = tmp_path_factory.mktemp("bad_input")
     procs = {
         "detector": NodeProcess.module("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/test/mic",
-                                       "-p", f"data_dir:={data / 'noise'}"),
+                                       "-p", f"data_dir:={data / 'noise'}", "-p", "report_period:=0.3"),
         "trainer": NodeProcess.module("tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}",
                                       "-p", "epochs:=200"),
         "planner": NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml")),
@@ -172,7 +173,14 @@ def joint_state(stamp_ns, names=UR_JOINT_NAMES, positions=PAPER_START_POSITIONS)
 
 
 def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, nodes):
+    """Refused chunks are warned about and counted, the stream goes on, a gap is reported in
+    frames; /diagnostics counts exactly that and says when the audio stops."""
     detector = nodes["detector"]
+    diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
+    diagnostics.wait_for(lambda: last_counters(diagnostics, "slip_detector"), about=lambda: "no report of the detector")
+    added = {"audio_chunks": 3, "audio_chunks_refused": 6, "audio_frames_missing": 2048}  # by what is sent below
+    before = last_counters(diagnostics, "slip_detector")
+    expected = {key: int(before[key]) + n for key, n in added.items()}
     pub = publisher(ros_node, AudioChunk, "/test/mic", qos_profile_sensor_data)
     ok, t0 = np.zeros(1024), 10**12
     time.sleep(0.5)  # best effort: matched both ways before anything is sent
@@ -187,6 +195,17 @@ def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, no
     pub.publish(chunk(t0 + 2 * 10**7, 4096, ok))  # 2048 frames lost in between
     assert "2048 frames (46.4 ms) missing" in detector.wait_for_line("audio dropout")
     assert detector.alive
+
+    def counted():
+        counters = last_counters(diagnostics, "slip_detector")
+        return all(int(counters[k]) == v for k, v in expected.items())
+    diagnostics.wait_for(counted, about=lambda: f"expected {expected}, reported {last_counters(diagnostics, 'slip_detector')}")
+    reports = [s for m in diagnostics.messages for s in m.status if s.name.startswith("slip_detector:")]
+    assert any(s.level == DiagnosticStatus.WARN and s.message == "2048 audio frames missing" for s in reports)
+    # No audio for 2 s: the microphone is reported unheard.
+    diagnostics.wait_for(lambda: last_status(diagnostics, "slip_detector").message.startswith("no audio for"), timeout=10)
+    assert last_status(diagnostics, "slip_detector").level == DiagnosticStatus.WARN
+    diagnostics.close()
 
 
 def test_bad_joint_states_and_trajectories_leave_the_detector_running(ros_node, nodes):

@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess
+from ros_helpers import NodeProcess, Topic, last_counters
 from std_srvs.srv import SetBool
 from test_planner_node import paper_request
 from test_trainer_node import call_service, slip_events
@@ -48,7 +49,7 @@ def trainer_args(data_dir):
 
 def detector_args(data_dir):
     return ("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/audio/contact_mic",
-            "-p", f"data_dir:={data_dir}")
+            "-p", f"data_dir:={data_dir}", "-p", "report_period:=0.5")
 
 
 def mic_args(record_dir):
@@ -92,6 +93,20 @@ def cell(tmp_path_factory):
     yield procs
     for name in ("detector", "mic", "trainer", "planner", "driver"):
         procs[name].stop()
+
+
+@pytest.fixture(scope="module")
+def reports(ros_node):
+    """/diagnostics of the module: the detector reports what it hears every 0.5 s."""
+    topic = Topic(ros_node, DiagnosticArray, "/diagnostics", 50)
+    yield topic
+    topic.close()
+
+
+def detector_heard(reports: Topic, after: int = 0) -> list[dict[str, str]]:
+    """The slip detector's counters in each /diagnostics report from index `after` on."""
+    return [{kv.key: kv.value for kv in status.values}
+            for report in reports.messages[after:] for status in report.status if status.name.startswith("slip_detector:")]
 
 
 def request(friction_model="coulomb", **changes):
@@ -277,20 +292,24 @@ def test_kill_9_of_the_trainer_mid_write_loses_no_event_and_logs_none_twice(ros_
     ros_node.destroy_publisher(publisher)
 
 
-def test_kill_9_of_the_detector_and_it_comes_back(cell):
+def test_kill_9_of_the_detector_and_it_comes_back(cell, reports):
     kill_9(cell["detector"])
     time.sleep(0.3)
     assert all_alive(cell, "driver", "planner", "mic", "trainer")
+    seen = len(reports.messages)
     restarted_at = time.monotonic()
     cell["detector"] = start(detector_args(cell["data"] / "noise"))
     cell["detector"].wait_for_line("slip detector up", timeout=60)
-    print(f"\ndetector kill -9: up again {time.monotonic() - restarted_at:.2f} s after the restart")
-    time.sleep(0.5)  # audio from the driver flows in: nothing is wrong with it
+    up = time.monotonic() - restarted_at
+    # It hears the microphone again: its reports count new chunks (its counters start at 0).
+    reports.wait_for(lambda: any(int(c["audio_chunks"]) > 0 for c in detector_heard(reports, seen)), timeout=30,
+                     about=lambda: f"the restarted detector reported {detector_heard(reports, seen)}")
+    print(f"\ndetector kill -9: up again {up:.2f} s, hearing audio {time.monotonic() - restarted_at:.2f} s after the restart")
     assert cell["detector"].alive
     assert not any("dropping an AudioChunk" in line for line in cell["detector"].lines)
 
 
-def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell):
+def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell, reports):
     """kill -9 of mic_capture_node while it streams to the detector and records: the others
     keep running and answering, the recording's closed segments stay readable, and after the
     restart audio flows again and the detector processes it (it reports the gap the kill left)."""
@@ -300,6 +319,10 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
         QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT),  # as the microphone publishes
     )
     wait_until(lambda: len(arrivals) >= 20, 30, "no audio from mic_capture_node")
+    # The detector hears the microphone (its last report counts chunks, the latest under 1 s old).
+    reports.wait_for(lambda: (heard := detector_heard(reports)) and int(heard[-1]["audio_chunks"]) > 0
+                     and float(heard[-1]["audio_age_s"]) < 1.0, timeout=30,
+                     about=lambda: f"the detector reported {detector_heard(reports)[-1:]}")
     started = call_service(ros_node, SetBool, "/mic_capture/record", SetBool.Request(data=True))
     assert started.success, started.message
     folder = Path(started.message)
@@ -310,6 +333,7 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     kill_9(cell["mic"])
     killed_at = time.monotonic()
     last_index = max(index for _, index in arrivals)
+    missing_before = int(last_counters(reports, "slip_detector")["audio_frames_missing"])
 
     # The recording: every segment closed before the kill reads back, the audio in it contiguous.
     segments = bag_paths(folder)
@@ -337,7 +361,10 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     up = time.monotonic() - restarted_at
     wait_until(lambda: arrivals[-1][0] > restarted_at, 30, "no audio from the restarted mic_capture_node")
     flowing = time.monotonic() - restarted_at
-    # The detector heard the restarted stream: its first chunk comes after the frames the kill cost.
+    # The detector heard the restarted stream: its first chunk comes after the frames the kill cost,
+    # counted on /diagnostics and warned about in its log.
+    reports.wait_for(lambda: int(last_counters(reports, "slip_detector")["audio_frames_missing"]) >= missing_before + RATE,
+                     timeout=30, about=lambda: f"the detector reported {last_counters(reports, 'slip_detector')}")
     line = cell["detector"].wait_for_line(r"audio dropout: \d+ frames", timeout=30, after=seen)
     heard = time.monotonic() - restarted_at
     missing = int(re.search(r"audio dropout: (\d+) frames", line)[1])

@@ -8,7 +8,7 @@ import pytest
 import soundfile
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess
+from ros_helpers import NodeProcess, Topic, last_counters
 from std_srvs.srv import SetBool
 from test_audio_sources import LEAD_IN, known_signal, pulse  # noqa: F401 (pulse: the PulseAudio fixture)
 from test_mock_workcell_node import call
@@ -23,42 +23,12 @@ NODE = "tray_transport.nodes.mic_capture_node"
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class Topic:
-    """Messages of a topic with their arrival times (ns, ROS clock of the test node)."""
-
-    def __init__(self, node, msg_type, name, qos):
-        self.node, self.messages, self.arrivals = node, [], []
-        self.subscription = node.create_subscription(msg_type, name, self._on_message, qos)
-
-    def _on_message(self, msg):
-        self.messages.append(msg)
-        self.arrivals.append(self.node.get_clock().now().nanoseconds)
-
-    def wait_for(self, condition, timeout=20.0, about=None):
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                pytest.fail(f"timed out after {timeout} s with {len(self.messages)} messages" + (f": {about()}" if about else ""))
-            time.sleep(0.02)
-
-    def close(self):
-        self.node.destroy_subscription(self.subscription)
-
-
 def mic_node(name, *params, reliable=True):
     args = ["--ros-args", "-r", f"__node:={name}", "-r", f"/audio/contact_mic:=/{name}/audio", "-p", f"reliable:={str(reliable).lower()}",
             "-p", "report_period:=0.3", *[a for p in params for a in ("-p", p)]]
     process = NodeProcess.module(NODE, *args)
     process.wait_for_line("mic capture up", timeout=30)
     return process
-
-
-def last_counters(diagnostics: Topic, name: str) -> dict[str, str]:
-    for report in reversed(diagnostics.messages):
-        for status in report.status:
-            if status.name.startswith(name + ":"):
-                return {kv.key: kv.value for kv in status.values}
-    return {}
 
 
 def samples_of(chunks) -> np.ndarray:

@@ -22,6 +22,12 @@ empty, ragged or non-finite, out of order or repeated; joint states without the 
 non-finite or out of order. An audio dropout (a jump in first_sample_index) is heard as
 silence while detecting and discards that execution during calibration; a restarted capture
 (the index starts again) ends the execution being listened to.
+
+What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
+counts of audio chunks, missing frames, capture restarts, refused chunks, joint states and
+slip events since start, and the seconds since the last chunk; the status is WARN while no
+audio has arrived for AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went
+missing since the last report.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -69,6 +76,7 @@ MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
 RECENT_AUDIO_CHUNKS = 400  # kept for executions registered late: 9 s of 1024-frame chunks at 44.1 kHz
 LEAD = 0.1  # s of audio before a motion's start given to its execution
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
+AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
 
 
 def trajectory_key(msg: JointTrajectory) -> str:
@@ -95,9 +103,13 @@ class SlipDetectorNode(Node):
         )
         event_history = param("slip_event_history", DEFAULT_SLIP_EVENT_HISTORY,
                               "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)")
-        if event_history < 1:
-            self.get_logger().fatal(f"bad parameters: slip_event_history must be >= 1, got {event_history}")
+        report_period = param("report_period", 5.0, "s between /diagnostics reports of what is heard (> 0)")
+        if event_history < 1 or not report_period > 0:
+            self.get_logger().fatal(
+                f"bad parameters: slip_event_history must be >= 1 and report_period > 0 s, got {event_history} and {report_period}"
+            )
             raise SystemExit(2)
+        self.audio_topic = audio_topic
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
         self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"),
                                    "Noise references ('~' is expanded)")).expanduser()
@@ -110,6 +122,12 @@ class SlipDetectorNode(Node):
         )
         self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
+        self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
+        # Since start, for /diagnostics; frames_missing_reported: audio_frames_missing at the last report.
+        self.heard = dict.fromkeys(
+            ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states", "slip_events"), 0
+        )
+        self._frames_missing_reported = 0
         self.calibration_dir = self.data_dir / "calibration"
         self.calibration_dir.mkdir(exist_ok=True)
 
@@ -136,6 +154,8 @@ class SlipDetectorNode(Node):
                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
         self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(report_period, self._report)
         self.get_logger().info(f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}")
 
     def _parameter(self, name, default, description):
@@ -237,6 +257,27 @@ class SlipDetectorNode(Node):
         with self._lock:
             self._joint_states.append((stamp, msg))
             self._joint_state_arrival = arrival
+            self.heard["joint_states"] += 1
+
+    def _report(self) -> None:
+        with self._lock:
+            values = dict(self.heard, executions_listened_to=len(self._runs), calibrated_trajectories=len(self._detectors))
+            audio_age = time.monotonic() - self._audio_arrival
+            newly_missing = self.heard["audio_frames_missing"] - self._frames_missing_reported
+            self._frames_missing_reported = self.heard["audio_frames_missing"]
+        status = DiagnosticStatus(name=f"{self.get_name()}: slip detection", hardware_id=self.audio_topic)
+        if audio_age > AUDIO_TIMEOUT:
+            status.level = DiagnosticStatus.WARN
+            status.message = "no audio yet" if math.isinf(audio_age) else f"no audio for {audio_age:.1f} s"
+        elif newly_missing:
+            status.level, status.message = DiagnosticStatus.WARN, f"{newly_missing} audio frames missing"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "hearing"
+        values["audio_age_s"] = "inf" if math.isinf(audio_age) else f"{audio_age:.3f}"
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        report = DiagnosticArray(status=[status])
+        report.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(report)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -281,9 +322,15 @@ class SlipDetectorNode(Node):
             chunk = self._audio_check.check(stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data)
         except BadAudio as error:
             self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
+            with self._lock:
+                self.heard["audio_chunks_refused"] += 1
             return
         samples = chunk.samples
         with self._lock:
+            self._audio_arrival = time.monotonic()
+            self.heard["audio_chunks"] += 1
+            self.heard["audio_frames_missing"] += chunk.gap
+            self.heard["audio_restarts"] += chunk.restarted
             if chunk.gap:
                 self.get_logger().warning(
                     f"audio dropout: {chunk.gap} frames ({chunk.gap / msg.sample_rate * 1e3:.1f} ms) missing before "
@@ -366,6 +413,7 @@ class SlipDetectorNode(Node):
             score,
         )
         self._event_pub.publish(event)
+        self.heard["slip_events"] += 1
         self.get_logger().info(f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}")
 
 
