@@ -6,7 +6,7 @@ slip_detector:
     sample_rate: 44100                  # Hz expected of the microphone
     channels: 0                         # expected channel count (0: any; the first is used)
     slip_event_history: 1000            # events kept (transient local) for a trainer that restarts
-    report_period: 5.0                  # s between /diagnostics reports of what is heard
+    report_period: 1.0                  # s between /diagnostics reports of what is heard
     threshold_margin: 1.0               # z units above the largest calibration score
     data_dir: ~/.ros/tray_transport/noise   # noise references and calibration executions
     robot_config: ""                    # empty: the package's config/ur5e.yaml

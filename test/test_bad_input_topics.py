@@ -151,6 +151,15 @@ def nodes(tmp_path_factory):
         assert procs[name].stop() == 0, f"{name} did not exit cleanly"
 
 
+@pytest.fixture(scope="module")
+def diagnostics(ros_node):
+    """/diagnostics of the module: the detector reports what it hears every 0.3 s."""
+    topic = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
+    topic.wait_for(lambda: last_counters(topic, "slip_detector"), about=lambda: "no report of the detector")
+    yield topic
+    topic.close()
+
+
 def publisher(node, kind, topic, qos=None):
     pub = node.create_publisher(kind, topic, qos or QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     deadline = time.monotonic() + 20
@@ -172,12 +181,10 @@ def joint_state(stamp_ns, names=UR_JOINT_NAMES, positions=PAPER_START_POSITIONS)
     return msg
 
 
-def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, nodes):
+def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, nodes, diagnostics):
     """Refused chunks are warned about and counted, the stream goes on, a gap is reported in
     frames; /diagnostics counts exactly that and says when the audio stops."""
     detector = nodes["detector"]
-    diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
-    diagnostics.wait_for(lambda: last_counters(diagnostics, "slip_detector"), about=lambda: "no report of the detector")
     added = {"audio_chunks": 3, "audio_chunks_refused": 6, "audio_frames_missing": 2048}  # by what is sent below
     before = last_counters(diagnostics, "slip_detector")
     expected = {key: int(before[key]) + n for key, n in added.items()}
@@ -205,10 +212,9 @@ def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, no
     # No audio for 2 s: the microphone is reported unheard.
     diagnostics.wait_for(lambda: last_status(diagnostics, "slip_detector").message.startswith("no audio for"), timeout=10)
     assert last_status(diagnostics, "slip_detector").level == DiagnosticStatus.WARN
-    diagnostics.close()
 
 
-def test_bad_joint_states_and_trajectories_leave_the_detector_running(ros_node, nodes):
+def test_bad_joint_states_and_trajectories_leave_the_detector_running(ros_node, nodes, diagnostics):
     detector = nodes["detector"]
     states = publisher(ros_node, JointState, "/joint_states")
     trajectories = publisher(ros_node, JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory")
@@ -223,8 +229,10 @@ def test_bad_joint_states_and_trajectories_leave_the_detector_running(ros_node, 
     seen = len(detector.lines)
     trajectories.publish(move)
     assert "no /joint_states yet" in detector.wait_for_line("ignoring a trajectory", after=seen)
+    taken = int(last_counters(diagnostics, "slip_detector")["joint_states"])
     states.publish(joint_state(t0))
-    time.sleep(0.7)  # then /joint_states stalls
+    diagnostics.wait_for(lambda: int(last_counters(diagnostics, "slip_detector")["joint_states"]) == taken + 1)
+    time.sleep(0.7)  # then /joint_states stalls: for over 0.5 s since the detector took the last one
     seen = len(detector.lines)
     trajectories.publish(move)
     assert "/joint_states stalled" in detector.wait_for_line("ignoring a trajectory", after=seen)

@@ -28,37 +28,49 @@ def manifest(out):
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
 
 
+def kill_9_when_recorded(out, grid_path, records: int, then: float = 0.0) -> tuple[list[str], list[str]]:
+    """Runs the collector until the manifest holds `records` executions, waits `then` s, kills it
+    and the nodes it started (kill -9 of the process group); returns the ids recorded and the
+    partial bags left."""
+    process = subprocess.Popen(collect_command(out, grid_path), start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 240
+    while len(manifest(out)) < records and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(then)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    return [r["id"] for r in manifest(out)], sorted(p.name for p in (out / "bags").glob("*.partial"))
+
+
 @pytest.fixture(scope="module")
 def collection(tmp_path_factory):
-    """One setting, 3 executions per direction, the cube: 12 executions, killed (kill -9) after 5, resumed."""
+    """One setting, 3 executions per direction, the cube: 12 executions (6 object-free for the
+    detector's calibration, then 6 with the cube). Killed twice (kill -9): mid-execution after 3,
+    and as soon as the manifest holds the 6 of the calibration (the block's end, where the
+    detector builds its references); then resumed to the end."""
     root = tmp_path_factory.mktemp("collect")
     raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
     raw.update(acceleration_limits=[2.5], jerk_limits=[10.0], executions_per_direction=3, objects=raw["objects"][:1])
     grid_path = root / "grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
     out = root / "out"
-    first = subprocess.Popen(collect_command(out, grid_path), start_new_session=True,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 240
-    while len(manifest(out)) < 5 and first.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(0.3)  # into the next execution, its bag half written
-    os.killpg(first.pid, signal.SIGKILL)  # the collector and the nodes it started, mid-execution
-    first.wait()
-    killed_after = [r["id"] for r in manifest(out)]
-    partial_left = sorted(p.name for p in (out / "bags").glob("*.partial"))
+    kills = [kill_9_when_recorded(out, grid_path, 3, then=0.3),  # into the next execution, its bag half written
+             kill_9_when_recorded(out, grid_path, 6)]
     resumed = subprocess.run(collect_command(out, grid_path), capture_output=True, text=True, timeout=300)
-    return CollectionGrid.load(grid_path), out, killed_after, partial_left, resumed
+    return CollectionGrid.load(grid_path), out, kills, resumed
 
 
 def test_resume_after_kill_9_loses_at_most_the_execution_in_flight(collection):
-    grid, out, killed_after, partial_left, resumed = collection
+    grid, out, kills, resumed = collection
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
-    assert 5 <= len(killed_after) < 12
-    assert len(partial_left) <= 1  # the one bag in flight, discarded on resume
-    assert f"{len(killed_after)} already recorded" in resumed.stdout
+    (first, first_partial), (second, second_partial) = kills
+    assert 3 <= len(first) < 6 <= len(second) < 12
+    assert second[: len(first)] == first  # kept, not redone
+    assert len(first_partial) <= 1 and len(second_partial) <= 1  # the one bag in flight, discarded on resume
+    assert f"{len(second)} already recorded" in resumed.stdout
     records = manifest(out)
-    assert [r["id"] for r in records[: len(killed_after)]] == killed_after  # kept, not redone
+    assert [r["id"] for r in records[: len(second)]] == second
     assert sorted(r["id"] for r in records) == sorted(e.id for e in grid.executions())  # each exactly once
     assert not list((out / "bags").glob("*.partial"))
     for record in records:
@@ -87,7 +99,7 @@ def test_bag_holds_the_planned_trajectory_the_audio_and_the_joint_states(collect
 
 
 def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
-    _, out, *_ = collection
+    _, out, _, resumed = collection
     records = manifest(out)
     free = [r for r in records if r["object"] is None]
     cube = [r for r in records if r["object"] is not None]
@@ -95,7 +107,9 @@ def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
     # a_lim 2.5 m/s^2 > mu_s g = 2.06 m/s^2: the cube slides every time, and the detector hears it.
     assert all(r["truth_onsets_s"] for r in cube)
     heard = [r for r in cube if r["heard"]]
-    assert len(heard) >= len(cube) - 1
+    detector_log = (out / "logs" / "slip_detector.log").read_text()[-3000:]
+    assert len(heard) >= len(cube) - 1, (f"{len(heard)} of {len(cube)} heard; the resumed collection said:\n"
+                                         f"{resumed.stdout[-3000:]}\nand its detector:\n{detector_log}")
     errors = [abs(r["heard"][0]["onset_s"] - r["truth_onsets_s"][0]) for r in heard]
     assert np.median(errors) <= 0.005
 

@@ -11,7 +11,9 @@ heard on /slip_events and, on the mock, the ground truth.
 
 Resuming: executions in the manifest are skipped, a half-written bag is discarded, so a crash
 loses at most the execution in flight. The slip detector keeps its calibration executions on
-disk, so an interrupted calibration block goes on where it stopped.
+disk, so an interrupted calibration block goes on where it stopped; a block's last execution
+is written to the manifest only once the detector has built the block's references, so a crash
+between the two runs that execution again and builds them on resume.
 
 With a slip detector running (`detector` set), each setting's object-free executions run
 inside its calibration (/slip_detector/calibrate) and the detector is told the object on the
@@ -29,6 +31,7 @@ from typing import Callable
 
 import numpy as np
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
@@ -90,12 +93,16 @@ class GridCollector:
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
         self._last_summary = ""
         self.audio_topic = audio_topic
+        self._audio_arrived = threading.Event()  # the microphone's stream reaches this node
+        self._detector_heard: dict[str, str] = {}  # the detector's latest /diagnostics values
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(node, AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
         self.client.add_raw_listener(self._recorded("/joint_states"))
         node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
+        if detector:
+            node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         if mock:
             node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)
             node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth, reliable)
@@ -103,6 +110,8 @@ class GridCollector:
     # Streams ----------------------------------------------------------------------------------
     def _recorded(self, topic: str):
         def write(cdr: bytes) -> None:
+            if topic == self.audio_topic:
+                self._audio_arrived.set()
             with self._lock:
                 if self._recorder is not None:
                     self._recorder.write(topic, self.node.get_clock().now().nanoseconds, cdr)
@@ -114,6 +123,12 @@ class GridCollector:
                 if self._hearing:
                     sink.append(msg)
         return keep
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith(f"{self.detector}:"):
+                with self._lock:
+                    self._detector_heard = {kv.key: kv.value for kv in status.values}
 
     def _on_truth(self, msg: ObjectTruth) -> None:
         with self._lock:
@@ -134,6 +149,8 @@ class GridCollector:
         pending = [e for e in executions if e.id not in done]
         self.progress(f"{len(executions)} executions in the grid, {len(done)} already recorded, {len(pending)} to run")
         self.client.wait_for_joint_state(timeout=30.0)
+        if not self._audio_arrived.wait(timeout=30.0):
+            raise TimeoutError(f"no audio on {self.audio_topic} within 30 s: is the microphone (mic_capture_node) running?")
         if self.detector:
             self._wait_for_detector()
         if self.mock:
@@ -149,35 +166,48 @@ class GridCollector:
                 self._move_to(self._line_start(todo[0]))  # before a calibration starts: this move is not one to learn
                 self._prepare_block(block[0])
                 for execution in todo:
-                    manifest.append(self._execute(execution))
+                    record = self._execute(execution)
+                    if execution is todo[-1] and block[0].purpose == "calibration" and self.detector:
+                        # Before the block's last record: a run that dies before the references are
+                        # built has that execution to run again on resume, and builds them then.
+                        self._finish_calibration()
+                    manifest.append(record)
                     ran += 1
                     elapsed = time.monotonic() - started
                     self.progress(
                         f"[{len(done) + ran}/{len(executions)}] {execution.id}: {self._last_summary} "
                         f"(eta {elapsed / ran * (len(pending) - ran):.0f} s)"
                     )
-                if block[0].purpose == "calibration" and self.detector:
-                    answer = call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=False))
-                    # A trajectory left uncalibrated (audio lost under load, say) is still recorded; only
-                    # the detector will not listen to it.
-                    self.progress(("detector calibrated: " if answer.success else "CALIBRATION INCOMPLETE: ")
-                                  + answer.message)
         finally:
             manifest.close()
             if self.mock:
                 set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": friction_check})
         return {"executions": len(executions), "ran": ran, "wall_time_s": time.monotonic() - started}
 
+    def _finish_calibration(self) -> None:
+        """The detector builds the references of the calibration block just run (and of any
+        executions kept from an interrupted one)."""
+        answer = call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=False))
+        # A trajectory left uncalibrated (audio lost under load, say) is still recorded; only the
+        # detector will not listen to it.
+        self.progress(("detector calibrated: " if answer.success else "CALIBRATION INCOMPLETE: ") + answer.message)
+
     def _wait_for_detector(self, timeout: float = 30.0) -> None:
-        """Until the detector is subscribed to the trajectories and the joint states, plus a moment
-        for the first states to reach it: one it hears before it has a joint state is ignored,
-        and a calibration execution lost that way leaves its trajectory uncalibrated."""
+        """Until the detector subscribes to the trajectories and reports (/diagnostics) that it
+        takes joint states and hears the microphone: a trajectory it gets before its first joint
+        state is ignored, and a calibration execution lost that way leaves its trajectory
+        uncalibrated."""
         deadline = time.monotonic() + timeout
-        while not (self.node.count_subscribers(TRAJECTORY_TOPIC) >= 2 and self.node.count_subscribers("/joint_states") >= 2):
+        while not (self.node.count_subscribers(TRAJECTORY_TOPIC) >= 2 and self._detector_hears()):
             if time.monotonic() > deadline:
-                raise TimeoutError(f"the slip detector '{self.detector}' does not subscribe to the trajectories and joint states")
+                raise TimeoutError(f"the slip detector '{self.detector}' does not subscribe to the trajectories, or reports "
+                                   f"no joint states or no audio: {self._detector_heard or 'no report on /diagnostics'}")
             time.sleep(0.05)
-        time.sleep(0.5)
+
+    def _detector_hears(self) -> bool:
+        with self._lock:
+            heard = self._detector_heard
+        return bool(heard) and int(heard["joint_states"]) > 0 and float(heard["audio_age_s"]) < 1.0
 
     def _check_same_grid(self) -> None:
         saved = self.out_dir / "grid.yaml"

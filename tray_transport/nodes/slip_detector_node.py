@@ -103,7 +103,7 @@ class SlipDetectorNode(Node):
         )
         event_history = param("slip_event_history", DEFAULT_SLIP_EVENT_HISTORY,
                               "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)")
-        report_period = param("report_period", 5.0, "s between /diagnostics reports of what is heard (> 0)")
+        report_period = param("report_period", 1.0, "s between /diagnostics reports of what is heard (> 0)")
         if event_history < 1 or not report_period > 0:
             self.get_logger().fatal(
                 f"bad parameters: slip_event_history must be >= 1 and report_period > 0 s, got {event_history} and {report_period}"
