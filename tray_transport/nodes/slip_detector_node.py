@@ -123,7 +123,7 @@ class SlipDetectorNode(Node):
         self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
         self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
-        # Since start, for /diagnostics; frames_missing_reported: audio_frames_missing at the last report.
+        # Counts since start, for /diagnostics (and audio_frames_missing as of the last report).
         self.heard = dict.fromkeys(
             ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states", "slip_events"), 0
         )
