@@ -90,16 +90,24 @@ class Topic:
         self.node.destroy_subscription(self.subscription)
 
 
+def statuses(diagnostics: Topic, name: str, after: int = 0) -> list:
+    """The DiagnosticStatus entries named '<name>: ...' in a /diagnostics Topic's reports from
+    index `after` on, oldest first."""
+    return [status for report in diagnostics.messages[after:] for status in report.status if status.name.startswith(name + ":")]
+
+
 def last_status(diagnostics: Topic, name: str):
-    """The latest DiagnosticStatus named '<name>: ...' on a /diagnostics Topic (None before any)."""
-    for report in reversed(diagnostics.messages):
-        for status in report.status:
-            if status.name.startswith(name + ":"):
-                return status
-    return None
+    """The latest of them (None before any)."""
+    found = statuses(diagnostics, name)
+    return found[-1] if found else None
+
+
+def counters(status) -> dict[str, str]:
+    """A DiagnosticStatus's values by key."""
+    return {kv.key: kv.value for kv in status.values}
 
 
 def last_counters(diagnostics: Topic, name: str) -> dict[str, str]:
-    """The values of that status ({} before any)."""
+    """The values of the latest status named '<name>: ...' ({} before any)."""
     status = last_status(diagnostics, name)
-    return {kv.key: kv.value for kv in status.values} if status else {}
+    return counters(status) if status else {}

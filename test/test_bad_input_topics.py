@@ -20,7 +20,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from ros_helpers import NodeProcess, Topic, last_counters, last_status
+from ros_helpers import NodeProcess, Topic, last_counters, last_status, statuses
 from sensor_msgs.msg import JointState
 from test_planner_node import paper_request
 from test_trainer_node import call_service, slip_events
@@ -207,8 +207,8 @@ def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, no
         counters = last_counters(diagnostics, "slip_detector")
         return all(int(counters[k]) == v for k, v in expected.items())
     diagnostics.wait_for(counted, about=lambda: f"expected {expected}, reported {last_counters(diagnostics, 'slip_detector')}")
-    reports = [s for m in diagnostics.messages for s in m.status if s.name.startswith("slip_detector:")]
-    assert any(s.level == DiagnosticStatus.WARN and s.message == "2048 audio frames missing" for s in reports)
+    assert any(s.level == DiagnosticStatus.WARN and s.message == "2048 audio frames missing"
+               for s in statuses(diagnostics, "slip_detector"))
     # No audio for 2 s: the microphone is reported unheard.
     diagnostics.wait_for(lambda: last_status(diagnostics, "slip_detector").message.startswith("no audio for"), timeout=10)
     assert last_status(diagnostics, "slip_detector").level == DiagnosticStatus.WARN

@@ -21,7 +21,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, Topic, last_counters
+from ros_helpers import NodeProcess, Topic, counters, last_counters, statuses
 from std_srvs.srv import SetBool
 from test_planner_node import paper_request
 from test_trainer_node import call_service, slip_events
@@ -105,8 +105,7 @@ def reports(ros_node):
 
 def detector_heard(reports: Topic, after: int = 0) -> list[dict[str, str]]:
     """The slip detector's counters in each /diagnostics report from index `after` on."""
-    return [{kv.key: kv.value for kv in status.values}
-            for report in reports.messages[after:] for status in report.status if status.name.startswith("slip_detector:")]
+    return [counters(status) for status in statuses(reports, "slip_detector", after)]
 
 
 def request(friction_model="coulomb", **changes):

@@ -58,9 +58,11 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
     # real speed: each chunk arrives once its last frame's time has passed, and not much later
     delay = (np.array(audio.arrivals) - stamps - frames_to_ns(1024, RATE)) * 1e-9
     print(f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, max {delay.max() * 1e3:.1f} ms")
-    assert delay.min() > -0.002 and np.median(delay) < 0.05
     span = (audio.arrivals[-1] - audio.arrivals[0]) * 1e-9
-    assert span == pytest.approx((len(chunks) - 1) * 1024 / RATE, abs=0.1)
+    measured = (f"delays min {delay.min() * 1e3:.1f} / median {np.median(delay) * 1e3:.1f} / max {delay.max() * 1e3:.1f} ms, "
+                f"{len(chunks)} chunks in {span:.3f} s")
+    assert delay.min() > -0.002 and np.median(delay) < 0.05, measured
+    assert span == pytest.approx((len(chunks) - 1) * 1024 / RATE, abs=0.1), measured
 
 
 def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
