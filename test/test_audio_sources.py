@@ -185,6 +185,16 @@ def test_file_source_loops_without_a_gap(tmp_path):
     np.testing.assert_allclose(played, expected, atol=1e-7)
 
 
+def test_file_source_without_a_start_time_starts_at_its_first_take(tmp_path):
+    path = tmp_path / "mono.wav"
+    soundfile.write(path, np.zeros(4096, np.int16), RATE, subtype="PCM_16")
+    source = FileSource(path, 1024)
+    late = T0_NS + 10**9  # however long after its creation the first take comes, it releases nothing
+    assert source.take(late) == []
+    blocks = source.take(late + frames_to_ns(2048, RATE))
+    assert [(b.first_sample_index, b.stamp_ns) for b in blocks] == [(0, late), (1024, late + frames_to_ns(1024, RATE))]
+
+
 def test_file_source_refuses_a_file_it_cannot_read(tmp_path):
     (tmp_path / "junk.wav").write_bytes(b"not audio")
     with pytest.raises(ValueError, match="cannot read audio file"):

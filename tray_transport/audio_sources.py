@@ -126,9 +126,10 @@ class Rechunker:
 
 
 class FileSource:
-    """A WAV/FLAC file replayed at real speed from `start_ns` on, in blocks of `chunk_frames`."""
+    """A WAV/FLAC file replayed at real speed from `start_ns` (ROS time, ns) on, in blocks of
+    `chunk_frames`; with start_ns None the replay starts at the first take()."""
 
-    def __init__(self, path: str | Path, chunk_frames: int, start_ns: int, loop: bool = False):
+    def __init__(self, path: str | Path, chunk_frames: int, start_ns: int | None = None, loop: bool = False):
         self.chunk_frames = check_chunk_frames(chunk_frames)
         try:
             self._file = soundfile.SoundFile(str(path))
@@ -145,6 +146,8 @@ class FileSource:
 
     def take(self, now_ns: int) -> list[AudioBlock]:
         """The blocks whose last frame was 'captured' by `now_ns` (ROS time)."""
+        if self.start_ns is None:
+            self.start_ns = now_ns
         blocks = []
         while not self.finished and self._due_ns(self._next_index + self.chunk_frames) <= now_ns:
             samples = self._read(self.chunk_frames)

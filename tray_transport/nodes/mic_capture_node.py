@@ -99,7 +99,9 @@ class MicCaptureNode(Node):
             elif self.source_kind == "file":
                 if not file_path:
                     raise ValueError("source 'file' needs file_path")
-                self.file = FileSource(file_path, chunk_frames, self.get_clock().now().nanoseconds, loop)
+                # The replay's clock starts at the first timer tick, once the node spins: started
+                # here, the time until then would come out as a burst of chunks.
+                self.file = FileSource(file_path, chunk_frames, loop=loop)
                 self._file_timer = self.create_timer(chunk_frames / self.file.sample_rate / 4, self._publish_file_blocks)
                 self.hardware_id = file_path
             else:
