@@ -124,7 +124,7 @@ class SlipDetectorNode(Node):
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
         self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
         # Counts since start, for /diagnostics (and audio_frames_missing as of the last report).
-        self.heard = dict.fromkeys(
+        self._counts = dict.fromkeys(
             ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states", "slip_events"), 0
         )
         self._frames_missing_reported = 0
@@ -257,14 +257,14 @@ class SlipDetectorNode(Node):
         with self._lock:
             self._joint_states.append((stamp, msg))
             self._joint_state_arrival = arrival
-            self.heard["joint_states"] += 1
+            self._counts["joint_states"] += 1
 
     def _report(self) -> None:
         with self._lock:
-            values = dict(self.heard, executions_listened_to=len(self._runs), calibrated_trajectories=len(self._detectors))
+            values = dict(self._counts, executions_listened_to=len(self._runs), calibrated_trajectories=len(self._detectors))
             audio_age = time.monotonic() - self._audio_arrival
-            newly_missing = self.heard["audio_frames_missing"] - self._frames_missing_reported
-            self._frames_missing_reported = self.heard["audio_frames_missing"]
+            newly_missing = self._counts["audio_frames_missing"] - self._frames_missing_reported
+            self._frames_missing_reported = self._counts["audio_frames_missing"]
         status = DiagnosticStatus(name=f"{self.get_name()}: slip detection", hardware_id=self.audio_topic)
         if audio_age > AUDIO_TIMEOUT:
             status.level = DiagnosticStatus.WARN
@@ -323,14 +323,14 @@ class SlipDetectorNode(Node):
         except BadAudio as error:
             self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
             with self._lock:
-                self.heard["audio_chunks_refused"] += 1
+                self._counts["audio_chunks_refused"] += 1
             return
         samples = chunk.samples
         with self._lock:
             self._audio_arrival = time.monotonic()
-            self.heard["audio_chunks"] += 1
-            self.heard["audio_frames_missing"] += chunk.gap
-            self.heard["audio_restarts"] += chunk.restarted
+            self._counts["audio_chunks"] += 1
+            self._counts["audio_frames_missing"] += chunk.gap
+            self._counts["audio_restarts"] += chunk.restarted
             if chunk.gap:
                 self.get_logger().warning(
                     f"audio dropout: {chunk.gap} frames ({chunk.gap / msg.sample_rate * 1e3:.1f} ms) missing before "
@@ -413,7 +413,7 @@ class SlipDetectorNode(Node):
             score,
         )
         self._event_pub.publish(event)
-        self.heard["slip_events"] += 1
+        self._counts["slip_events"] += 1
         self.get_logger().info(f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}")
 
 

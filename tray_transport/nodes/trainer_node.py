@@ -3,9 +3,10 @@
 Subscribes /slip_events (SlipEvent, reliable, transient local: the slip detector's history
 brings the events published while this node was down) and appends each event to a JSON-lines
 log, fsynced per event; an event the log already holds (tray_transport.event_log.slip_identity)
-is not appended again, so a restart never logs one twice. /train_friction_model (TrainFrictionModel) selects logged events, fits
-alpha(|v|) (tray_transport.learning), saves the weights and publishes a FrictionModel on
-/friction_model (reliable, transient local), which the planner takes without a restart.
+is not appended again, so a restart never logs one twice. /train_friction_model
+(TrainFrictionModel) selects logged events, fits alpha(|v|) (tray_transport.learning), saves
+the weights and publishes a FrictionModel on /friction_model (reliable, transient local),
+which the planner takes without a restart.
 Degenerate data is refused with the reason and the previous model stays in force. At start
 the latest saved version of every model is published again.
 """
