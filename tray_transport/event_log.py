@@ -1,8 +1,11 @@
 """Durable, append-only JSON-lines logs: slip events, and the collection manifest.
 
-Every append is flushed and fsynced before it returns, so a record is on disk even if the
-process is killed the next instant. A line torn by a crash mid-write is skipped (and
-counted) when the log is read back, and the next append starts a line of its own.
+Every append is written and fsynced before it returns, so a record is on disk even if the
+process is killed the next instant. An append that fails (a full or read-only disk: OSError)
+is undone before the error is raised: the file is truncated back to its size before the write,
+so no torn line is left behind and the records before it read back as they were. A line torn
+anyway (a crash mid-write, or an undo that failed) is skipped (and counted) when the log is read
+back, and the next append starts a line of its own.
 """
 
 from __future__ import annotations
@@ -15,28 +18,46 @@ from pathlib import Path
 
 
 class JsonLinesLog:
-    """Appends JSON objects to `path`, one per line, each fsynced before append() returns."""
+    """Appends JSON objects to `path`, one per line, each fsynced before append() returns.
+
+    The file is opened for each append and closed after it, so nothing is held open between
+    appends (a file system can be remounted, a failed disk does not leave a broken handle) and
+    each append sees the file as it is on disk. The file and its folder are made by the first
+    append.
+    """
 
     def __init__(self, path):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        torn_tail = False
-        if self.path.exists() and self.path.stat().st_size > 0:
-            with open(self.path, "rb") as stream:
-                stream.seek(-1, 2)
-                torn_tail = stream.read(1) != b"\n"
-        self._stream = open(self.path, "a", encoding="utf-8")
-        if torn_tail:  # a crash mid-write: start the next record on a line of its own
-            self._stream.write("\n")
 
     def append(self, record: dict) -> None:
+        """Write `record` as one line and fsync it; on OSError nothing of it stays in the file."""
         # Python's json writes and reads NaN and Infinity (ground-truth events score inf).
-        self._stream.write(json.dumps(record) + "\n")
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
+        line = (json.dumps(record) + "\n").encode("utf-8")
+        flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC
+        try:
+            descriptor = os.open(self.path, flags, 0o644)
+        except FileNotFoundError:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            descriptor = os.open(self.path, flags, 0o644)
+        try:
+            size = os.fstat(descriptor).st_size
+            if size and os.pread(descriptor, 1, size - 1) != b"\n":  # a torn tail: start a line of our own
+                line = b"\n" + line
+            try:
+                _write_all(descriptor, line)
+                os.fsync(descriptor)
+            except OSError as error:
+                try:  # undo the part that was written: the log ends where it ended before
+                    os.ftruncate(descriptor, size)
+                    os.fsync(descriptor)
+                except OSError as undo_error:
+                    error.add_note(f"{self.path} may end in a torn line (skipped when read): {undo_error}")
+                raise
+        finally:
+            os.close(descriptor)
 
     def close(self) -> None:
-        self._stream.close()
+        """Nothing is held open between appends; kept so a log can be used like a file."""
 
     @staticmethod
     def read(path) -> tuple[list[dict], int]:
@@ -45,7 +66,8 @@ class JsonLinesLog:
         if not path.exists():
             return [], 0
         records, torn = [], 0
-        with open(path, encoding="utf-8") as stream:
+        # The log is ASCII (json escapes the rest); a damaged byte makes its line torn, not the read fail.
+        with open(path, encoding="utf-8", errors="replace") as stream:
             for line in stream:
                 try:
                     record = json.loads(line)
@@ -57,6 +79,16 @@ class JsonLinesLog:
                 else:
                     torn += 1
         return records, torn
+
+
+def _write_all(descriptor: int, data: bytes) -> None:
+    """os.write until all of `data` is written (a full disk makes a write short, then raise)."""
+    view = memoryview(data)
+    while view:
+        written = os.write(descriptor, view)
+        if written == 0:
+            raise OSError(f"wrote 0 of {len(view)} bytes")
+        view = view[written:]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,13 +119,22 @@ def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
     return event.stamp_ns, event.onset_ns, event.object_name
 
 
+MAX_NAME_LENGTH = 128  # characters of a logged object name or material
+
+
 def check_slip(event: LoggedSlip) -> None:
     """ValueError naming the field if the event cannot be trained on (NaN, negative speed, ...).
 
     score may be inf (ground truth); mu_s must be in (0, 2]. The planned acceleration (and so
     alpha) must be > 0: nothing slides on a tray that is not accelerating, so an onset heard
     there (at the very start of a motion, say) is a false alarm, not a friction limit.
+    object_name and material are at most MAX_NAME_LENGTH characters: they are names, and every
+    event's are kept in the log, so an unbounded one would grow it without limit.
     """
+    for field in ("object_name", "material"):
+        length = len(getattr(event, field))
+        if length > MAX_NAME_LENGTH:
+            raise ValueError(f"{field} is {length} characters long, at most {MAX_NAME_LENGTH} are logged")
     if not (math.isfinite(event.speed) and event.speed >= 0.0):
         raise ValueError(f"speed must be finite and >= 0, got {event.speed}")
     for field in ("acceleration", "alpha"):
