@@ -1,9 +1,23 @@
-"""The alpha(v) MLP: fit, determinism, export and its derivative, persistence, refusals."""
+"""The alpha(v) MLP: fit, determinism, export and its derivative, persistence (a full disk too),
+refusals of data and of fits."""
+
+import errno
+import math
 
 import numpy as np
 import pytest
+from disk_helpers import fill, small_tmpfs
 
-from tray_transport.learning import DegenerateData, augment, load_alpha, plot_alpha, train_alpha
+from tray_transport.learning import (
+    MAX_VALIDATION_RMSE,
+    DegenerateData,
+    UnfitModel,
+    augment,
+    check_fit,
+    load_alpha,
+    plot_alpha,
+    train_alpha,
+)
 from tray_transport.sim.tray_physics import VibrationModel
 
 TRUE = VibrationModel()
@@ -101,3 +115,43 @@ def test_fig5_like_plot(trained, tmp_path):
     speeds, alphas = samples()
     plot_alpha(speeds, alphas, trained.exported(), tmp_path / "alpha.png", reference=lambda v: TRUE.alpha_true(v, 0.21))
     assert (tmp_path / "alpha.png").stat().st_size > 10_000
+
+
+def test_a_good_fit_passes_the_check(trained):
+    check_fit(trained)  # validation RMSE ~0.02 against a bound of MAX_VALIDATION_RMSE
+    assert trained.info.validation_rmse < MAX_VALIDATION_RMSE
+
+
+def test_alphas_from_a_mu_s_of_1e_300_give_a_fit_that_is_refused():
+    """alpha = a / (mu_s g) with mu_s 1e-300: samples of ~1e299 the network cannot fit; its
+    errors overflow to inf, and check_fit refuses it."""
+    speeds, alphas = samples(20)
+    tiny = train_alpha(speeds, alphas * 0.21 / 1e-300, name="pla", material="PLA", mu_s=1e-300, epochs=100)
+    assert not math.isfinite(tiny.info.validation_rmse) or tiny.info.validation_rmse > 1e200
+    with pytest.raises(UnfitModel, match="validation RMSE"):
+        check_fit(tiny)
+
+
+def test_a_fit_worse_than_the_bound_or_with_a_non_finite_weight_is_refused(trained):
+    with pytest.raises(UnfitModel, match="above the bound"):
+        check_fit(trained, max_validation_rmse=trained.info.validation_rmse / 2)
+    broken = type(trained)(trained.info, {k: v.clone() for k, v in trained.state.items()}, trained.speed_scale)
+    next(iter(broken.state.values()))[0] = float("nan")
+    with pytest.raises(UnfitModel, match="weights"):
+        check_fit(broken)
+
+
+def test_saving_to_a_full_disk_fails_cleanly_and_keeps_the_previous_file(trained, tmp_path):
+    with small_tmpfs(tmp_path / "tmpfs", "64k") as directory:
+        path = trained.save(directory / "pla_v1.pt")  # ~10 kB
+        before = path.read_bytes()
+        filler = fill(directory)
+        with pytest.raises(OSError) as raised:
+            trained.save(directory / "pla_v1.pt")
+        assert raised.value.errno == errno.ENOSPC
+        with pytest.raises(OSError):
+            trained.save(directory / "pla_v2.pt")
+        assert sorted(p.name for p in directory.iterdir()) == ["filler", "pla_v1.pt"]  # no temporary file left
+        assert path.read_bytes() == before
+        filler.unlink()
+        assert load_alpha(trained.save(directory / "pla_v2.pt")).info == trained.info

@@ -10,8 +10,11 @@ held constant beyond the trained speed range.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import math
+import os
 import time
 from pathlib import Path
 from typing import Sequence
@@ -23,6 +26,13 @@ MODEL_FORMAT = "tray_transport.alpha_mlp/1"
 
 class DegenerateData(ValueError):
     """The samples cannot support a model; the message says why."""
+
+
+class UnfitModel(ValueError):
+    """A trained model that must not be used (its validation failed); the message says why."""
+
+
+MAX_VALIDATION_RMSE = 0.2  # alpha units: a model validating worse than this is refused
 
 
 def check_samples(speeds, alphas, min_samples: int = 5, min_speed_span: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
@@ -118,16 +128,51 @@ class TrainedAlpha:
         return ExportedAlpha(layers, self.speed_scale, self.info.speed_range)
 
     def save(self, path) -> Path:
+        """Write the model to `path` atomically: to a temporary file beside it, fsynced, renamed.
+
+        OSError (a full or read-only disk) if it cannot be written; the temporary file is
+        removed then, and whatever was at `path` stays as it was.
+        """
         import torch
 
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         payload = {"format": MODEL_FORMAT, "info": dataclasses.asdict(self.info), "state": self.state,
                    "speed_scale": self.speed_scale}
+        buffer = io.BytesIO()  # serialised in memory: torch reports a failed file write as RuntimeError
+        torch.save(payload, buffer)
+        path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_suffix(path.suffix + ".tmp")
-        torch.save(payload, temporary)
-        temporary.replace(path)  # a crash mid-write never leaves a torn model file
+        try:
+            with open(temporary, "wb") as stream:
+                stream.write(buffer.getbuffer())
+                stream.flush()
+                os.fsync(stream.fileno())
+            temporary.replace(path)  # a crash mid-write never leaves a torn model file
+        except BaseException:
+            with contextlib.suppress(OSError):
+                temporary.unlink(missing_ok=True)
+            raise
         return path
+
+
+def check_fit(trained: TrainedAlpha, max_validation_rmse: float = MAX_VALIDATION_RMSE) -> None:
+    """UnfitModel unless the model may be used: its weights finite, its validation and training
+    RMSE of alpha finite and the validation RMSE <= `max_validation_rmse` (alpha units), and
+    its alpha curve (as published, ExportedAlpha.curve) finite and in (0, 1].
+
+    Training on samples the network cannot fit (alphas of 1e300 from a mu_s of 1e-300, say)
+    ends with weights or errors that are not finite or far off; such a model is not published.
+    """
+    if not all(bool(value.isfinite().all()) for value in trained.state.values()):
+        raise UnfitModel("the trained weights are not all finite")
+    rmse, train_rmse = trained.info.validation_rmse, trained.info.train_rmse
+    if not (math.isfinite(rmse) and math.isfinite(train_rmse)):
+        raise UnfitModel(f"validation RMSE {rmse}, training RMSE {train_rmse} of alpha: not finite")
+    if rmse > max_validation_rmse:
+        raise UnfitModel(f"validation RMSE {rmse:.4g} of alpha is above the bound {max_validation_rmse}")
+    _, alphas = trained.exported().curve()
+    if not (np.all(np.isfinite(alphas)) and np.all(alphas > 0.0) and np.all(alphas <= 1.0)):
+        raise UnfitModel(f"alpha(v) of the model is not finite and in (0, 1]: {alphas.min()} to {alphas.max()}")
 
 
 def _network(hidden: int, dropout: float):
@@ -196,7 +241,8 @@ def train_alpha(
     )
     model = trained.exported()
     rmse = lambda index: float(np.sqrt(np.mean((model(speeds[index])[0] - alphas[index]) ** 2)))  # noqa: E731
-    trained.info.validation_rmse, trained.info.train_rmse = rmse(validation), rmse(training)
+    with np.errstate(over="ignore"):  # samples the network cannot fit give inf, which check_fit refuses
+        trained.info.validation_rmse, trained.info.train_rmse = rmse(validation), rmse(training)
     return trained
 
 
