@@ -5,3 +5,7 @@ trainer:
     min_samples: 5                      # fewest slip events a model is trained on
     epochs: 1500                        # full-batch training epochs
     seed: 0                             # split, initialisation and dropout
+    max_validation_rmse: 0.2            # models are published only if their validation RMSE of alpha is <= this
+    max_pending_events: 10000           # slip events held while the log cannot be written (full, read-only disk)
+    retry_period: 1.0                   # s between tries to write the held events
+    report_period: 1.0                  # s between /diagnostics reports

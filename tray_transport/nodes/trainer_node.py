@@ -3,21 +3,41 @@
 Subscribes /slip_events (SlipEvent, reliable, transient local: the slip detector's history
 brings the events published while this node was down) and appends each event to a JSON-lines
 log, fsynced per event; an event the log already holds (tray_transport.event_log.slip_identity)
-is not appended again, so a restart never logs one twice. /train_friction_model
-(TrainFrictionModel) selects logged events, fits alpha(|v|) (tray_transport.learning), saves
-the weights and publishes a FrictionModel on /friction_model (reliable, transient local),
-which the planner takes without a restart.
-Degenerate data is refused with the reason and the previous model stays in force. At start
-the latest saved version of every model is published again.
+is not appended again, so a restart never logs one twice. An event that cannot be trained on
+(tray_transport.event_log.check_slip: NaN, no acceleration, an object name or material over
+MAX_NAME_LENGTH characters, ...) is refused with a rate-limited warning.
+
+A full or read-only disk does not stop the node: an append that fails is undone (no torn line)
+and the event waits, in arrival order, in a queue in memory (at most `max_pending_events`;
+beyond that the newest are dropped, and the detector's history can bring them again when the
+trainer re-matches it, a restart say). The queue is retried every `retry_period` and new
+events wait behind it, so once the disk takes writes again every event lands once, in order.
+The events waiting are lost if the node dies, unless the detector's history still holds them.
+
+/train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
+(tray_transport.learning), checks the fit (learning.check_fit: finite weights, validation RMSE
+finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), saves the weights
+atomically and publishes a FrictionModel on /friction_model (reliable, transient local), which
+the planner takes without a restart. Degenerate data, a failed fit or a model that cannot be
+saved (full disk) is refused with the reason and the previous model stays in force. At start
+the latest saved version of every model that passes the same check is published again.
+
+What it logs goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
+events logged since start and in the log, refused, duplicates, waiting for a retry, dropped,
+failed writes and the last write error. The status is ERROR while the log cannot be written
+(events wait or were dropped since the last report), WARN when events were refused since the
+last report, OK otherwise.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
@@ -29,7 +49,15 @@ from tray_transport_interfaces.srv import TrainFrictionModel
 
 from tray_transport.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
 from tray_transport.friction import STANDARD_GRAVITY
-from tray_transport.learning import DegenerateData, TrainedAlpha, load_alpha, train_alpha
+from tray_transport.learning import (
+    MAX_VALIDATION_RMSE,
+    DegenerateData,
+    TrainedAlpha,
+    UnfitModel,
+    check_fit,
+    load_alpha,
+    train_alpha,
+)
 from tray_transport.nodes.conversions import time_to_nanoseconds
 from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.nodes.runner import run_node
@@ -50,19 +78,40 @@ class TrainerNode(Node):
         self.min_samples = param("min_samples", 5, "Fewest slip events a model is trained on")
         self.epochs = param("epochs", 1500, "Training epochs (full batch)")
         self.seed = param("seed", 0, "Training seed (split, initialisation, dropout)")
+        self.max_validation_rmse = param(
+            "max_validation_rmse", MAX_VALIDATION_RMSE, "No model validating worse (RMSE of alpha) is published"
+        )
+        self.max_pending_events = param(
+            "max_pending_events", 10000, "Slip events held in memory while the log cannot be written; more are dropped"
+        )
+        retry_period = param("retry_period", 1.0, "Seconds between tries to write the events waiting for the log")
+        report_period = param("report_period", 1.0, "Seconds between /diagnostics reports")
         self.log = SlipLog(self.log_path)
         events, torn = SlipLog.read(self.log_path)
-        # What the log holds already: the detector's transient-local history sends a restarted
-        # trainer every event it still keeps, logged or not. Only _on_slip adds to it, and it
-        # runs in the node's default (mutually exclusive) callback group: one at a time.
-        self._logged = {slip_identity(e) for e in events}
-        self.duplicates = 0
-        self.models_dir.mkdir(parents=True, exist_ok=True)
+        # What the log holds or will hold (the events waiting in _pending): the detector's
+        # transient-local history sends a restarted trainer every event it still keeps, logged or
+        # not. Only _on_slip and _write_pending change them, and they (with _report) run in the
+        # node's default (mutually exclusive) callback group: one at a time.
+        self._known = {slip_identity(e) for e in events}
+        self._pending: deque[LoggedSlip] = deque()
+        self._write_error = ""  # of the last append, "" once an append succeeds
+        self._counts = dict.fromkeys(
+            ("events_logged", "events_refused", "duplicates", "events_dropped", "failed_writes"), 0
+        )
+        self._counts_reported = dict(self._counts)
+        self._events_in_log = len(events)
+        try:
+            self.models_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:  # a read-only disk, say: training answers why it cannot save
+            self.get_logger().error(f"cannot make {self.models_dir}: {error}")
 
         latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._model_pub = self.create_publisher(FrictionModelMsg, "/friction_model", latched)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # Keep-all (a burst waits in the queue), transient local (the events missed while down).
         self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip, slip_events_subscriber_qos())
+        self.create_timer(retry_period, self._retry)
+        self.create_timer(report_period, self._report)
         self.create_service(
             TrainFrictionModel, "/train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
         )
@@ -91,17 +140,77 @@ class TrainerNode(Node):
         try:
             check_slip(event)
         except ValueError as error:
-            self.get_logger().warning(f"not logging a slip event of '{msg.object_name}': {error}", throttle_duration_sec=2.0)
-            return
-        identity = slip_identity(event)
-        if identity in self._logged:
-            self.duplicates += 1
-            self.get_logger().info(
-                f"{self.duplicates} slip events already in the log not logged again", throttle_duration_sec=5.0
+            self._counts["events_refused"] += 1
+            self.get_logger().warning(
+                f"not logging a slip event of {msg.object_name[:40]!r}: {error} "
+                f"({self._counts['events_refused']} refused since start)", throttle_duration_sec=2.0
             )
             return
-        self.log.append(event)
-        self._logged.add(identity)
+        identity = slip_identity(event)
+        if identity in self._known:
+            self._counts["duplicates"] += 1
+            self.get_logger().info(
+                f"{self._counts['duplicates']} slip events already in the log not logged again",
+                throttle_duration_sec=5.0,
+            )
+            return
+        if len(self._pending) >= self.max_pending_events:
+            self._counts["events_dropped"] += 1
+            self.get_logger().error(
+                f"dropped a slip event: {len(self._pending)} are waiting for the log already "
+                f"({self._counts['events_dropped']} dropped since start)", throttle_duration_sec=2.0
+            )
+            return
+        self._pending.append(event)
+        self._known.add(identity)
+        if not self._write_error:  # while the log fails, the retry timer tries it, not each event
+            self._write_pending()
+
+    def _write_pending(self) -> None:
+        """Append the waiting events, oldest first, until one fails (it stays first in line)."""
+        while self._pending:
+            try:
+                self.log.append(self._pending[0])
+            except OSError as error:
+                self._counts["failed_writes"] += 1
+                self._write_error = str(error)
+                self.get_logger().error(
+                    f"cannot write the slip event log: {error}; {len(self._pending)} events wait for a retry",
+                    throttle_duration_sec=5.0,
+                )
+                return
+            self._pending.popleft()
+            self._counts["events_logged"] += 1
+            self._events_in_log += 1
+        if self._write_error:
+            self._write_error = ""
+            self.get_logger().info(f"the slip event log takes writes again ({self._events_in_log} events in it)")
+
+    def _retry(self) -> None:
+        if self._pending:
+            self._write_pending()
+
+    def _report(self) -> None:
+        counts = dict(self._counts)
+        new = {key: counts[key] - self._counts_reported[key] for key in counts}
+        self._counts_reported = counts
+        status = DiagnosticStatus(name=f"{self.get_name()}: slip event log", hardware_id=str(self.log_path))
+        if self._write_error or new["events_dropped"]:
+            status.level = DiagnosticStatus.ERROR
+            status.message = (
+                f"cannot write the log: {self._write_error or 'recovered'}; {len(self._pending)} events wait"
+                + (f", {new['events_dropped']} dropped" if new["events_dropped"] else "")
+            )
+        elif new["events_refused"]:
+            status.level, status.message = DiagnosticStatus.WARN, f"{new['events_refused']} slip events refused"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "logging"
+        values = dict(counts, events_in_log=self._events_in_log, events_waiting=len(self._pending),
+                      last_write_error=self._write_error)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        report = DiagnosticArray(status=[status])
+        report.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(report)
 
     def _saved(self) -> dict[str, list[tuple[int, Path]]]:
         saved: dict[str, list[tuple[int, Path]]] = {}
@@ -116,10 +225,12 @@ class TrainerNode(Node):
         for name, versions in self._saved().items():
             for version, path in reversed(versions):  # newest readable version of each name
                 try:
-                    self._model_pub.publish(self._message(load_alpha(path), path))
+                    trained = load_alpha(path)
+                    check_fit(trained, self.max_validation_rmse)
+                    self._model_pub.publish(self._message(trained, path))
                     count += 1
                     break
-                except ValueError as error:
+                except ValueError as error:  # UnfitModel too
                     self.get_logger().warn(f"skipping saved model {path}: {error}")
         return count
 
@@ -167,7 +278,16 @@ class TrainerNode(Node):
             )
         except DegenerateData as error:
             return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events)")
-        path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
+        try:
+            check_fit(trained, self.max_validation_rmse)
+        except UnfitModel as error:
+            return refuse(
+                f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
+            )
+        try:
+            path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
+        except OSError as error:
+            return refuse(f"cannot save the model: {error}")
         response.model = self._message(trained, path)
         self._model_pub.publish(response.model)
         response.success = True
