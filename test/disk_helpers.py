@@ -28,7 +28,10 @@ def _mount(*args: str) -> subprocess.CompletedProcess:
 def small_tmpfs(directory: Path, size: str = "64k"):
     """A tmpfs of `size` mounted on `directory` (made if absent), unmounted after."""
     directory.mkdir(parents=True, exist_ok=True)
-    result = _mount("-t", "tmpfs", "-o", f"size={size},mode=0755", "tmpfs", str(directory))
+    try:
+        result = _mount("-t", "tmpfs", "-o", f"size={size},mode=0755", "tmpfs", str(directory))
+    except FileNotFoundError:
+        pytest.skip("no mount command to mount a tmpfs for a full or read-only disk")
     if result.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs to test a full or read-only disk (needs root): {result.stderr.strip()}")
     try:
