@@ -83,6 +83,36 @@ def test_report_has_both_tables_beside_the_paper_and_the_plots(demo):
         assert step in stdout  # progress is shown while it runs
 
 
+def test_every_timing_has_the_machine_beside_it(demo):
+    """Planning and wall times carry the CPU count and the load average at their start and end."""
+    import os
+
+    _, results, _ = demo
+    contexts = [results["machine"], results["collection"]["machine"]]
+    assert list(results["phases"]) == ["start-up and tilt test", "collection", "training", "transports"]
+    for phase in results["phases"].values():
+        assert phase["wall_time_s"] > 0
+        contexts.append(phase["machine"])
+    assert sum(phase["wall_time_s"] for phase in results["phases"].values()) <= results["wall_time_s"] + 0.5
+    for transport in results["transports"]:
+        assert transport["planning_time_s"] > 0
+        contexts.append(transport["planning_machine"])
+    for context in contexts:
+        assert context["cpus"] == os.cpu_count()
+        for key in ("loadavg_1_5_15_at_start", "loadavg_1_5_15_at_end"):
+            assert len(context[key]) == 3 and all(x >= 0.0 for x in context[key]), context
+
+
+def test_report_shows_the_load_with_the_planning_times(demo):
+    import os
+
+    out, results, _ = demo
+    report = (out / "report.md").read_text()
+    assert f"Wall time {results['wall_time_s']:.0f} s on {os.cpu_count()} CPUs, load average" in report
+    first = results["transports"][0]
+    assert f"{first['planning_time_s']:.3f} (load {first['planning_machine']['loadavg_1_5_15_at_end'][0]:.1f})" in report
+
+
 def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):
     _, results, _ = demo
     for name, model in results["models"].items():

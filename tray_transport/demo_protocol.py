@@ -4,12 +4,17 @@ Configurations of objects on the tray, the six methods of Tables I and II (no co
 Coulomb, Learned-PLA, Learned-Glass, and the two ablations capped at the Learned-Glass
 duration), the summary of executed transports (mean displacement in mm, falls, durations,
 planning times), and the Markdown report with PNG plots beside the paper's figures.
+
+Every wall-clock time in the results carries the machine it was taken on (`machine_context`):
+the CPU count and the load average, since on a shared machine a planning time says little
+without them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +35,33 @@ METHOD_LABELS = {
     "as_none": "AS-No Constraints", "as_coulomb": "AS-Coulomb",
 }
 CAPPED_AT = "learned_glass"  # the ablations run at this method's duration
+
+
+def load_average() -> list[float]:
+    """The system's load average over the last 1, 5 and 15 min (runnable processes), rounded to 0.01."""
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def machine_context(load_at_start: list[float] | None = None) -> dict:
+    """What a wall-clock time taken now needs beside it: the CPU count and the load average.
+
+    `load_at_start`: the load average (load_average()) when the timed span began; the load at
+    its end is read now. A 1-min load above `cpus` means the timed work shared the cores.
+    """
+    context = {"cpus": os.cpu_count()}
+    if load_at_start is not None:
+        context["loadavg_1_5_15_at_start"] = list(load_at_start)
+    context["loadavg_1_5_15_at_end"] = load_average()
+    return context
+
+
+def describe_machine(context: dict | None) -> str:
+    """A machine_context() in words for the report, e.g. '2 CPUs, load average 1/5/15 min 3.1/2.0/1.2 → 4.0/2.5/1.4'."""
+    if not context:
+        return "a machine whose CPU count and load were not recorded"
+    loads = [context[k] for k in ("loadavg_1_5_15_at_start", "loadavg_1_5_15_at_end") if k in context]
+    return f"{context['cpus']} CPUs, load average 1/5/15 min " + " → ".join("/".join(f"{x:.1f}" for x in load)
+                                                                          for load in loads)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,23 +141,30 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
 
 
 def summarise(transports: list[dict]) -> dict:
-    """Per configuration and method: mean displacement (mm, all objects and executions), falls, duration, planning.
+    """Per configuration and method: displacement (mm), falls, duration, planning time and its machine.
 
     `transports`: one dict per execution with configuration, method, duration_s, planning_time_s,
-    displacement_mm (per object) and fell_off (per object).
+    planning_machine (machine_context() of the plan; absent in older results), displacement_mm
+    (per object) and fell_off (per object). mean_displacement_mm is over all objects and
+    executions, fallen ones included (as in Table I); mean_displacement_on_tray_mm over the
+    objects that stayed on the tray, None when every one fell.
     """
     table: dict = {}
     for t in transports:
         cell = table.setdefault(t["configuration"], {}).setdefault(t["method"], {
-            "displacements": [], "falls": 0, "objects": 0, "executions": 0, "duration_s": t["duration_s"],
-            "planning_time_s": t["planning_time_s"]})
+            "displacements": [], "on_tray": [], "falls": 0, "objects": 0, "executions": 0,
+            "duration_s": t["duration_s"], "planning_time_s": t["planning_time_s"],
+            "planning_machine": t.get("planning_machine")})
         cell["displacements"] += list(t["displacement_mm"])
+        cell["on_tray"] += [d for d, fell in zip(t["displacement_mm"], t["fell_off"]) if not fell]
         cell["falls"] += int(sum(t["fell_off"]))
         cell["objects"] += len(t["fell_off"])
         cell["executions"] += 1
     for methods in table.values():
         for cell in methods.values():
             cell["mean_displacement_mm"] = float(np.mean(cell.pop("displacements")))
+            on_tray = cell.pop("on_tray")
+            cell["mean_displacement_on_tray_mm"] = float(np.mean(on_tray)) if on_tray else None
     return table
 
 
@@ -156,6 +195,28 @@ def _cell(cell: dict | None) -> str:
     return text
 
 
+def _phases(results: dict) -> list[tuple[str, float, dict | None]]:
+    """(name, wall time in s, machine_context or None) of every phase, in order; older results have no machine."""
+    if "phases" in results:
+        return [(name, phase["wall_time_s"], phase.get("machine")) for name, phase in results["phases"].items()]
+    return [(name, seconds, None) for name, seconds in results.get("phase_wall_time_s", {}).items()]
+
+
+def _load_1min(context: dict) -> str:
+    """The 1-min load average of a machine_context(), at the start and end where both were read: 'load 3.1 → 4.0'."""
+    loads = [context[k][0] for k in ("loadavg_1_5_15_at_start", "loadavg_1_5_15_at_end") if k in context]
+    return "load " + " → ".join(f"{x:.1f}" for x in loads)
+
+
+def _planning_cell(cell: dict | None) -> str:
+    if cell is None:
+        return "–"
+    machine = cell.get("planning_machine")
+    if not machine:
+        return f"{cell['planning_time_s']:.3f}"
+    return f"{cell['planning_time_s']:.3f} (load {machine['loadavg_1_5_15_at_end'][0]:.1f})"
+
+
 def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
     """report.md with Tables I and II, the changes against Coulomb and planning times; PNG plots beside it."""
     out_dir = Path(out_dir)
@@ -167,8 +228,9 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "# tray_transport demo: the paper's evaluation on the simulated workcell", "",
         f"Protocol: config/demo.yaml; {protocol.executions} executions per configuration and method; "
         f"tray level from {protocol.start} to {protocol.goal} m in `base`. "
-        f"Wall time {results['wall_time_s']:.0f} s ("
-        + ", ".join(f"{name} {seconds:.0f} s" for name, seconds in results.get("phase_wall_time_s", {}).items())
+        f"Wall time {results['wall_time_s']:.0f} s on {describe_machine(results.get('machine'))} ("
+        + ", ".join(f"{name} {seconds:.0f} s" + (f" ({_load_1min(machine)})" if machine else "")
+                    for name, seconds, machine in _phases(results))
         + ").", "",
         "## Static friction measured by tilting (mu_s = tan θ_min, steps of "
         f"{protocol.tilt_step} rad)", "",
@@ -203,11 +265,19 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         lines.append(f"| {METHOD_LABELS[method]} | {change['displacement_change_pct']:+.1f} % | "
                      f"{change['duration_change_pct']:+.1f} % | "
                      + (f"{paper[0]:+.1f} % / {paper[1]:+.1f} %" if paper else "–") + " |")
-    lines += ["", "## Planning time [s] (planner_node, wall clock)", "", header, rule]
+    cpus = (results.get("machine") or {}).get("cpus")
+    lines += ["", "## Planning time [s] (planner_node, wall clock)"
+              + (" and the 1-min load average as the plan ended" if cpus else ""), "",
+              (f"On {cpus} CPUs: a load above {cpus} means the planner shared its cores with other work, and its "
+               "time is longer than on an idle machine (bench/bench_planner.py times the planner alone)."
+               if cpus else "The machine's load was not recorded in this run."), "", header, rule]
     for method, label in METHOD_LABELS.items():
-        row = [f"{table[c.name][method]['planning_time_s']:.3f}" if method in table[c.name] else "–" for c in configurations]
+        row = [_planning_cell(table[c.name].get(method)) for c in configurations]
         lines.append(f"| {label} | " + " | ".join(row) + " |")
-    lines += ["", "![displacement](displacement.png)", "", "![durations](durations.png)", ""]
+    lines += ["", "![displacement](displacement.png)", "",
+              "Bars: the mean displacement of the objects left on the tray (Table I's means count the fallen "
+              "ones too); a cross on the 'fell' row: every object fell off; hatched: some fell.", "",
+              "![durations](durations.png)", "", "Hatched: objects fell off in those transports.", ""]
     _plot(configurations, table, out_dir)
     path = out_dir / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
@@ -215,30 +285,114 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
 
 
 def _plot(configurations, table, out_dir: Path) -> None:
+    """displacement.png and durations.png in out_dir (plot_figures), cropped to what is drawn."""
+    import matplotlib.pyplot as plt
+
+    for name, figure in plot_figures(configurations, table).items():
+        figure.savefig(out_dir / f"{name}.png", dpi=110, bbox_inches="tight")
+        plt.close(figure)
+
+
+def plot_figures(configurations, table) -> dict:
+    """{'displacement', 'durations'}: matplotlib Figures of every method per configuration (summarise's
+    table), the paper's values as black ticks.
+
+    Displacement bars are the mean over the objects left on the tray; where some fell the bar is
+    hatched and says how many, where all fell a cross in the method's colour stands on the
+    'fell' row above the bars (a fallen object's displacement is only how far it got before it
+    fell, so it is not drawn as one). The paper's 'Fail' stands on that row as a black tick.
+    Duration bars are hatched where objects fell. Legends are below the axes, clear of the data.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    methods = [m for m in METHOD_LABELS if m != "none"]
+    methods = list(METHOD_LABELS)
+    colours = dict(zip(methods, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     x = np.arange(len(configurations))
-    width = 0.8 / len(methods)
-    for name, key, ylabel, paper_key in (
-        ("displacement", "mean_displacement_mm", "mean displacement [mm]", "paper_displacement_mm"),
-        ("durations", "duration_s", "duration [s]", "paper_duration_s"),
-    ):
-        figure, axis = plt.subplots(figsize=(max(6.0, 1.4 * len(configurations)), 4.0))
-        for i, method in enumerate(methods):
-            ours = [table[c.name].get(method, {}).get(key, np.nan) for c in configurations]
-            axis.bar(x + (i - len(methods) / 2 + 0.5) * width, ours, width, label=METHOD_LABELS[method])
-            paper = [getattr(c, paper_key).get(method) for c in configurations]
-            paper = [p if isinstance(p, (int, float)) else np.nan for p in paper]
-            axis.scatter(x + (i - len(methods) / 2 + 0.5) * width, paper, marker="_", s=200, color="black",
-                         zorder=3, label="paper" if i == 0 else None)
-        axis.set_xticks(x, [c.label for c in configurations])
+    width = 0.84 / len(methods)
+    offsets = {m: (i - len(methods) / 2 + 0.5) * width for i, m in enumerate(methods)}
+    cells = {(c.name, m): table[c.name].get(m) for c in configurations for m in methods}
+
+    def paper_values(key: str, method: str) -> list:
+        return [getattr(c, key).get(method) for c in configurations]
+
+    def numeric(values: list) -> list[float]:
+        return [v if isinstance(v, (int, float)) else np.nan for v in values]
+
+    def figure_with(title: str, ylabel: str):
+        figure, axis = plt.subplots(figsize=(max(8.0, 1.7 * len(configurations)), 5.0), layout="constrained")
+        axis.set_title(title, fontsize=10)
         axis.set_ylabel(ylabel)
-        axis.set_title(f"{ylabel}: simulated workcell (bars) and the paper (black ticks)")
-        axis.legend(fontsize=7, ncol=3)
-        figure.tight_layout()
-        figure.savefig(out_dir / f"{name}.png", dpi=110)
-        plt.close(figure)
+        axis.set_xticks(x, [c.label for c in configurations])
+        return figure, axis
+
+    figures = {}
+
+    def finish(figure, name: str, extra_handles: list) -> None:
+        handles = [Patch(facecolor=colours[m], label=METHOD_LABELS[m]) for m in methods] + extra_handles
+        figure.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=8, frameon=False)
+        figures[name] = figure
+
+    paper_tick = dict(marker="_", s=220, color="black", linewidths=1.6, zorder=4)
+
+    # Displacement of the objects left on the tray.
+    figure, axis = figure_with("Mean displacement of the objects left on the tray\n"
+                               "simulated workcell (bars) and the paper (black ticks)", "displacement [mm]")
+    on_tray = [cell["mean_displacement_on_tray_mm"] for cell in cells.values()
+               if cell and cell["mean_displacement_on_tray_mm"] is not None]
+    paper_all = [v for m in methods for v in numeric(paper_values("paper_displacement_mm", m))]
+    top = np.nanmax(on_tray + paper_all + [1.0])
+    fell_row = 1.15 * top
+    axis.axhline(1.07 * top, color="grey", linewidth=0.6, linestyle=":")
+    for method in methods:
+        positions = x + offsets[method]
+        for position, configuration in zip(positions, configurations):
+            cell = cells[(configuration.name, method)]
+            if cell is None:
+                continue
+            if cell["mean_displacement_on_tray_mm"] is None:  # every object fell
+                axis.scatter(position, fell_row, marker="X", s=60, color=colours[method], edgecolor="black",
+                             linewidths=0.5, zorder=5)
+                continue
+            hatched = cell["falls"] > 0
+            axis.bar(position, cell["mean_displacement_on_tray_mm"], width, color=colours[method],
+                     hatch="///" if hatched else None, edgecolor="white" if hatched else None, linewidth=0)
+            if hatched:
+                axis.text(position, cell["mean_displacement_on_tray_mm"], f"{cell['falls']}/{cell['objects']}\nfell",
+                          ha="center", va="bottom", fontsize=6)
+        paper = paper_values("paper_displacement_mm", method)
+        axis.scatter(positions, numeric(paper), **paper_tick)
+        failed = [position for position, value in zip(positions, paper) if isinstance(value, str) and value.lower() == "fail"]
+        axis.scatter(failed, [fell_row] * len(failed), **paper_tick)
+    ticks = [t for t in axis.get_yticks() if 0 <= t <= top]
+    axis.set_yticks(ticks + [fell_row], [f"{t:g}" for t in ticks] + ["fell"])
+    axis.set_ylim(0, 1.25 * top)
+    finish(figure, "displacement", [
+        Line2D([], [], marker="X", linestyle="", color="grey", markeredgecolor="black", label="every object fell off"),
+        Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="some fell: mean of those left"),
+        Line2D([], [], marker="_", linestyle="", color="black", markersize=12, markeredgewidth=1.6,
+               label="paper (on the fell row: its 'Fail')"),
+    ])
+
+    # Durations.
+    figure, axis = figure_with("Time to transport\nsimulated workcell (bars) and the paper (black ticks)", "duration [s]")
+    for method in methods:
+        positions = x + offsets[method]
+        for position, configuration in zip(positions, configurations):
+            cell = cells[(configuration.name, method)]
+            if cell is None:
+                continue
+            hatched = cell["falls"] > 0
+            axis.bar(position, cell["duration_s"], width, color=colours[method],
+                     hatch="///" if hatched else None, edgecolor="white" if hatched else None, linewidth=0)
+        axis.scatter(positions, numeric(paper_values("paper_duration_s", method)), **paper_tick)
+    axis.set_ylim(0, 1.1 * axis.get_ylim()[1])
+    finish(figure, "durations", [
+        Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="objects fell off"),
+        Line2D([], [], marker="_", linestyle="", color="black", markersize=12, markeredgewidth=1.6, label="paper"),
+    ])
+    return figures

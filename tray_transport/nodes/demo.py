@@ -40,7 +40,15 @@ from tray_transport_interfaces.msg import ObjectTruth
 from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
 
 from tray_transport.collection import CollectionGrid
-from tray_transport.demo_protocol import CAPPED_AT, METHODS, DemoProtocol, alpha_against_truth, write_report
+from tray_transport.demo_protocol import (
+    CAPPED_AT,
+    METHODS,
+    DemoProtocol,
+    alpha_against_truth,
+    load_average,
+    machine_context,
+    write_report,
+)
 from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.friction import TransportedObject, measure_static_friction
 from tray_transport.nodes.collector import GridCollector
@@ -115,9 +123,11 @@ class DemoSession:
         """A minimum-jerk move to q_target (rad); returns its end time (ns, driver clock)."""
         return self.client.move_to(q_target, REPOSITION_SPEED, duration, start_in=START_DELAY)
 
-    def plan(self, request: PlanTransport.Request) -> PlanTransport.Response:
+    def plan(self, request: PlanTransport.Request) -> tuple[PlanTransport.Response, dict]:
         """/plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.
 
+        Returns the answer and the machine_context() of the call that gave it (CPU count, load
+        average before and after), which belongs beside its planning_time.
         While the planner has just started (the trained models on /friction_model and the first
         /joint_states are on their way), a refusal for either is asked again, for up to
         STARTUP_WAIT s.
@@ -126,10 +136,12 @@ class DemoSession:
         try:
             deadline = time.monotonic() + STARTUP_WAIT
             while True:
+                load_before = load_average()
                 answer = call_service(self.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
+                machine = machine_context(load_before)
                 starting = any(reason in answer.message for reason in STARTUP_REFUSALS)
                 if answer.success or not starting or time.monotonic() > deadline:
-                    return answer
+                    return answer, machine
                 time.sleep(0.2)
         finally:
             set_node_parameters(self.node, "mock_ur5e_driver", {"fast_mode_steps_per_tick": FAST_STEPS_PER_TICK})
@@ -194,7 +206,7 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                 objects=[transport_object_to_msg(o) for o in believed], friction_model=model,
                 duration=capped if is_capped else 0.0,
             )
-            plan = session.plan(request)
+            plan, planning_machine = session.plan(request)
             if not plan.success:  # reported, not executed
                 failures.append({"configuration": configuration.name, "method": method, "message": plan.message})
                 progress(f"  {configuration.label:16s} {method:14s} planning failed: {plan.message}")
@@ -214,11 +226,13 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                 transports.append({
                     "configuration": configuration.name, "method": method, "execution": execution,
                     "duration_s": plan.duration, "planning_time_s": plan.planning_time,
+                    "planning_machine": planning_machine,
                     "min_friction_margin": plan.min_friction_margin,
                     "displacement_mm": list(truth.displacement_mm), "fell_off": [bool(f) for f in truth.fell_off],
                 })
             last = transports[-protocol.executions:]
-            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in {plan.planning_time:.2f} s): "
+            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in {plan.planning_time:.2f} s"
+                     f" at load {planning_machine['loadavg_1_5_15_at_end'][0]:.1f} on {planning_machine['cpus']} CPUs): "
                      f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
                      f"{sum(sum(t['fell_off']) for t in last)} fell")
             session.set_objects([])
@@ -239,7 +253,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     out_dir.mkdir(parents=True, exist_ok=True)
     protocol = DemoProtocol.load(CONFIG_DIR / "demo.yaml", quick=quick)
     grid_path = CONFIG_DIR / "collection_quick.yaml" if quick else DEFAULT_COLLECTION_GRID
-    started = time.monotonic()
+    started, load_at_start = time.monotonic(), load_average()
     env = isolated_ros_environment()
     processes = NodeProcesses(out_dir / "logs")
     progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
@@ -257,13 +271,15 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         robot = TrayRobot()
         session = DemoSession(node, robot)
         session.client.wait_for_joint_state(timeout=30.0)
-        results: dict = {"quick": quick, "mu_s": {}, "models": {}, "phase_wall_time_s": {}}
-        phase_start = [started]  # of the phase running
+        # Every wall time has its machine_context() beside it: on a shared machine it says little alone.
+        results: dict = {"quick": quick, "mu_s": {}, "models": {}, "phases": {}}
+        phase_start = [started, load_at_start]  # of the phase running: monotonic time, load average
 
         def phase_done(name: str) -> None:
             now = time.monotonic()
-            results["phase_wall_time_s"][name] = round(now - phase_start[0], 1)
-            phase_start[0] = now
+            results["phases"][name] = {"wall_time_s": round(now - phase_start[0], 1),
+                                       "machine": machine_context(phase_start[1])}
+            phase_start[:] = [now, load_average()]
 
         progress("1. measuring mu_s by tilting the tray")
         for material in sorted({c.material for c in protocol.configurations} | set(protocol.training.values())):
@@ -275,7 +291,9 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         progress(f"2. collecting slip data on the grid of {grid_path.name}")
         collector = GridCollector(node, CollectionGrid.load(grid_path), out_dir / "collection", robot,
                                   audio_topic=audio_topic, mock=True, progress=progress, client=session.client)
+        collection_load = load_average()
         results["collection"] = collector.run()
+        results["collection"]["machine"] = machine_context(collection_load)
 
         phase_done("collection")
         progress("3. training the friction models")
@@ -303,6 +321,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
         phase_done("transports")
         results["wall_time_s"] = time.monotonic() - started
+        results["machine"] = machine_context(load_at_start)
         (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         report = write_report(protocol, results, out_dir)
         progress(f"5. report: {report} ({results['wall_time_s']:.0f} s in all)")
