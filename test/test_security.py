@@ -109,6 +109,20 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
     assert not any("*" in topic for g in allowed.values() for topics in g.values() for topic in topics)
 
 
+@pytest.mark.parametrize("topic, publisher, subscribers", [
+    ("rt/joint_states", "/tray_transport/mock_ur5e_driver_node",
+     {"/tray_transport/planner_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"}),
+    ("rt/friction_model", "/tray_transport/trainer_node", {"/tray_transport/planner_node", "/tray_transport/operator"}),
+])
+def test_the_state_and_the_models_the_planner_trusts_have_one_publisher(keystore, topic, publisher, subscribers):
+    """The planner starts from /joint_states and plans with /friction_model: without DDS security any local
+    participant may publish them; with it, only the driver may publish the joint states and only the trainer
+    the models."""
+    allowed = grants(keystore)
+    assert {e for e, g in allowed.items() if topic in g["publish"]} == {publisher}
+    assert {e for e, g in allowed.items() if topic in g["subscribe"]} == subscribers
+
+
 def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
     """The topic or service name an argument of create_* evaluates to, if it can be read off the source."""
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
