@@ -228,10 +228,10 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "# tray_transport demo: the paper's evaluation on the simulated workcell", "",
         f"Protocol: config/demo.yaml; {protocol.executions} executions per configuration and method; "
         f"tray level from {protocol.start} to {protocol.goal} m in `base`. "
-        f"Wall time {results['wall_time_s']:.0f} s on {describe_machine(results.get('machine'))} ("
+        f"Wall time {results['wall_time_s']:.0f} s on {describe_machine(results.get('machine'))}; phases: "
         + ", ".join(f"{name} {seconds:.0f} s" + (f" ({_load_1min(machine)})" if machine else "")
                     for name, seconds, machine in _phases(results))
-        + ").", "",
+        + ".", "",
         "## Static friction measured by tilting (mu_s = tan θ_min, steps of "
         f"{protocol.tilt_step} rad)", "",
         "| material | measured mu_s | simulator's mu_s |", "|---|---|---|",
