@@ -110,7 +110,8 @@ def test_report_shows_the_load_with_the_planning_times(demo):
     report = (out / "report.md").read_text()
     assert f"Wall time {results['wall_time_s']:.0f} s on {os.cpu_count()} CPUs, load average" in report
     first = results["transports"][0]
-    assert f"{first['planning_time_s']:.3f} (load {first['planning_machine']['loadavg_1_5_15_at_end'][0]:.1f})" in report
+    load = first["planning_machine"]["loadavg_1_5_15_at_end"][0]
+    assert f"{first['planning_time_s']:.3f} (load {load:.1f})" in report
 
 
 def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):

@@ -72,7 +72,8 @@ def results(protocol):
     return {
         "quick": True, "mu_s": {m: protocol.materials[m] for m in ("PLA", "glass")}, "models": {},
         "phases": phases, "planning_failures": [], "transports": transports, "wall_time_s": 125.0,
-        "machine": {"cpus": CPUS, "loadavg_1_5_15_at_start": [0.5, 0.25, 0.12], "loadavg_1_5_15_at_end": [4.5, 2.75, 1.12]},
+        "machine": {"cpus": CPUS, "loadavg_1_5_15_at_start": [0.5, 0.25, 0.12],
+                    "loadavg_1_5_15_at_end": [4.5, 2.75, 1.12]},
     }
 
 
@@ -100,7 +101,8 @@ def test_report_puts_the_load_beside_every_timing(protocol, results, tmp_path):
     index = 0
     for c, configuration in enumerate(protocol.configurations):
         for method, label in METHOD_LABELS.items():
-            assert rows[label][c] == f"{0.1 + 0.01 * index:.3f} (load {planning_load(index):.1f})", (configuration, method)
+            expected = f"{0.1 + 0.01 * index:.3f} (load {planning_load(index):.1f})"
+            assert rows[label][c] == expected, (configuration, method)
             index += 1
 
 
@@ -111,7 +113,8 @@ def test_report_of_a_run_without_machine_context_says_so(protocol, tmp_path):
     report = write_report(full, recorded, tmp_path).read_text()
     assert "CPU count and load were not recorded" in report and "load was not recorded" in report
     assert "(load" not in report
-    assert (tmp_path / "displacement.png").stat().st_size > 10_000 and (tmp_path / "durations.png").stat().st_size > 10_000
+    for name in ("displacement.png", "durations.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
 
 
 def test_summary_separates_the_objects_left_on_the_tray(results):
@@ -127,7 +130,8 @@ def _colours(figure) -> dict:
     """Method label -> RGBA of its patch in the figure's legend."""
     (legend,) = figure.legends
     return {text.get_text(): tuple(patch.get_facecolor())
-            for text, patch in zip(legend.get_texts(), legend.get_patches()) if text.get_text() in METHOD_LABELS.values()}
+            for text, patch in zip(legend.get_texts(), legend.get_patches())
+            if text.get_text() in METHOD_LABELS.values()}
 
 
 def _bars(axis, colour) -> list:

@@ -56,7 +56,7 @@ def machine_context(load_at_start: list[float] | None = None) -> dict:
 
 
 def describe_machine(context: dict | None) -> str:
-    """A machine_context() in words for the report, e.g. '2 CPUs, load average 1/5/15 min 3.1/2.0/1.2 → 4.0/2.5/1.4'."""
+    """A machine_context() in words, e.g. '2 CPUs, load average 1/5/15 min 3.1/2.0/1.2 → 4.0/2.5/1.4'."""
     if not context:
         return "a machine whose CPU count and load were not recorded"
     loads = [context[k] for k in ("loadavg_1_5_15_at_start", "loadavg_1_5_15_at_end") if k in context]
@@ -366,7 +366,8 @@ def plot_figures(configurations, table) -> dict:
                           ha="center", va="bottom", fontsize=6)
         paper = paper_values("paper_displacement_mm", method)
         axis.scatter(positions, numeric(paper), **paper_tick)
-        failed = [position for position, value in zip(positions, paper) if isinstance(value, str) and value.lower() == "fail"]
+        failed = [position for position, value in zip(positions, paper)
+                  if isinstance(value, str) and value.lower() == "fail"]
         axis.scatter(failed, [fell_row] * len(failed), **paper_tick)
     ticks = [t for t in axis.get_yticks() if 0 <= t <= top]
     axis.set_yticks(ticks + [fell_row], [f"{t:g}" for t in ticks] + ["fell"])
@@ -379,7 +380,8 @@ def plot_figures(configurations, table) -> dict:
     ])
 
     # Durations.
-    figure, axis = figure_with("Time to transport\nsimulated workcell (bars) and the paper (black ticks)", "duration [s]")
+    figure, axis = figure_with("Time to transport\nsimulated workcell (bars) and the paper (black ticks)",
+                               "duration [s]")
     for method in methods:
         positions = x + offsets[method]
         for position, configuration in zip(positions, configurations):

@@ -231,8 +231,9 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                     "displacement_mm": list(truth.displacement_mm), "fell_off": [bool(f) for f in truth.fell_off],
                 })
             last = transports[-protocol.executions:]
-            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in {plan.planning_time:.2f} s"
-                     f" at load {planning_machine['loadavg_1_5_15_at_end'][0]:.1f} on {planning_machine['cpus']} CPUs): "
+            load = planning_machine["loadavg_1_5_15_at_end"][0]
+            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in "
+                     f"{plan.planning_time:.2f} s at load {load:.1f} on {planning_machine['cpus']} CPUs): "
                      f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
                      f"{sum(sum(t['fell_off']) for t in last)} fell")
             session.set_objects([])
