@@ -26,7 +26,8 @@ time of its capture):
   /mock/contact_mic) into chunks of the configured size, keeping the indices and stamping
   each chunk from the block that holds its first frame. A jump forward in the indices is
   counted as dropped frames and ends the current chunk early (a short chunk), so no chunk
-  spans a gap.
+  spans a gap; a block that begins a new capture (as its caller's AudioStreamCheck tells)
+  ends it too and counts as a restart.
 """
 
 from __future__ import annotations
@@ -90,14 +91,18 @@ class Rechunker:
         self._pending: list[AudioBlock] = []  # blocks (or their tails) not yet cut into chunks
         self._next_index: int | None = None
 
-    def push(self, block: AudioBlock) -> list[AudioBlock]:
-        """The chunks completed by `block` (a short chunk first where the stream jumped)."""
+    def push(self, block: AudioBlock, restarted: bool = False) -> list[AudioBlock]:
+        """The chunks completed by `block` (a short chunk first where the stream jumped).
+
+        restarted: the block begins a new capture whatever its index (as AudioStreamCheck
+        tells): counted as a restart, not as frames dropped.
+        """
         chunks = []
         if self._next_index is not None:
             head = self._pending[0] if self._pending else None
             same_format = head is None or (head.sample_rate, head.channels) == (block.sample_rate, block.channels)
-            if block.first_sample_index != self._next_index or not same_format:
-                if block.first_sample_index > self._next_index and same_format:
+            if block.first_sample_index != self._next_index or not same_format or restarted:
+                if block.first_sample_index > self._next_index and same_format and not restarted:
                     self.dropped_frames += block.first_sample_index - self._next_index
                 else:
                     self.restarts += 1

@@ -14,7 +14,8 @@ loses, `SegmentedRecorder(folder, segment_s)` records a sequence of such bags
 (`folder/segment_0000`, ...), closing one and opening the next every `segment_s` of message
 time or on `split()` (e.g. at the end of each execution): a kill -9 loses at most the segment
 in flight, which stays behind as `segment_NNNN.partial`. `read_bag` reads a bag or all the
-closed segments of a folder in order.
+closed segments of a folder in order. `folder_under` keeps a folder chosen at run time
+inside a configured root.
 """
 
 from __future__ import annotations
@@ -72,6 +73,20 @@ def project_typestore() -> Typestore:
         types.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{INTERFACES_PACKAGE}/msg/{path.stem}"))
     store.register(types)
     return store
+
+
+def folder_under(root: Path, folder: str | Path) -> Path:
+    """`folder` resolved, if it is `root` or a folder under it; ValueError with the reason otherwise.
+
+    `~` and `~user` are expanded; a relative `folder` is taken from `root`; `..` and symbolic
+    links are resolved (those that exist now) before the comparison, so that neither leads
+    out of `root` (itself resolved the same way).
+    """
+    root = Path(root).expanduser().resolve()
+    resolved = (root / Path(folder).expanduser()).resolve()
+    if not resolved.is_relative_to(root):
+        raise ValueError(f"{str(folder)!r} resolves to {resolved}, outside the recordings root {root}")
+    return resolved
 
 
 class BagRecorder:
