@@ -5,6 +5,8 @@ slip_detector:
     trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory   # as ur_robot_driver
     sample_rate: 44100                  # Hz expected of the microphone
     channels: 0                         # expected channel count (0: any; the first is used)
+    recent_audio_s: 9.0                 # s of the newest audio kept for executions registered late, 1-60
+    max_execution_s: 30.0               # s: longer executions are not listened to, 0.1-600
     slip_event_history: 1000            # events kept (transient local) for a trainer that restarts
     report_period: 1.0                  # s between /diagnostics reports of what is heard
     threshold_margin: 1.0               # z units above the largest calibration score

@@ -17,17 +17,24 @@ and sent to a subscriber that (re)joins, so a trainer restarted while this node 
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
 
 Bad input is dropped with a rate-limited warning (tray_transport.acoustics.AudioStreamCheck,
-tray_transport.trajectory.JointStateCheck): chunks of another sample rate or channel count,
-empty, ragged or non-finite, out of order or repeated; joint states without the UR joints,
-non-finite or out of order. An audio dropout (a jump in first_sample_index) is heard as
-silence while detecting and discards that execution during calibration; a restarted capture
-(the index starts again) ends the execution being listened to.
+tray_transport.trajectory.JointStateCheck, tray_transport.trajectory.validate): chunks of
+another sample rate or channel count, empty, ragged or non-finite, out of order or
+repeated; joint states without the UR joints, non-finite or out of order; trajectories the
+controller would refuse (validate with the robot's joint and velocity limits) and those
+there is nothing to listen to in (tray_transport.acoustics.listening_bins: a motion shorter
+than one 2 ms bin, such as a single point at t = 0, or longer than `max_execution_s`). An
+audio dropout (a jump in first_sample_index of at most MAX_AUDIO_GAP_S of audio) is heard
+as silence while detecting and discards that execution during calibration; a restarted
+capture (the index starts again, or jumps further ahead than that) ends the execution being
+listened to. The last `recent_audio_s` of audio are kept, bounded in frames whatever the
+chunk sizes (tray_transport.acoustics.RecentAudio), for executions registered late.
 
 What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
-counts of audio chunks, missing frames, capture restarts, refused chunks, joint states and
-slip events since start, and the seconds since the last chunk; the status is WARN while no
-audio has arrived for AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went
-missing since the last report.
+counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
+trajectories listened to and ignored, and slip events since start, the seconds of audio
+kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
+AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went missing since the
+last report.
 """
 
 from __future__ import annotations
@@ -44,7 +51,8 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -57,9 +65,12 @@ from tray_transport.acoustics import (
     BadAudio,
     NoiseProfile,
     OnsetDetector,
+    RecentAudio,
     StreamingOnset,
     band_score,
     binned_spectrogram,
+    check_listenable,
+    listening_bins,
 )
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
 from tray_transport.friction import TransportedObject
@@ -69,11 +80,17 @@ from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOP
 from tray_transport.nodes.runner import run_node
 from tray_transport.robot import TrayRobot
 from tray_transport.sim.tray_physics import robot_tray_motion
-from tray_transport.trajectory import BadJointState, JointStateCheck, TrajectoryRejected, sample, validate
+from tray_transport.trajectory import (
+    MAX_TRAJECTORY_DURATION,
+    BadJointState,
+    JointStateCheck,
+    TrajectoryRejected,
+    sample,
+    validate,
+)
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
-RECENT_AUDIO_CHUNKS = 400  # kept for executions registered late: 9 s of 1024-frame chunks at 44.1 kHz
 LEAD = 0.1  # s of audio before a motion's start given to its execution
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
@@ -104,9 +121,16 @@ class SlipDetectorNode(Node):
         event_history = param("slip_event_history", DEFAULT_SLIP_EVENT_HISTORY,
                               "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)")
         report_period = param("report_period", 1.0, "s between /diagnostics reports of what is heard (> 0)")
-        if event_history < 1 or not report_period > 0:
+        sample_rate = param("sample_rate", 44100, "Expected sample rate of the microphone, Hz")
+        channels = param("channels", 0, "Expected channel count (0: any; the first channel is used)")
+        recent_audio_s = self._ranged("recent_audio_s", 9.0, 1.0, 60.0,
+                                      "s of the newest audio kept for executions registered after their first chunks")
+        self.max_execution_s = self._ranged("max_execution_s", 30.0, 0.1, MAX_TRAJECTORY_DURATION,
+                                            "s: longer executions are not listened to")
+        if event_history < 1 or not report_period > 0 or sample_rate < 1 or channels < 0:
             self.get_logger().fatal(
-                f"bad parameters: slip_event_history must be >= 1 and report_period > 0 s, got {event_history} and {report_period}"
+                "bad parameters: slip_event_history must be >= 1, report_period > 0 s, sample_rate >= 1 Hz and "
+                f"channels >= 0, got {event_history}, {report_period}, {sample_rate} and {channels}"
             )
             raise SystemExit(2)
         self.audio_topic = audio_topic
@@ -116,16 +140,14 @@ class SlipDetectorNode(Node):
         config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        self._audio_check = AudioStreamCheck(
-            param("sample_rate", 44100, "Expected sample rate of the microphone, Hz"),
-            param("channels", 0, "Expected channel count (0: any; the first channel is used)"),
-        )
+        self._audio_check = AudioStreamCheck(sample_rate, channels)
         self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
         self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
         # Counts since start, for /diagnostics (and audio_frames_missing as of the last report).
         self._counts = dict.fromkeys(
-            ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states", "slip_events"), 0
+            ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states",
+             "trajectories", "trajectories_ignored", "slip_events"), 0
         )
         self._frames_missing_reported = 0
         self.calibration_dir = self.data_dir / "calibration"
@@ -133,10 +155,9 @@ class SlipDetectorNode(Node):
 
         self._lock = threading.Lock()
         self.add_on_set_parameters_callback(self._on_set_object)
-        # The last seconds of audio, (first index, stamp ns, sample rate, samples, frames missing
-        # before it): an execution registered after its first chunks were taken (callbacks of
-        # different topics run in any order) is given them when it registers.
-        self._audio: deque = deque(maxlen=RECENT_AUDIO_CHUNKS)
+        # The last seconds of audio: an execution registered after its first chunks were taken
+        # (callbacks of different topics run in any order) is given them when it registers.
+        self._audio = RecentAudio(sample_rate, recent_audio_s)
         self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
         self._calibrating = False
         # Executions being listened to, oldest first: audio lags the trajectories, so the next one
@@ -163,6 +184,21 @@ class SlipDetectorNode(Node):
 
     def _settable(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    def _ranged(self, name, default: float, low: float, high: float, description: str) -> float:
+        """A read-only float parameter in [low, high]; the node stops with the reason for another value."""
+        descriptor = ParameterDescriptor(description=f"{description}, in [{low:g}, {high:g}]", read_only=True,
+                                         floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+            self.get_logger().fatal(f"bad parameters: {name} must be a float in [{low:g}, {high:g}]: {error}")
+            raise SystemExit(2) from error
+
+    def kept_audio_seconds(self) -> float:
+        """The audio held for executions registered late, s."""
+        with self._lock:
+            return self._audio.seconds
 
     def _on_set_object(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters if p.name in ("object_name", "material", "mu_s")}
@@ -261,7 +297,8 @@ class SlipDetectorNode(Node):
 
     def _report(self) -> None:
         with self._lock:
-            values = dict(self._counts, executions_listened_to=len(self._runs), calibrated_trajectories=len(self._detectors))
+            values = dict(self._counts, executions_listened_to=len(self._runs),
+                          calibrated_trajectories=len(self._detectors), audio_kept_s=f"{self._audio.seconds:.3f}")
             audio_age = time.monotonic() - self._audio_arrival
             newly_missing = self._counts["audio_frames_missing"] - self._frames_missing_reported
             self._frames_missing_reported = self._counts["audio_frames_missing"]
@@ -279,55 +316,76 @@ class SlipDetectorNode(Node):
         report.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(report)
 
+    def _ignore_trajectory(self) -> None:
+        with self._lock:
+            self._counts["trajectories_ignored"] += 1
+
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        # Each reason warns from its own line: rclpy throttles a warning per call site.
+        robot = self.robot
         try:
             trajectory = trajectory_from_msg(msg)
-            validate(trajectory, self.robot.joint_names)
-            trajectory = trajectory.reordered(self.robot.joint_names)
+            validate(trajectory, robot.joint_names)  # well-formed, at most MAX_TRAJECTORY_DURATION
+            # The duration first: the limits are checked along the motion, at 500 Hz.
+            check_listenable(trajectory.duration, BIN, self.max_execution_s)  # as executed: the same times
+            validate(trajectory, robot.joint_names, robot.lower, robot.upper, robot.velocity_limit)  # as the controller
+            trajectory = trajectory.reordered(robot.joint_names)
         except TrajectoryRejected as error:
-            self.get_logger().warn(f"ignoring a trajectory: {error}")
+            self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
             return
         start_ns = time_to_nanoseconds(msg.header.stamp) or self.get_clock().now().nanoseconds
         with self._lock:
             q_start = self._joint_states[-1][1] if self._joint_states else None
             age = time.monotonic() - self._joint_state_arrival
-        if q_start is None or age > JOINT_STATE_TIMEOUT:
-            self.get_logger().warn(
-                "ignoring a trajectory: " + ("no /joint_states yet" if q_start is None else f"/joint_states stalled {age:.2f} s")
-            )
+        if q_start is None:
+            self.get_logger().warning("ignoring a trajectory: no /joint_states yet", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
             return
-        index = [list(q_start.name).index(n) for n in self.robot.joint_names]
+        if age > JOINT_STATE_TIMEOUT:
+            self.get_logger().warning(f"ignoring a trajectory: /joint_states stalled {age:.2f} s",
+                                      throttle_duration_sec=2.0)
+            self._ignore_trajectory()
+            return
+        index = [list(q_start.name).index(n) for n in robot.joint_names]
         executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
-        times = np.arange(0.0, executed.duration, BIN)
-        q, qd, _ = sample(executed, times)
-        speeds = [np.linalg.norm(self.robot.point_velocity(a, b)) for a, b in zip(q, qd)]
+        try:
+            times, until = listening_bins(executed, lambda q, qd: float(np.linalg.norm(robot.point_velocity(q, qd))),
+                                          BIN, self.max_execution_s)
+        except TrajectoryRejected as error:
+            self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
+            return
         key = trajectory_key(msg)
         with self._lock:
+            self._counts["trajectories"] += 1
             if len(self._runs) == MAX_RUNS:
                 self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
             run = {
                 "key": key, "start_ns": start_ns, "trajectory": executed, "bin_times": times,
-                "until": float(times[int(np.argmax(speeds))]), "audio": [], "stream": None, "sample_rate": None,
+                "until": until, "audio": [], "stream": None, "sample_rate": None,
             }
             self._runs.append(run)
             # Audio of this execution that was taken before the trajectory's callback ran.
-            for chunk in [c for c in self._audio if c[1] + len(c[3]) / c[2] * 1e9 >= start_ns - LEAD * 1e9]:
+            fs = self._audio.sample_rate
+            for chunk in self._audio.ending_from(start_ns - int(LEAD * 1e9)):
                 if run not in self._runs:
                     break
-                self._deliver(run, *chunk)
+                self._deliver(run, chunk.first_sample_index, chunk.stamp_ns, fs, chunk.samples, chunk.gap)
 
     def _on_audio(self, msg: AudioChunk) -> None:
-        stamp = time_to_nanoseconds(msg.header.stamp)
+        stamp, arrival = time_to_nanoseconds(msg.header.stamp), time.monotonic()
         try:
-            chunk = self._audio_check.check(stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data)
+            chunk = self._audio_check.check(stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data,
+                                            arrival)
         except BadAudio as error:
             self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
             with self._lock:
                 self._counts["audio_chunks_refused"] += 1
             return
-        samples = chunk.samples
+        samples = np.array(chunk.frames[:, 0], dtype=np.float32)  # the first channel, its own memory
         with self._lock:
-            self._audio_arrival = time.monotonic()
+            self._audio_arrival = arrival
             self._counts["audio_chunks"] += 1
             self._counts["audio_frames_missing"] += chunk.gap
             self._counts["audio_restarts"] += chunk.restarted
@@ -342,15 +400,16 @@ class SlipDetectorNode(Node):
                     run["gaps"] = run.get("gaps", 0) + chunk.gap
             if chunk.restarted:
                 self.get_logger().warning(
-                    "audio capture restarted (first_sample_index went back)"
-                    + ("; the executions being listened to are ignored" if self._runs else "")
+                    f"audio capture restarted ({chunk.reason})"
+                    + ("; the executions being listened to are ignored" if self._runs else ""),
+                    throttle_duration_sec=2.0,
                 )
                 self._runs.clear()
                 self._audio.clear()
-            recent = (msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap)
-            self._audio.append(recent)
+            self._audio.append(msg.first_sample_index, stamp, samples, chunk.gap)
             for run in list(self._runs):
-                self._deliver(run, *recent, count_gap=False)  # counted above for every run
+                # the gap was counted above for every run
+                self._deliver(run, msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap, count_gap=False)
 
     def _deliver(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True) -> None:
         """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
