@@ -6,10 +6,10 @@ mic_capture:
     audio_topic: /audio/contact_mic
     frame_id: tray              # the microphone's mounting frame
     reliable: false             # false: sensor-data QoS (best effort); true: reliable
+    sample_rate: 44100          # Hz: device: captured at; sim: the rate its chunks must have (others are dropped)
+    channels: 1                 # device: captured; sim: the channel count its chunks must have
     # source: device (PortAudio through sounddevice)
     device: ""                  # name (or a unique part of it, e.g. "USB") or index; empty: the default input
-    sample_rate: 44100          # Hz
-    channels: 1
     clock_sync_period: 1.0      # s between measurements of the stream-to-ROS clock offset
     # source: file
     file_path: ""
@@ -17,6 +17,8 @@ mic_capture:
     # source: sim
     sim_topic: /mock/contact_mic
     # ~/record (std_srvs/SetBool): rosbag2 (mcap) under <record_dir>/contact_mic_<UTC time>/
+    # This start-up value is the recordings root: at run time record_dir may only be set to it or a
+    # folder under it (relative: from it); values resolving elsewhere are refused.
     record_dir: ~/.ros/tray_transport/recordings   # "~" is expanded
     record_segment_s: 10.0      # closed bags of this many s: a crash loses at most the last
     report_period: 5.0          # s between /diagnostics reports and log lines

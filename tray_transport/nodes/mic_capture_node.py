@@ -10,30 +10,42 @@ shows as a jump) with sensor-data QoS, or reliable with `reliable: true`. `sourc
   are counted and the frames they lost skipped in the index.
 - `file`: a WAV/FLAC file replayed at real speed from start-up (optionally looped).
 - `sim`: the simulator's /mock/contact_mic re-chunked to `chunk_frames`, indices and stamps
-  kept; jumps in its first_sample_index are counted as dropped frames.
+  kept; jumps in its first_sample_index are counted as dropped frames. Its chunks are checked
+  as slip_detector_node checks its own (tray_transport.acoustics.AudioStreamCheck, with the
+  configured `sample_rate` and `channels`): one of another rate or channel count, empty,
+  not whole frames, non-finite, out of order or repeated is dropped with a rate-limited
+  warning and counted (`refused_chunks`); an index jump of over MAX_AUDIO_GAP_S of audio, or
+  stamps that start again after a silence, count as a restart, not as dropped frames.
 
-Counters (chunks, frames, overruns, dropped frames, restarts) go to /diagnostics
+Counters (chunks, frames, overruns, dropped frames, restarts, refused chunks) go to /diagnostics
 (diagnostic_msgs/DiagnosticArray) and the log every `report_period`. `~/record`
 (std_srvs/SetBool) true starts recording the published chunks to rosbag2 (mcap) under
 `<record_dir>/contact_mic_<UTC time>/`, split into closed bags of `record_segment_s` (a crash
 loses at most the last), each message stamped with its publication time; false stops.
+Recordings stay under the recordings root, `record_dir` as given at start-up ('~'
+expanded, resolved): `record_dir` may be changed at run time to that root or a folder under
+it (a relative value is taken from the root); a value that resolves elsewhere (`/`, `..`
+out of it, `~user`, a symbolic link pointing out) is refused with the reason, and the
+folder is checked again when a recording starts.
 """
 
 from __future__ import annotations
 
 import array
 import datetime
+import time
 from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import AudioChunk
 
+from tray_transport.acoustics import AudioStreamCheck, BadAudio
 from tray_transport.audio_sources import (
     AudioBlock,
     DeviceSource,
@@ -44,7 +56,7 @@ from tray_transport.audio_sources import (
 from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
 from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.runner import run_node
-from tray_transport.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder
+from tray_transport.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
 
 SOURCES = ("device", "file", "sim")
 AUDIO_CHUNK_TYPE = "tray_transport_interfaces/msg/AudioChunk"
@@ -60,18 +72,21 @@ class MicCaptureNode(Node):
         self.frame_id = param("frame_id", "tray", "header.frame_id: the microphone's mounting frame")
         reliable = param("reliable", False, "Publish with reliable QoS instead of sensor-data (best effort)")
         device = param("device", "", "device: PortAudio device name (or a unique part) or index; empty: default input")
-        sample_rate = param("sample_rate", 44100, "device: sampling rate, Hz")
-        channels = param("channels", 1, "device: channels to capture")
+        sample_rate = param("sample_rate", 44100, "device: sampling rate; sim: the rate its chunks must have, Hz")
+        channels = param("channels", 1, "device: channels to capture; sim: the channel count its chunks must have")
         clock_sync_period = param("clock_sync_period", 1.0, "device: s between measurements of the stream-to-ROS clock offset")
         file_path = param("file_path", "", "file: the WAV/FLAC file to replay")
         loop = param("loop", False, "file: start again at the end of the file")
         sim_topic = param("sim_topic", "/mock/contact_mic", "sim: the simulator's AudioChunk topic")
         self.record_segment_s = param("record_segment_s", 10.0, "Recordings are split into closed bags of this many s")
         report_period = param("report_period", 5.0, "s between /diagnostics reports and log lines")
-        self.declare_parameter(
+        record_dir = self.declare_parameter(
             "record_dir", str(Path.home() / ".ros" / "tray_transport" / "recordings"),
-            ParameterDescriptor(description="~/record writes <record_dir>/contact_mic_<UTC time>/ (may be changed at run time)"),
-        )
+            ParameterDescriptor(description="~/record writes <record_dir>/contact_mic_<UTC time>/; may be changed at "
+                                            "run time to a folder under its start-up value (relative: from there)"),
+        ).value
+        # The recordings root: record_dir as given at start-up; run-time values must stay inside it.
+        self.record_root = Path(record_dir).expanduser().resolve()
         try:
             self._check(chunk_frames, sample_rate, channels, clock_sync_period, report_period)
         except ValueError as error:
@@ -84,7 +99,8 @@ class MicCaptureNode(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(SetBool, "~/record", self._on_record)
         self.recorder: SegmentedRecorder | None = None
-        self.chunks = self.frames = 0
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.chunks = self.frames = self.refused_chunks = 0
         self.device = self.file = self.rechunker = None
         try:
             if self.source_kind == "device":
@@ -106,6 +122,7 @@ class MicCaptureNode(Node):
                 self.hardware_id = file_path
             else:
                 self.rechunker = Rechunker(chunk_frames)
+                self._sim_check = AudioStreamCheck(sample_rate, channels)
                 create_draining_subscription(self, AudioChunk, sim_topic, self._on_sim_chunk,
                                          QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
                 self.hardware_id = sim_topic
@@ -141,9 +158,18 @@ class MicCaptureNode(Node):
             self.get_logger().info(f"replayed {self.file.frames_released} frames of {self.hardware_id}")
 
     def _on_sim_chunk(self, msg: AudioChunk) -> None:
-        samples = np.asarray(msg.data, dtype=np.float32).reshape(-1, max(1, msg.channels))
-        block = AudioBlock(samples, msg.sample_rate, msg.first_sample_index, time_to_nanoseconds(msg.header.stamp))
-        for chunk in self.rechunker.push(block):
+        stamp_ns = time_to_nanoseconds(msg.header.stamp)
+        try:
+            checked = self._sim_check.check(stamp_ns, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data,
+                                            arrival=time.monotonic())
+        except BadAudio as error:
+            self.refused_chunks += 1
+            self.get_logger().warning(f"dropping a chunk of {self.hardware_id}: {error}", throttle_duration_sec=2.0)
+            return
+        if checked.restarted:
+            self.get_logger().warning(f"{self.hardware_id} restarted: {checked.reason}", throttle_duration_sec=2.0)
+        block = AudioBlock(checked.frames, msg.sample_rate, msg.first_sample_index, stamp_ns)
+        for chunk in self.rechunker.push(block, restarted=checked.restarted):
             self._publish(chunk)
 
     def _publish(self, block: AudioBlock) -> None:
@@ -169,6 +195,7 @@ class MicCaptureNode(Node):
             "overruns": getattr(source, "overruns", 0),
             "dropped_frames": getattr(source, "dropped_frames", 0),
             "restarts": getattr(source, "restarts", 0),
+            "refused_chunks": self.refused_chunks,
         }
 
     def _report(self) -> None:
@@ -187,13 +214,27 @@ class MicCaptureNode(Node):
         self._diagnostics.publish(report)
         self.get_logger().info(", ".join(f"{k} {v}" for k, v in values.items() if v != ""))
 
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """A run-time record_dir must resolve to the recordings root or a folder under it."""
+        for parameter in parameters:
+            if parameter.name == "record_dir":
+                try:
+                    folder_under(self.record_root, parameter.value)
+                except (ValueError, OSError, RuntimeError) as error:  # OSError, RuntimeError: a symlink loop
+                    return SetParametersResult(successful=False, reason=f"record_dir refused: {error}")
+        return SetParametersResult(successful=True)
+
     def _on_record(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:
             if self.recorder is not None:
                 response.success, response.message = False, f"already recording to {self.recorder.folder}"
                 return response
             stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S_%fZ")
-            folder = Path(self.get_parameter("record_dir").value).expanduser() / f"contact_mic_{stamp}"
+            try:  # again: a folder under the root may have become a link out of it since it was set
+                folder = folder_under(self.record_root, self.get_parameter("record_dir").value) / f"contact_mic_{stamp}"
+            except (ValueError, OSError, RuntimeError) as error:
+                response.success, response.message = False, f"not recording: {error}"
+                return response
             try:
                 self.recorder = SegmentedRecorder(folder, self.record_segment_s)
             except OSError as error:
