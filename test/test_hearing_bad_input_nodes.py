@@ -206,7 +206,7 @@ def test_huge_audio_chunks_keep_at_most_recent_audio_s(ros_node, nodes, diagnost
           f"resident memory {grown:+.0f} MiB")
     assert grown < 150, f"the detector grew by {grown:.0f} MiB"  # the chunks taken weigh 170 MB as float32
     assert float(after["audio_kept_s"]) <= 9.0
-    if restarts <= 1:  # the first may restart after the other tests' audio; more: chunks lost, gaps over 5 s
+    if restarts <= 1:  # the first may restart after the other tests' audio; more: 27 chunks lost in a row
         assert float(after["audio_kept_s"]) == pytest.approx(9.0, abs=1e-3)
     assert detector.alive
 

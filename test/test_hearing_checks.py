@@ -38,13 +38,13 @@ def test_a_forward_jump_beyond_the_sane_gap_is_a_restart_not_missing_frames():
     check = AudioStreamCheck(FS, 1)
     ok = np.zeros(1024, dtype=np.float32)
     limit = int(round(MAX_AUDIO_GAP_S * FS))
-    assert check.max_gap_frames == limit == 220500
+    assert check.max_gap_frames == limit == 2_646_000  # 60 s
     check.check(stamp(0), FS, 1, 0, ok)
     within = check.check(stamp(1024 + limit), FS, 1, 1024 + limit, ok)  # exactly the largest dropout
     assert within.gap == limit and not within.restarted
     next_index = 1024 + limit + 1024
     beyond = check.check(stamp(next_index + limit + 1), FS, 1, next_index + limit + 1, ok)
-    assert beyond.restarted and beyond.gap == 0 and "jumped 220501 frames ahead" in beyond.reason
+    assert beyond.restarted and beyond.gap == 0 and "jumped 2646001 frames ahead, over 60 s" in beyond.reason
     # The stream goes on from the new index, contiguous.
     after = check.check(stamp(next_index + limit + 1 + 1024), FS, 1, next_index + limit + 1 + 1024, ok)
     assert after.gap == 0 and not after.restarted

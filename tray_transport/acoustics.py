@@ -306,7 +306,9 @@ class BadAudio(ValueError):
     """An AudioChunk that cannot be used; the message names the field."""
 
 
-MAX_AUDIO_GAP_S = 5.0  # s: a forward jump of first_sample_index beyond this much audio is a restarted capture
+# s: a forward jump of first_sample_index beyond this much audio is a restarted capture, not a dropout. A
+# mic_capture_node killed and restarted costs seconds of the simulator's running index (3-5 s measured).
+MAX_AUDIO_GAP_S = 60.0
 MAX_SAMPLE_INDEX = 2**53  # frames: the end of a chunk's index range (6,400 years at 44.1 kHz); exact in float64
 AUDIO_RESTART_AFTER_S = 2.0  # s without an accepted chunk after which an earlier stamp is a restarted capture
 
