@@ -211,6 +211,38 @@ def test_huge_audio_chunks_keep_at_most_recent_audio_s(ros_node, nodes, diagnost
     assert detector.alive
 
 
+def test_one_chunk_stamped_in_the_future_stops_the_audio_for_2_s_not_for_good(ros_node, nodes, diagnostics):
+    """A forged stamp a year ahead: the chunks after it are out of order, until 2 s without accepted
+    audio make the next one a restarted capture (before, the stream stayed refused)."""
+    detector = nodes["detector"]
+    pub = publisher(ros_node, AudioChunk, "/hear/mic", qos_profile_sensor_data)
+    index, ok = 10**10, np.zeros(1024)
+    pub.publish(chunk(index, ok))
+    start = last_counters(diagnostics, "slip_detector")
+    wait_for_counts(diagnostics, "slip_detector", {"audio_chunks": int(start["audio_chunks"]) + 1})
+    before = last_counters(diagnostics, "slip_detector")
+    pub.publish(chunk(index + 1024, ok, stamp_ns=STAMPS.ns + 365 * 86400 * 10**9))
+    forged_at = time.monotonic()  # before the detector takes it
+    wait_for_counts(diagnostics, "slip_detector", deltas(before, {"audio_chunks": 1}))
+    seen, sent, deadline = len(detector.lines), 0, time.monotonic() + 60
+    while int(last_counters(diagnostics, "slip_detector")["audio_restarts"]) == int(before["audio_restarts"]):
+        assert time.monotonic() < deadline, f"the audio stays refused: {last_counters(diagnostics, 'slip_detector')}"
+        index += 1024
+        pub.publish(chunk(index + 1024, ok))
+        sent += 1
+        time.sleep(0.1)
+    stopped_for = time.monotonic() - forged_at  # at least the time until the restart
+    assert "stamps went back after" in detector.wait_for_line("audio capture restarted", after=seen)
+    after = last_counters(diagnostics, "slip_detector")
+    refused = int(after["audio_chunks_refused"]) - int(before["audio_chunks_refused"])
+    print(f"future stamp: {refused} of {sent} chunks refused, then a restart, {stopped_for:.2f} s after the forged one")
+    assert refused >= 1 and stopped_for >= 2.0
+    index += 1024
+    pub.publish(chunk(index + 1024, ok))  # contiguous: heard
+    wait_for_counts(diagnostics, "slip_detector", deltas(after, {"audio_chunks": 1, "audio_frames_missing": 0}))
+    assert detector.alive
+
+
 # mic_capture_node ----------------------------------------------------------------------------------
 def test_malformed_sim_chunks_are_dropped_and_counted_and_the_stream_goes_on(ros_node, nodes, diagnostics):
     mic = nodes["mic"]
