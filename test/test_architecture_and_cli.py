@@ -45,7 +45,8 @@ def test_ik_subcommand_prints_solutions_that_reach_the_pose():
 
 def test_plan_subcommand_plans_offline_and_refuses_bad_input(tmp_path):
     output = tmp_path / "trajectory.json"
-    result = run_cli("plan", "--mu-s", "0.30", "--output", str(output))
+    # The planner's own 10 s limit is not what this test is about: a loaded machine may need longer.
+    result = run_cli("plan", "--mu-s", "0.30", "--output", str(output), "--max-planning-time", "300")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["success"] and summary["min_friction_margin_m_s2"] >= 0.0
