@@ -4,7 +4,8 @@
 #      xmllint, openssl and ip for the security and network-isolation tests),
 #   2. .venv with every Python dependency from requirements.txt (ROS 2 Jazzy from wheels),
 #   3. tray_transport_interfaces built from msg_defs/ and installed into .venv,
-#   4. this package installed editable into .venv.
+#   4. this package installed editable into .venv, its executables in .venv/lib/tray_transport
+#      (where `ros2 run` and launch files look) and linked from .venv/bin (where a venv's user does).
 # Idempotent: each step records a hash of its inputs and is skipped when they are unchanged.
 set -euo pipefail
 
@@ -67,6 +68,15 @@ if ! up_to_date package "$pkg_hash"; then
   "$venv/bin/python" -m pip install -q --no-deps --no-build-isolation -e "$repo"
   mark_done package "$pkg_hash"
 fi
+# setup.cfg puts the console scripts into lib/tray_transport, a ROS package's place for its
+# executables; .venv/bin (on PATH once the venv is activated) gets a relative link to each.
+# Checked on every run, so a venv made before this step gets them too.
+for executable in "$venv/lib/tray_transport"/*; do
+  [ -f "$executable" ] && [ -x "$executable" ] || continue
+  link="$venv/bin/${executable##*/}" target="../lib/tray_transport/${executable##*/}"
+  [ "$(readlink "$link" 2>/dev/null)" = "$target" ] || ln -sfn "$target" "$link"
+done
+[ -x "$venv/bin/tray-transport" ] || { say "no executable $venv/bin/tray-transport"; exit 1; }
 
 "$venv/bin/python" -c "import rclpy, pinocchio, proxsuite, tray_transport_interfaces.srv, tray_transport" \
   || { say "import check failed"; exit 1; }
