@@ -57,6 +57,8 @@ def sim_client():
     executor, _ = spin_in_background(node)
     client = DriverClient(node)
     client.wait_for_joint_state(timeout=30)
+    # The node's clock reads 0 until its time source has taken a first /clock.
+    wait_for(lambda: sim_now(client) >= SIM_START_NS, "the node's clock on /clock")
     yield client, clock, driver
     executor.shutdown()
     node.destroy_node()
