@@ -5,12 +5,13 @@ command is run in the clone's root as written (`scripts/setup.sh`), then every e
 goes on to name is run as written (`.venv/bin/tray-transport`) with `--help`, alone and after
 its arguments (`demo --help`; the demo itself takes minutes).
 
-A first set-up installs about 3 GB of wheels and builds the interfaces (4.6 min here on a
-loaded 2-core machine), too long for every test run. The clone's `.venv` is therefore made by
-this test as a venv layered on the one running the tests: an empty venv whose site-packages
-adds this venv's (a .pth file) and whose processes keep this process's library path, with this
-venv's stamps of the requirements and interfaces steps, which the clone's set-up checks against
-its own inputs as on any second run. Exercised as on a fresh clone: the clone's setup.sh from
+A first set-up makes a 2.7 GB venv from the wheels and builds the interfaces: 4.6 min here on a
+loaded 2-core machine (the interfaces' build alone, rerun: 3.9 min), too long for every test
+run. The clone's `.venv` is therefore made by this test as a venv layered on the one running
+the tests: an empty venv whose site-packages adds this venv's (a .pth file) and whose
+processes keep this process's library path, with this venv's stamps of the requirements and
+interfaces steps, which the clone's set-up checks against its own inputs as on any second run.
+Exercised as on a fresh clone: the clone's setup.sh from
 the start to its end (the Debian package check, the requirements and interfaces hash checks,
 the editable install of the clone into its own venv with its setup.cfg, the links in
 .venv/bin, the import check) and the executables the README names. Not exercised: creating the
