@@ -11,11 +11,11 @@ run. The clone's `.venv` is therefore made by this test as a venv layered on the
 the tests: an empty venv whose site-packages adds this venv's (a .pth file) and whose
 processes keep this process's library path, with this venv's stamps of the requirements and
 interfaces steps, which the clone's set-up checks against its own inputs as on any second run.
-Exercised as on a fresh clone: the clone's setup.sh from
-the start to its end (the Debian package check, the requirements and interfaces hash checks,
-the editable install of the clone into its own venv with its setup.cfg, the links in
-.venv/bin, the import check) and the executables the README names. Not exercised: creating the
-venv, installing requirements.txt and building tray_transport_interfaces.
+Exercised as on a fresh clone: the clone's setup.sh from the start to its end (the Debian
+package check, the requirements and interfaces hash checks, the editable install of the clone
+into its own venv with its setup.cfg, the links in .venv/bin, the import check) and the
+executables the README names. Not exercised: creating the venv, installing requirements.txt
+and building tray_transport_interfaces.
 """
 
 import os
