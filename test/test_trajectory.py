@@ -1,10 +1,21 @@
-"""The JTC's interpolation (closed forms at the knots, continuity) and its acceptance checks."""
+"""The JTC's interpolation (closed forms at the knots, continuity), its acceptance checks, and the
+motion it executes from the arm's state at the takeover, checked against the limits."""
 
 import numpy as np
 import pytest
 
 from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.trajectory import Interpolant, JointTrajectoryData, TrajectoryRejected, minimum_jerk, sample, validate
+from tray_transport.trajectory import (
+    MAX_TRAJECTORY_POINTS,
+    Interpolant,
+    JointTrajectoryData,
+    TrajectoryRejected,
+    check_motion,
+    executed_motion,
+    minimum_jerk,
+    sample,
+    validate,
+)
 
 LOWER, UPPER = -2 * np.pi * np.ones(6), 2 * np.pi * np.ones(6)
 VELOCITY = np.pi * np.ones(6)
@@ -114,3 +125,98 @@ def test_joints_may_come_in_any_order():
     )
     validate(shuffled, UR_JOINT_NAMES, LOWER, UPPER, VELOCITY)
     np.testing.assert_allclose(shuffled.reordered(UR_JOINT_NAMES).positions, good.positions)
+
+
+# The motion as executed from the arm's state at the takeover (Jazzy's Trajectory::sample) ------------------------
+PAN = np.eye(6)[0]
+
+
+def test_from_a_held_state_the_controller_interpolates_to_the_first_point():
+    q0 = np.zeros(6)
+    move = minimum_jerk(UR_JOINT_NAMES, q0, 0.3 * PAN, 1.0, 10)
+    executed = executed_motion(move, 0.0, q0)
+    expected = move.with_start_state(q0)
+    np.testing.assert_array_equal(executed.times, expected.times)
+    np.testing.assert_array_equal(executed.positions, expected.positions)
+
+
+def test_a_first_point_at_time_zero_away_from_the_arm_is_a_jump():
+    q0 = np.zeros(6)
+    jump = JointTrajectoryData(UR_JOINT_NAMES, np.array([0.0]), (q0 + PAN)[None])
+    with pytest.raises(TrajectoryRejected, match=r"position jump of 1 rad on shoulder_pan_joint .* time_from_start 0"):
+        executed_motion(jump, 0.0, q0)
+    there = minimum_jerk(UR_JOINT_NAMES, q0, PAN, 1.0, 10).with_start_state(q0 + 0.5e-6 * PAN)  # within tolerance
+    executed = executed_motion(there, 0.0, q0)
+    np.testing.assert_array_equal(executed.positions, there.positions)
+
+
+@pytest.mark.parametrize("order", ["linear", "cubic", "quintic"])
+def test_a_late_takeover_past_the_first_point_runs_on_the_trajectorys_clock_if_the_arm_is_there(order):
+    trajectory = random_trajectory(np.random.default_rng(3), order)
+    lateness = 0.5 * (trajectory.times[1] + trajectory.times[2])  # inside the second segment
+    q, qd, qdd = (x[0] for x in sample(trajectory, [lateness]))
+    executed = executed_motion(trajectory, lateness, q, qd, qdd)
+    # The remaining piece of a segment is the same polynomial: the motion is the trajectory's own, shifted.
+    tau = np.linspace(0.0, trajectory.duration - lateness, 200)
+    for got, want in zip(sample(executed, tau), sample(trajectory, tau + lateness)):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    with pytest.raises(TrajectoryRejected, match=r"position jump .* takes over 0\.\d+ s after its start"):
+        executed_motion(trajectory, lateness, q + 2e-6 * PAN, qd, qdd)
+
+
+def test_a_late_takeover_before_the_first_point_leaves_less_time_to_reach_it():
+    q0 = np.zeros(6)
+    stop = JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0, 2.0]), np.outer([0.1, 0.2], PAN),
+                               np.outer([0.1, 0.0], PAN))
+    executed = executed_motion(stop, 0.3, q0, 0.05 * PAN)
+    np.testing.assert_allclose(executed.times, [0.0, 0.7, 1.7])
+    np.testing.assert_array_equal(executed.velocities[0], 0.05 * PAN)
+    # Cubic Hermite over 0.7 s from (0, 0.05) to (0.1, 0.1) rad, rad/s on the pan joint: its closed form at 0.35 s.
+    h, p0, v0, p1, v1 = 0.7, 0.0, 0.05, 0.1, 0.1
+    q_mid = (p0 + p1) / 2 + h * (v0 - v1) / 8
+    np.testing.assert_allclose(sample(executed, [0.35])[0][0, 0], q_mid, atol=1e-12)
+    np.testing.assert_allclose(sample(executed, [1.2])[0], sample(stop, [1.5])[0], atol=1e-12)
+
+
+def test_a_segment_shorter_than_a_sample_is_checked():
+    q0 = np.zeros(6)
+    spike = JointTrajectoryData(UR_JOINT_NAMES, np.array([0.5011, 0.5014, 0.5017]), np.outer([0.0, 0.01, 0.0], PAN))
+    with pytest.raises(TrajectoryRejected, match=r"velocity limit exceeded on shoulder_pan_joint: 33\.33"):
+        check_motion(executed_motion(spike, 0.0, q0), LOWER, UPPER, VELOCITY)
+
+
+def test_the_acceleration_limit_holds_along_the_motion_closed_form():
+    # A minimum-jerk move of D rad over T s peaks at (10 / sqrt 3) D / T^2 rad/s^2.
+    q0 = np.zeros(6)
+    limit = 40.0 * np.ones(6)
+    for duration, refused in ((0.20, True), (0.25, False)):  # 0.3 rad: peaks of 43.3 and 27.7 rad/s^2
+        move = executed_motion(minimum_jerk(UR_JOINT_NAMES, q0, 0.3 * PAN, duration, 50), 0.0, q0)
+        if refused:
+            with pytest.raises(TrajectoryRejected, match=r"acceleration limit exceeded on shoulder_pan_joint: 43\.3\d* rad"):
+                check_motion(move, LOWER, UPPER, VELOCITY, limit)
+        else:
+            check_motion(move, LOWER, UPPER, VELOCITY, limit)
+
+
+def test_a_velocity_step_counts_as_step_over_one_control_cycle():
+    q0 = np.zeros(6)
+    limit = 40.0 * np.ones(6)  # 0.08 rad/s in one 2 ms cycle
+    for speed, refused in ((0.079, False), (0.081, True)):
+        ramp = executed_motion(JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0]), (speed * PAN)[None]), 0.0, q0)
+        if refused:
+            with pytest.raises(TrajectoryRejected, match=r"velocity step of 0\.081 rad/s at 0\.000 s is 40\.5 rad/s"):
+                check_motion(ramp, LOWER, UPPER, VELOCITY, limit)
+        else:
+            check_motion(ramp, LOWER, UPPER, VELOCITY, limit)
+    # From a moving arm, the step is against its velocity: a cubic first segment starts at it, a linear one does not.
+    moving = 0.5 * PAN
+    cubic = JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0]), (0.3 * PAN)[None], np.zeros((1, 6)))
+    check_motion(executed_motion(cubic, 0.0, q0, moving), LOWER, UPPER, VELOCITY, limit, initial_velocity=moving)
+    linear = JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0]), (0.5 * PAN)[None])
+    with pytest.raises(TrajectoryRejected, match=r"velocity step of 0\.5 rad/s"):  # 0.5 rad/s to 0 at the end
+        check_motion(executed_motion(linear, 0.0, q0, moving), LOWER, UPPER, VELOCITY, limit, initial_velocity=moving)
+
+
+def test_more_points_than_the_limit_are_refused():
+    times = np.arange(1, MAX_TRAJECTORY_POINTS + 2) * 1e-3
+    reject(JointTrajectoryData(UR_JOINT_NAMES, times, np.zeros((len(times), 6))), f"at most {MAX_TRAJECTORY_POINTS}")

@@ -6,6 +6,11 @@ accelerations (rad/s^2), columns in the order of `joint_names`. `validate` appli
 checks the JTC applies before accepting a trajectory, plus joint limits; `sample` evaluates
 the JTC's interpolation: linear between points with positions only, cubic (Hermite) with
 velocities, quintic with velocities and accelerations.
+
+What a controller executes is not the message but the motion from its state at the instant
+the trajectory takes over: `executed_motion` builds it as the JTC does (Jazzy's
+Trajectory::sample), refusing a position jump, and `check_motion` checks it against the
+position, velocity and acceleration limits at the controller rate.
 """
 
 from __future__ import annotations
@@ -18,6 +23,10 @@ from typing import Sequence
 import numpy as np
 
 MAX_TRAJECTORY_DURATION = 600.0  # s: longer trajectories are refused, the checks at 500 Hz stay bounded
+MAX_TRAJECTORY_POINTS = 30_000  # a minute of points at the controller's 500 Hz: more are refused
+JUMP_TOLERANCE = 1e-6  # rad: the most the executed motion may start away from the arm's state
+CONTROL_PERIOD = 0.002  # s: the UR e-Series controller's cycle (500 Hz)
+_CHUNK = 8192  # samples evaluated at once: bounded memory, and short numpy calls for other threads
 
 
 class TrajectoryRejected(ValueError):
@@ -124,11 +133,12 @@ def validate(
 ) -> None:
     """Raise TrajectoryRejected with the reason, as the JTC and the joint limits would.
 
-    Checks joint names (count, unknown, duplicated), an empty trajectory, non-finite values,
-    time_from_start strictly increasing, a duration over MAX_TRAJECTORY_DURATION, a nonzero
-    final velocity, and — if limits are given —
-    positions (rad) and velocities (rad/s) along the interpolated motion sampled at
-    `check_rate` Hz and at every point.
+    Checks joint names (count, unknown, duplicated), an empty trajectory, more than
+    MAX_TRAJECTORY_POINTS points, non-finite values, time_from_start strictly increasing, a
+    duration over MAX_TRAJECTORY_DURATION, a nonzero final velocity, and — if limits are given —
+    positions (rad) and velocities (rad/s) of the trajectory's own interpolation from its
+    first point on (`check_motion`). What a controller executes starts from its state before
+    the first point: check that with `executed_motion` and `check_motion`.
     """
     names = list(trajectory.joint_names)
     if len(names) != len(expected_joints):
@@ -142,6 +152,10 @@ def validate(
         raise TrajectoryRejected(f"duplicate joint names in {names}")
     if len(trajectory.times) == 0:
         raise TrajectoryRejected("empty trajectory: no points")
+    if len(trajectory.times) > MAX_TRAJECTORY_POINTS:
+        raise TrajectoryRejected(
+            f"trajectory of {len(trajectory.times)} points; at most {MAX_TRAJECTORY_POINTS} are accepted"
+        )
     for field in ("times", "positions", "velocities", "accelerations"):
         values = getattr(trajectory, field)
         if values is not None and not np.all(np.isfinite(values)):
@@ -160,22 +174,144 @@ def validate(
         raise TrajectoryRejected("nonzero velocity at the last point: the trajectory must end at rest")
     if lower is None:
         return
-    ordered = trajectory.reordered(expected_joints)
-    samples = np.append(np.arange(0.0, ordered.duration, 1.0 / check_rate), ordered.duration)
-    q, qd, _ = sample(ordered, samples)
-    q = np.vstack([q, ordered.positions])
-    over = (q < np.asarray(lower) - 1e-9) | (q > np.asarray(upper) + 1e-9)
-    if np.any(over):
-        joint = expected_joints[int(np.argmax(over.any(axis=0)))]
-        raise TrajectoryRejected(f"position limit exceeded on {joint}")
+    check_motion(trajectory.reordered(expected_joints), lower, upper, velocity_limit, check_rate=check_rate)
+
+
+def executed_motion(
+    trajectory: JointTrajectoryData, lateness: float, positions, velocities=None, accelerations=None,
+    tolerance: float = JUMP_TOLERANCE,
+) -> JointTrajectoryData:
+    """The motion the JTC executes when `trajectory` takes over `lateness` s after its start.
+
+    positions (rad), velocities (rad/s) and accelerations (rad/s^2) are the arm's state at
+    the takeover (velocities and accelerations None: at rest); the result's times are s from
+    the takeover and its first point is that state, or where the trajectory is then.
+
+    As the JTC's Trajectory::sample (Jazzy): while the first point is still ahead
+    (time_from_start > lateness) the controller interpolates from its state at the takeover
+    to it, then along the points; otherwise it samples the trajectory at `lateness` at once,
+    which is a jump unless the arm is there already. A takeover later than the trajectory's
+    start comes from a stamp in the past, or from the time the controller takes to accept it.
+    TrajectoryRejected for a jump of more than `tolerance` (rad) on any joint.
+    """
+    if lateness < 0.0:
+        raise ValueError(f"lateness {lateness} s: a trajectory cannot take over before its start")
+    q = np.asarray(positions, dtype=float)
+    times = trajectory.times - lateness
+    if times[0] > 0.0:
+        shifted = dataclasses.replace(trajectory, times=times)
+        return shifted.with_start_state(q, velocities, accelerations)
+    q_then, qd_then, qdd_then = (x[0] for x in sample(trajectory, [lateness]))
+    jump = np.abs(q_then - q)
+    if np.max(jump) > tolerance:
+        j = int(np.argmax(jump))
+        if lateness == 0.0:
+            when = "its first point is at time_from_start 0"
+        else:
+            when = (f"it takes over {lateness:.3f} s after its start (header.stamp in the past, or a late arrival), "
+                    "past its first point")
+        raise TrajectoryRejected(
+            f"position jump of {jump[j]:.4g} rad on {trajectory.joint_names[j]} at the takeover: {when}, "
+            f"where it is at {q_then[j]:.6f} rad and the arm at {q[j]:.6f} rad; the controller would jump there in one cycle"
+        )
+    ahead = times > 0.0
+
+    def prefixed(first, rest):
+        return None if rest is None else np.vstack([first, rest[ahead]])
+
+    return JointTrajectoryData(
+        trajectory.joint_names,
+        np.concatenate([[0.0], times[ahead]]),
+        prefixed(q_then, trajectory.positions),
+        prefixed(qd_then, trajectory.velocities),
+        prefixed(qdd_then, trajectory.accelerations),
+    )
+
+
+def check_motion(
+    motion: JointTrajectoryData,
+    lower,
+    upper,
+    velocity_limit=None,
+    acceleration_limit=None,
+    initial_velocity=None,
+    check_rate: float = 500.0,
+    control_period: float = CONTROL_PERIOD,
+) -> None:
+    """TrajectoryRejected if `motion` (columns in the limits' order) leaves the joint limits.
+
+    Positions (rad) against [lower, upper], velocities (rad/s) against velocity_limit and,
+    if given, accelerations (rad/s^2) against acceleration_limit, each per joint, on the JTC's
+    interpolation sampled at `check_rate` Hz from t = 0, at every point (from both sides) and
+    at the middle of every segment (so that no segment shorter than a sample goes unseen).
+    A velocity step (at a point of a positions-only trajectory, at its end, or at t = 0 from
+    `initial_velocity`, the arm's velocity before the motion, rad/s) counts as an acceleration
+    of step / `control_period`: what the controller asks for in one cycle.
+    """
+    names = motion.joint_names
+    times = motion.times
+    grid = np.append(np.arange(0.0, motion.duration, 1.0 / check_rate), motion.duration)
+    at = np.concatenate([grid, times, 0.5 * (times[:-1] + times[1:])])
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    for start in range(0, len(at), _CHUNK):
+        t = at[start : start + _CHUNK]
+        q, qd, qdd = sample(motion, t)
+        _check_bounds(names, q, lower, upper, t, "position", "rad")
+        if velocity_limit is not None:
+            _check_bounds(names, np.abs(qd), None, np.asarray(velocity_limit, dtype=float), t, "velocity", "rad/s")
+        if acceleration_limit is not None:
+            _check_bounds(names, np.abs(qdd), None, np.asarray(acceleration_limit, dtype=float), t, "acceleration",
+                          "rad/s^2")
+    _check_bounds(names, motion.positions, lower, upper, times, "position", "rad")
+    left, right = _velocities_at_points(motion)
     if velocity_limit is not None:
-        qd = qd if ordered.velocities is None else np.vstack([qd, ordered.velocities])
-        fast = np.abs(qd) > np.asarray(velocity_limit) + 1e-9
-        if np.any(fast):
-            joint = expected_joints[int(np.argmax(fast.any(axis=0)))]
-            raise TrajectoryRejected(
-                f"velocity limit exceeded on {joint}: {np.abs(qd[:, list(expected_joints).index(joint)]).max():.3f} rad/s"
-            )
+        _check_bounds(names, np.abs(left), None, np.asarray(velocity_limit, dtype=float), times, "velocity", "rad/s")
+    if acceleration_limit is None:
+        return
+    if initial_velocity is not None:
+        left[0] = np.asarray(initial_velocity, dtype=float)
+    steps = np.abs(right - left)
+    over = steps > np.asarray(acceleration_limit, dtype=float) * control_period + 1e-9
+    if np.any(over):
+        k, j = np.unravel_index(int(np.argmax(over)), over.shape)
+        raise TrajectoryRejected(
+            f"acceleration limit exceeded on {names[j]}: a velocity step of {steps[k, j]:.4g} rad/s at "
+            f"{times[k]:.3f} s is {steps[k, j] / control_period:.4g} rad/s^2 over one {control_period * 1e3:g} ms "
+            f"control cycle (limit {np.broadcast_to(acceleration_limit, (len(names),))[j]:g} rad/s^2)"
+        )
+
+
+def _check_bounds(names, values, lower, upper, times, what: str, unit: str) -> None:
+    """TrajectoryRejected naming the first joint whose values (N, n) leave [lower, upper] (1e-9 slack)."""
+    over = values > upper + 1e-9
+    if lower is not None:
+        over |= values < lower - 1e-9
+    if not np.any(over):
+        return
+    j = int(np.argmax(over.any(axis=0)))
+    k = int(np.argmax(over[:, j]))
+    if what == "position":
+        raise TrajectoryRejected(f"position limit exceeded on {names[j]}: {values[k, j]:.4f} rad at {times[k]:.3f} s")
+    worst = float(values[over[:, j], j].max())
+    raise TrajectoryRejected(f"{what} limit exceeded on {names[j]}: {worst:.3f} {unit}")
+
+
+def _velocities_at_points(trajectory: JointTrajectoryData) -> tuple[np.ndarray, np.ndarray]:
+    """(left, right), each (K, n): the velocity (rad/s) just before and just after each point.
+
+    Before the first point the trajectory is at rest (left[0] = 0), after the last it holds
+    still (right[-1] = 0); in between, the ends of the adjacent segments. They differ only
+    with positions alone (linear segments), or at the ends.
+    """
+    count, n = trajectory.positions.shape
+    left, right = np.zeros((count, n)), np.zeros((count, n))
+    for start in range(0, count - 1, _CHUNK):
+        segments = np.arange(start, min(start + _CHUNK, count - 1))
+        coefficients = _segment_coefficients(trajectory, segments)
+        span = trajectory.times[segments + 1] - trajectory.times[segments]
+        right[segments] = coefficients[:, 1]
+        left[segments + 1] = np.einsum("sk,skj->sj", _powers(span)[:, 1], coefficients)
+    return left, right
 
 
 def _segment_coefficients(trajectory: JointTrajectoryData, segments: np.ndarray) -> np.ndarray:
