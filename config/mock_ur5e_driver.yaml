@@ -3,9 +3,15 @@ mock_ur5e_driver:
   ros__parameters:
     robot_config: ""            # empty: the package's config/ur5e.yaml
     publish_rate: 500.0         # Hz, as the UR e-Series controller
-    check_joint_limits: true    # reject trajectories whose interpolation leaves the limits
+    # Reject trajectories whose motion as executed (from the arm's state at the takeover, 500 Hz
+    # samples) leaves the position or velocity limits of config/ur5e.yaml or acceleration_limit.
+    check_joint_limits: true
+    # rad/s^2, every joint. UR publishes none; ~ what the shoulder's 150 N m gives the arm with the
+    # tray (3.8 kg m^2 about the base axis). A velocity step counts as step / 2 ms.
+    acceleration_limit: 40.0
     # Reject trajectories that break the Coulomb cone of an object on the simulated tray (500 Hz
-    # samples of the executed motion); run-time settable, data collection turns it off.
+    # samples of the executed motion). Read-only, like every safety parameter here: data
+    # collection starts the driver with it false.
     reject_friction_violations: true
     friction_tolerance: 0.001   # m/s^2 of margin allowed below 0
     # The paper's start pose (0.75, 0.30, 0.20) m in `base`, tray level, elbow up (rad).

@@ -1,9 +1,23 @@
 """mock_ur5e_driver_node: stands in for ur_robot_driver in tests and in the simulated workcell.
 
 Speaks the driver's topic interface: publishes sensor_msgs/JointState on /joint_states at the
-controller rate (500 Hz) and executes trajectory_msgs/JointTrajectory received on
+controller rate (500 Hz, stamped on the 2 ms controller grid; a cycle the machine was too busy
+for is skipped, not caught up) and executes trajectory_msgs/JointTrajectory received on
 /scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
+
+What is checked is the motion as executed, whoever sends it: from the arm's state (q, qd,
+qdd) at the instant the trajectory takes over, to its first point and along it, sampled at
+500 Hz against the position, velocity and acceleration limits (and the friction cone, below).
+The takeover follows the JTC (Jazzy): a new trajectory replaces the running one; one stamped
+in the future takes over at its stamp (the JTC would start moving towards the first point on
+arrival); an unstamped or late one takes over `VALIDATION_LEAD` s after it arrives (the time
+its checks may take), on its own clock: points already behind it are skipped, and a first
+point at or behind the takeover that is not where the arm is (a first point at
+time_from_start 0, a stamp in the past, a replacement stamped at the running motion's start)
+would be a jump and is refused. Messages over MAX_TRAJECTORY_BYTES are refused unread; the
+others are parsed (big ones in a child process: rclpy's deserialization holds the GIL, about
+20 us a point) and checked in a worker thread, so that /joint_states keeps its 500 Hz.
 
 Fast mode (`fast_mode: true`) runs on simulated time: every 2 ms of wall time the driver
 advances the clock by `fast_mode_steps_per_tick` controller periods, as fast as the machine
@@ -17,23 +31,35 @@ objects set through /mock/set_objects slide under the tray physics, a synthetic 
 microphone streams AudioChunk on `audio_topic` (stamped on the /joint_states clock), and the
 ground truth is published under /mock/ (object_truth, slip_onsets).
 
-Friction check (`reject_friction_violations`, default true, settable at run time with
-`ros2 param set`): a trajectory whose executed motion, sampled at 500 Hz from the state it
-starts from, breaks the Coulomb cone of an object on the simulated tray (by more than
-`friction_tolerance`) is rejected like one that breaks the joint limits, whoever sent it.
-Data collection, which makes objects slide on purpose, switches it off.
+Friction check (`reject_friction_violations`, default true, read-only: set at start-up): a
+trajectory whose executed motion, sampled at 500 Hz from the state it starts from, breaks the
+Coulomb cone of an object on the simulated tray (by more than `friction_tolerance`) is
+rejected like one that breaks the joint limits, whoever sent it. Data collection, which makes
+objects slide on purpose, starts the driver with it false (logged as a warning). Every
+safety parameter is read-only; an attempt to change one at run time is refused and logged
+as a warning (rclpy does not tell who asked).
 """
 
 from __future__ import annotations
 
 import array
 import math
+import os
+import pickle
+import queue
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
 
 import numpy as np
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -56,27 +82,147 @@ from tray_transport.robot import TrayRobot
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.tray_physics import VibrationModel, robot_tray_motion
 from tray_transport.sim.workcell import WorkcellSimulation
-from tray_transport.trajectory import TrajectoryRejected, validate
+from tray_transport.trajectory import MAX_TRAJECTORY_POINTS, JointTrajectoryData, TrajectoryRejected, validate
 from tray_transport.transport_request import RequestError, check_executed_friction, check_objects
+
+
+MAX_TRAJECTORY_BYTES = 8 * 1024 * 1024  # a message of MAX_TRAJECTORY_POINTS 6-joint points (positions,
+# velocities, accelerations) is ~5.5 MB: bigger ones are refused before they are read
+IN_PROCESS_PARSE_BYTES = 64 * 1024  # ~350 points, ~8 ms of deserialization on a loaded machine; bigger: child
+VALIDATION_LEAD = 0.05  # s: an unstamped or late trajectory takes over this long after it arrives
+MAX_WAITING_TRAJECTORIES = 8  # received, not yet checked; more are refused
+PARSER_FLAG = "--trajectory-parser"
+PARSER_TIMEOUT = 120.0  # s: a child that takes longer to start or to parse one message is restarted
+
+
+def parse_trajectory(raw: bytes) -> tuple[int, JointTrajectoryData]:
+    """(header.stamp in ns, the trajectory) of a JointTrajectory's CDR bytes; TrajectoryRejected if unusable."""
+    try:
+        msg = deserialize_message(raw, JointTrajectory)
+    except Exception as error:  # noqa: BLE001 - whatever rclpy raises for bytes it cannot read
+        raise TrajectoryRejected(f"unreadable JointTrajectory message: {error}") from None
+    if len(msg.points) > MAX_TRAJECTORY_POINTS:
+        raise TrajectoryRejected(
+            f"trajectory of {len(msg.points)} points; at most {MAX_TRAJECTORY_POINTS} are accepted"
+        )
+    return time_to_nanoseconds(msg.header.stamp), trajectory_from_msg(msg)
+
+
+def serve_trajectory_parsing() -> None:
+    """The child process's loop: length-prefixed CDR bytes on stdin, length-prefixed pickled
+    ("ok", stamp_ns, trajectory) or ("rejected", reason) on stdout, until stdin closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it by closing stdin
+    replies = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything else printed goes to stderr, not into the replies
+    requests = sys.stdin.buffer
+    deserialize_message(serialize_message(JointTrajectory()), JointTrajectory)  # loads the type support now
+    replies.write(b"R")  # ready: imports done
+    replies.flush()
+    while True:
+        header = requests.read(8)
+        if len(header) < 8:
+            return
+        raw = requests.read(int.from_bytes(header, "big"))
+        try:
+            reply = ("ok", *parse_trajectory(raw))
+        except TrajectoryRejected as rejection:
+            reply = ("rejected", str(rejection))
+        except Exception as error:  # noqa: BLE001 - a bad message must not end the parser
+            reply = ("rejected", f"unreadable JointTrajectory message: {error!r}")
+        payload = pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+        replies.write(len(payload).to_bytes(8, "big") + payload)
+        replies.flush()
+
+
+class TrajectoryParser:
+    """parse_trajectory in a child process (this module with PARSER_FLAG), so that deserializing
+    a big message does not hold this process's GIL away from the 500 Hz publishing."""
+
+    def __init__(self):
+        self._process: subprocess.Popen | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "tray_transport.nodes.mock_ur5e_driver", PARSER_FLAG],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
+        )
+        self._ready = False
+
+    def wait_ready(self, timeout: float = PARSER_TIMEOUT) -> None:
+        if not self._ready:
+            if self._read(1, time.monotonic() + timeout) != b"R":
+                raise RuntimeError("the trajectory parser process did not start")
+            self._ready = True
+
+    def _read(self, size: int, deadline: float) -> bytes:
+        chunks, fd = [], self._process.stdout.fileno()
+        while size > 0:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
+                raise TimeoutError("the trajectory parser did not answer in time")
+            chunk = os.read(fd, min(size, 1 << 20))
+            if not chunk:
+                raise EOFError("the trajectory parser process ended")
+            chunks.append(chunk)
+            size -= len(chunk)
+        return b"".join(chunks)
+
+    def parse(self, raw: bytes) -> tuple[int, JointTrajectoryData]:
+        try:
+            deadline = time.monotonic() + PARSER_TIMEOUT
+            self.wait_ready(PARSER_TIMEOUT)
+            self._process.stdin.write(len(raw).to_bytes(8, "big") + raw)
+            reply = pickle.loads(self._read(int.from_bytes(self._read(8, deadline), "big"), deadline))
+        except (OSError, EOFError, TimeoutError, RuntimeError) as error:
+            self.close()
+            self._start()
+            raise TrajectoryRejected(f"the trajectory parser failed ({error}); it was restarted") from None
+        if reply[0] != "ok":
+            raise TrajectoryRejected(reply[1])
+        return reply[1], reply[2]
+
+    def close(self) -> None:
+        if self._process is None:
+            return
+        try:
+            self._process.stdin.close()
+            self._process.wait(timeout=5)
+        except (OSError, subprocess.TimeoutExpired):
+            self._process.kill()
+            self._process.wait()
+        self._process.stdout.close()
 
 
 class MockUR5eDriver(Node):
     def __init__(self):
         super().__init__("mock_ur5e_driver")
+        self._parser = TrajectoryParser()  # first: it imports while this node sets up
         param = self._parameter
         config_path = param("robot_config", "", "Robot config YAML; empty: the package's ur5e.yaml")
         initial = param("initial_positions", list(PAPER_START_POSITIONS), "Joint positions at start-up, rad")
         rate = param("publish_rate", 500.0, "/joint_states rate, Hz (UR e-Series: 500)")
-        check_limits = param("check_joint_limits", True, "Reject trajectories whose interpolation leaves the limits")
+        check_limits = param("check_joint_limits", True, "Reject trajectories whose executed motion leaves the limits")
+        acceleration_limit = param(
+            "acceleration_limit", 40.0,
+            "Joint acceleration limit, rad/s^2, every joint (UR publishes none; about what the shoulder's 150 N m "
+            "gives the arm with the tray, 3.8 kg m^2 about the base axis); a velocity step counts as step / 2 ms",
+        )
         trajectory_topic = param(
             "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Trajectories, as ur_robot_driver"
         )
         joint_states_topic = param("joint_states_topic", "/joint_states", "Joint state topic")
 
         config = RobotConfig.load(config_path or DEFAULT_ROBOT_CONFIG)
-        limits = (config.position_lower, config.position_upper, config.velocity_limit) if check_limits else (None,) * 3
+        accelerations = acceleration_limit * np.ones(len(config.joint_names))
+        limits = (
+            (config.position_lower, config.position_upper, config.velocity_limit, accelerations)
+            if check_limits else (None,) * 4
+        )
         self.arm = MockArm(config.joint_names, initial, *limits)
         self._period_ns = int(round(1e9 / rate))
+        self._grid_origin_ns: int | None = None  # real time: stamps are origin + k periods
+        self._last_tick = -1
         self._fast = param("fast_mode", False, "Run on simulated time, publishing /clock, faster than real time")
         self.declare_parameter(
             "fast_mode_steps_per_tick", 10,
@@ -85,18 +231,21 @@ class MockUR5eDriver(Node):
         )
         # Simulated time starts at 1000 s (0 reads as 'unset' to ROS time users).
         self._sim_ns = 1_000_000_000_000
-        # Times handed to the arm are seconds since this epoch, so float64 keeps ns resolution.
-        self._epoch_ns = self._now_ns()
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
-        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
+        # Received trajectories (CDR bytes, arrival ns) for the worker thread, and how many it has still to finish.
+        self._inbox: queue.Queue = queue.Queue()
+        self._waiting = 0
+        self._waiting_lock = threading.Lock()
+        self._lead_ns = self._period_ns if self._fast else int(VALIDATION_LEAD * 1e9)
+        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory_message, reliable, raw=True)
 
-        self.declare_parameter(
-            "reject_friction_violations",
-            True,
-            ParameterDescriptor(description="Reject trajectories that break the Coulomb cone of an object on the simulated tray"),
+        self._friction_check = param(
+            "reject_friction_violations", True,
+            "Reject trajectories that break the Coulomb cone of an object on the simulated tray (read-only)",
         )
         self._friction_tolerance = param("friction_tolerance", 1e-3, "Friction check: margin allowed below 0, m/s^2")
+        self.add_pre_set_parameters_callback(self._warn_of_read_only_changes)
         self.workcell = None
         if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
             self._start_workcell(config, param, reliable)
@@ -104,7 +253,18 @@ class MockUR5eDriver(Node):
             self._clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
             self.create_timer(0.002, lambda: self._fast_tick(self.get_parameter("fast_mode_steps_per_tick").value))
         else:
-            self.create_timer(1.0 / rate, self._publish_state)
+            self._control_timer = self.create_timer(1.0 / rate, self._control_tick)
+        self._checker = threading.Thread(target=self._check_trajectories, name="trajectory checks", daemon=True)
+        self._checker.start()
+        self._parser.wait_ready()
+        # Times handed to the arm are seconds since this epoch, so float64 keeps ns resolution. The workcell
+        # starts at 0 s: set last, or its first step simulates the whole start-up.
+        self._epoch_ns = self._now_ns()
+        if self.workcell and not self._checks_friction():
+            self.get_logger().warn(
+                "friction check OFF (reject_friction_violations false): motions that slide objects off the simulated "
+                "tray are executed"
+            )
         self.get_logger().info(
             f"mock {config.name} driver up: /joint_states at {rate:.0f} Hz, trajectories on {trajectory_topic}"
             + (", simulated workcell on" if self.workcell else "")
@@ -117,10 +277,36 @@ class MockUR5eDriver(Node):
         return self._sim_ns if self._fast else self.get_clock().now().nanoseconds
 
     def _fast_tick(self, steps: int) -> None:
+        if self._waiting:
+            return  # simulated time waits while a trajectory is being checked, as a controller would not
         self._clock_pub.publish(Clock(clock=nanoseconds_to_time(self._sim_ns + steps * self._period_ns)))
         for _ in range(steps):
             self._sim_ns += self._period_ns
-            self._publish_state()
+            self._publish_state(self._sim_ns)
+
+    def _control_tick(self) -> None:
+        """Real time: publish the state of this controller cycle, stamped with the cycle's scheduled time.
+
+        The timer keeps its schedule (a cycle the machine was too busy for is skipped), so the
+        stamps lie on a 2 ms grid, late callbacks included.
+        """
+        scheduled_ns = self._now_ns() + self._control_timer.time_until_next_call() - self._period_ns
+        if self._grid_origin_ns is None:
+            self._grid_origin_ns = scheduled_ns
+        tick = round((scheduled_ns - self._grid_origin_ns) / self._period_ns)  # to the grid: two clock reads
+        if tick > self._last_tick:
+            self._last_tick = tick
+            self._publish_state(self._grid_origin_ns + tick * self._period_ns)
+
+    def _warn_of_read_only_changes(self, parameters: list) -> list:
+        """Pre-set callback: a run-time attempt on a read-only (safety) parameter is refused by rclpy; say so."""
+        for parameter in parameters:
+            if self.has_parameter(parameter.name) and self.describe_parameter(parameter.name).read_only:
+                self.get_logger().warn(
+                    f"refused a run-time change of {parameter.name} to {parameter.value!r}: it is read-only "
+                    "(set it at start-up); rclpy does not tell who asked"
+                )
+        return parameters
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
@@ -164,46 +350,89 @@ class MockUR5eDriver(Node):
     def _stamp(self, seconds: float):
         return nanoseconds_to_time(self._epoch_ns + int(round(seconds * 1e9)))
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        now_ns = self._now_ns()
-        stamp_ns = time_to_nanoseconds(msg.header.stamp)
-        start_ns = stamp_ns if stamp_ns > 0 else now_ns
-        try:
-            trajectory = trajectory_from_msg(msg)
-            if self.workcell is not None and self._checks_friction():
-                self._check_friction(trajectory, self._seconds(start_ns))
-            self.arm.submit(trajectory, self._seconds(start_ns), self._seconds(now_ns))
-        except TrajectoryRejected as rejection:
-            self.get_logger().error(f"trajectory rejected: {rejection}")
+    def _reject(self, reason: str) -> None:
+        self.get_logger().error(f"trajectory rejected: {reason}")
+
+    def _on_trajectory_message(self, raw: bytes) -> None:
+        """Executor thread: queue the message's bytes for the worker thread (refused unread when too big)."""
+        received_ns = self._now_ns()
+        if len(raw) > MAX_TRAJECTORY_BYTES:
+            self._reject(
+                f"a message of {len(raw) / 1e6:.1f} MB; at most {MAX_TRAJECTORY_BYTES / 1e6:.1f} MB "
+                f"(about {MAX_TRAJECTORY_POINTS} points of 6 joints) is accepted"
+            )
             return
-        self.get_logger().info(
-            f"executing a trajectory of {len(msg.points)} points over {trajectory.duration:.3f} s, "
-            f"starting in {(start_ns - now_ns) * 1e-9:+.3f} s"
-        )
+        with self._waiting_lock:
+            if self._waiting >= MAX_WAITING_TRAJECTORIES:
+                self._reject(f"{self._waiting} trajectories are still being checked")
+                return
+            self._waiting += 1
+        self._inbox.put((raw, received_ns))
+
+    def _check_trajectories(self) -> None:
+        """Worker thread: parse, check and accept the queued trajectories in order, until a None."""
+        while (item := self._inbox.get()) is not None:
+            try:
+                self._accept(*item)
+            except TrajectoryRejected as rejection:
+                self._reject(str(rejection))
+            except Exception as error:  # noqa: BLE001 - a failed check refuses the trajectory, the driver goes on
+                self.get_logger().error(f"trajectory rejected: the checks failed ({error!r})")
+            finally:
+                with self._waiting_lock:
+                    self._waiting -= 1
+
+    def _accept(self, raw: bytes, received_ns: int) -> None:
+        """Check the trajectory as executed from the arm's state at its takeover, then hand it to the arm."""
+        stamp_ns, trajectory = parse_trajectory(raw) if len(raw) <= IN_PROCESS_PARSE_BYTES else self._parser.parse(raw)
+        validate(trajectory, self.arm.joint_names)
+        if stamp_ns > 0 and stamp_ns + int(trajectory.duration * 1e9) < received_ns:
+            raise TrajectoryRejected(
+                f"trajectory already over: it starts {(received_ns - stamp_ns) * 1e-9:.3f} s ago and lasts "
+                f"{trajectory.duration:.3f} s"
+            )
+        lead_ns = self._lead_ns
+        for _ in range(3):
+            began_ns = self._now_ns()
+            takeover_ns = max(stamp_ns, began_ns + lead_ns)
+            start_ns = stamp_ns if stamp_ns > 0 else takeover_ns  # unstamped: it starts when it takes over
+            prepared = self.arm.prepare(trajectory, self._seconds(start_ns), self._seconds(takeover_ns))
+            if self.workcell is not None and self._checks_friction():
+                self._check_friction(prepared.executed)
+            if self.arm.commit(prepared):
+                late = ""
+                if takeover_ns > start_ns:
+                    late = f", taking over {(takeover_ns - start_ns) * 1e-9:.3f} s after its start"
+                self.get_logger().info(
+                    f"executing a trajectory of {len(trajectory.times)} points over {trajectory.duration:.3f} s, "
+                    f"starting in {(start_ns - received_ns) * 1e-9:+.3f} s{late} (checked in "
+                    f"{(self._now_ns() - received_ns) * 1e-9:.3f} s)"
+                )
+                return
+            lead_ns = 2 * (self._now_ns() - began_ns) + self._lead_ns  # the checks took longer than the lead
+        raise TrajectoryRejected("its checks could not keep ahead of the controller's clock (machine overloaded)")
 
     def _checks_friction(self) -> bool:
-        return bool(self.get_parameter("reject_friction_violations").value)
+        return bool(self._friction_check)
 
-    def _check_friction(self, trajectory, start: float) -> None:
-        """TrajectoryRejected if the motion from the arm's state at `start` (s) slides an object on the tray."""
-        validate(trajectory, self.arm.joint_names)  # well-formed before it is sampled
+    def _check_friction(self, executed) -> None:
+        """TrajectoryRejected if `executed` (from its takeover, arm joint order) slides an object on the tray."""
         physics = self.workcell.physics
-        on_tray = [
-            TransportedObject(o.name, (*physics.position[j], physics.height[j]), o.mu_s, o.mass)
-            for j, o in enumerate(self.workcell.objects)
-            if not physics.fallen[j]
-        ]
-        executed = trajectory.reordered(self.arm.joint_names).with_start_state(*self.arm.sample_at(start))
+        with self.arm.lock:  # the physics steps while the arm reports
+            on_tray = [
+                TransportedObject(o.name, (*physics.position[j], physics.height[j]), o.mu_s, o.mass)
+                for j, o in enumerate(self.workcell.objects)
+                if not physics.fallen[j]
+            ]
         try:
             check_executed_friction(self.robot, executed, on_tray, tolerance=self._friction_tolerance)
         except TrajectoryRejected as rejection:
             raise TrajectoryRejected(f"{rejection} (reject_friction_violations is on)") from None
 
-    def _publish_state(self) -> None:
-        now_ns = self._now_ns()
-        q, qd, _ = self.arm.report(self._seconds(now_ns))  # advances the workcell too
+    def _publish_state(self, stamp_ns: int) -> None:
+        q, qd, _ = self.arm.report(self._seconds(stamp_ns))  # advances the workcell too
         msg = JointState()
-        msg.header.stamp = nanoseconds_to_time(now_ns)
+        msg.header.stamp = nanoseconds_to_time(stamp_ns)
         msg.name = list(self.arm.joint_names)
         msg.position = q.tolist()
         msg.velocity = qd.tolist()
@@ -277,7 +506,17 @@ class MockUR5eDriver(Node):
         return response
 
 
+    def destroy_node(self) -> None:
+        self._inbox.put(None)
+        self._checker.join(timeout=10)
+        self._parser.close()
+        super().destroy_node()
+
+
 def main(args=None):
+    if sys.argv[1:2] == [PARSER_FLAG]:
+        serve_trajectory_parsing()
+        return
     run_node(MockUR5eDriver, args)
 
 
