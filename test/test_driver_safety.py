@@ -1,6 +1,6 @@
 """The mock driver refuses what it can tell is unsafe, whoever sends it: joint limits, absurd
-durations, and (reject_friction_violations, switchable at run time) motions that would slide
-an object it holds on its simulated tray."""
+durations, and (reject_friction_violations, read-only: set at start-up) motions that would
+slide an object it holds on its simulated tray."""
 
 import math
 import time
@@ -22,7 +22,7 @@ from tray_transport_interfaces.srv import SetObjects
 from tray_transport.description import UR_JOINT_NAMES
 from tray_transport.friction import FrictionModel, TransportedObject
 from tray_transport.nodes.conversions import seconds_to_duration, trajectory_to_msg
-from tray_transport.nodes.driver_client import DriverClient, wait_until
+from tray_transport.nodes.driver_client import DriverClient, get_node_parameter, wait_until
 from tray_transport.planner import TransportPlanner, TransportProblem
 from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import minimum_jerk
@@ -62,13 +62,14 @@ def plan_to(q_start, goal, friction):
 
 
 def send_and_wait(client, trajectory):
-    start_ns = client.send(trajectory, start_in=0.3)
+    start_ns = client.send(trajectory, start_in=1.0)  # late, it would be refused as a jump
     wait_until(client.node, start_ns + int((trajectory.duration + 0.3) * 1e9))
 
 
 def set_friction_check(node, on: bool):
+    """The driver's answer (SetParametersResult) to a run-time change of reject_friction_violations."""
     request = SetParameters.Request(parameters=[Parameter("reject_friction_violations", value=on).to_parameter_msg()])
-    assert call(node, SetParameters, "/mock_ur5e_driver/set_parameters", request).results[0].successful
+    return call(node, SetParameters, "/mock_ur5e_driver/set_parameters", request).results[0]
 
 
 def test_a_motion_that_slides_the_cube_is_refused_and_a_planned_one_runs(driver, client, onsets):
@@ -88,19 +89,22 @@ def test_a_motion_that_slides_the_cube_is_refused_and_a_planned_one_runs(driver,
     np.testing.assert_allclose(client.record.latest()[1], safe.trajectory(ROBOT.joint_names).positions[-1], atol=1e-9)
 
 
-def test_the_check_is_switched_off_at_run_time_for_data_collection(ros_node, driver, client, onsets):
+def test_no_node_can_switch_the_check_off_at_run_time(ros_node, driver, client, onsets):
     q0 = client.record.latest()[1]
-    sliding = plan_to(q0, (0.75, 0.30, 0.20), None)
+    sliding = plan_to(q0, (0.75, 0.30, 0.20), None)  # back from where the first test left the arm
     assert call(ros_node, SetObjects, "/mock/set_objects", SetObjects.Request(objects=[cube_msg()])).success
-    set_friction_check(ros_node, False)
-    try:
-        seen, slips = len(driver.lines), len(onsets)
-        send_and_wait(client, sliding.trajectory(ROBOT.joint_names))
-        driver.wait_for_line("executing a trajectory", after=seen)
-        time.sleep(0.2)
-        assert len(onsets) > slips, "with the check off the sliding motion ran, so the cube must have slid"
-    finally:
-        set_friction_check(ros_node, True)
+    seen = len(driver.lines)
+    answer = set_friction_check(ros_node, False)
+    assert not answer.successful and "read-only" in answer.reason
+    warning = driver.wait_for_line("refused a run-time change of reject_friction_violations", after=seen)
+    assert "WARN" in warning
+    assert get_node_parameter(ros_node, "mock_ur5e_driver", "reject_friction_violations") is True
+    slips = len(onsets)
+    send_and_wait(client, sliding.trajectory(ROBOT.joint_names))
+    assert "friction cone broken: object 'cube'" in driver.wait_for_line("trajectory rejected", after=seen)
+    np.testing.assert_allclose(client.record.latest()[1], q0, atol=0)
+    time.sleep(0.2)
+    assert len(onsets) == slips, "the motion was refused: the cube cannot have slid"
 
 
 def test_an_absurd_duration_is_refused(driver, client):

@@ -139,6 +139,10 @@ class GridCollector:
         """Run every execution not yet in the manifest; returns counts and wall time."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._check_same_grid()
+        if self.mock and get_node_parameter(self.node, self.driver_name, "reject_friction_violations"):
+            # Collection makes objects slide on purpose; the mock driver's friction check is read-only.
+            raise RuntimeError(f"{self.driver_name} refuses motions that slide objects: start it with "
+                               "reject_friction_violations:=false to collect slip data")
         manifest_path = self.out_dir / "manifest.jsonl"
         done = {record["id"] for record in JsonLinesLog.read(manifest_path)[0]}
         (self.out_dir / "bags").mkdir(exist_ok=True)
@@ -153,10 +157,6 @@ class GridCollector:
             raise TimeoutError(f"no audio on {self.audio_topic} within 30 s: is the microphone (mic_capture_node) running?")
         if self.detector:
             self._wait_for_detector()
-        if self.mock:
-            # Collection makes objects slide on purpose: the mock driver's friction check is off for it.
-            friction_check = get_node_parameter(self.node, self.driver_name, "reject_friction_violations")
-            set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": False})
         started, ran = time.monotonic(), 0
         try:
             for block in _blocks(executions):
@@ -180,8 +180,6 @@ class GridCollector:
                     )
         finally:
             manifest.close()
-            if self.mock:
-                set_node_parameters(self.node, self.driver_name, {"reject_friction_violations": friction_check})
         return {"executions": len(executions), "ran": ran, "wall_time_s": time.monotonic() - started}
 
     def _finish_calibration(self) -> None:
@@ -359,7 +357,8 @@ def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, det
     if start_mock:
         env = isolated_ros_environment()
         progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
-        audio_topic = start_simulated_workcell(processes, out_dir, fast, detector=bool(detector))
+        audio_topic = start_simulated_workcell(processes, out_dir, fast, detector=bool(detector),
+                                               driver_parameters={"reject_friction_violations": False})
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_collect", parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
     executor, _ = spin_in_background(node)
