@@ -50,7 +50,9 @@ def test_calibrated_detector_hears_the_slip_within_5_ms(ros_node, nodes):
     back = line_joint_trajectory(robot, straight_line_profile(LINE[1], LINE[0], 1.0, 1.0), there.positions[-1])
 
     def execute(trajectory):
-        start_ns = client.send(trajectory, start_in=0.3)
+        # The driver refuses a trajectory that arrives after its stamp (it would jump); on a loaded machine
+        # a 600-point message has been seen to take over 1 s to arrive and be checked.
+        start_ns = client.send(trajectory, start_in=2.0)
         wait_until(ros_node, start_ns + int((trajectory.duration + 0.3) * 1e9))
         return start_ns
 
