@@ -278,7 +278,7 @@ class MockUR5eDriver(Node):
 
     def _fast_tick(self, steps: int) -> None:
         if self._waiting:
-            return  # simulated time waits while a trajectory is being checked, as a controller would not
+            return  # simulated time waits for the checks of a trajectory (a JTC takes it within one cycle)
         self._clock_pub.publish(Clock(clock=nanoseconds_to_time(self._sim_ns + steps * self._period_ns)))
         for _ in range(steps):
             self._sim_ns += self._period_ns
