@@ -377,7 +377,7 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     ros_node.destroy_subscription(audio)
 
 
-def test_a_plan_over_its_time_limit_fails_clearly_and_on_time():
+def test_a_plan_over_its_time_limit_ends_on_time_with_the_best_it_found():
     robot = TrayRobot()
     q0 = np.array(PAPER_START_POSITIONS)
     q_goal = robot.ik_tray_nearest(level_tray_pose((0.15, 0.80, 0.20)), seed=q0)
@@ -387,6 +387,11 @@ def test_a_plan_over_its_time_limit_fails_clearly_and_on_time():
         started = time.perf_counter()
         result = planner.plan(TransportProblem(q0, q_goal, objects, FrictionModel.coulomb()))
         elapsed = time.perf_counter() - started
-        print(f"\nplanning time limit {limit} s: failed after {elapsed:.3f} s")
-        assert not result.success and "planning time limit reached" in result.message
-        assert elapsed <= limit + 0.15  # one SQP iteration past the deadline at most, on a loaded 2-core machine
+        print(f"\nplanning time limit {limit} s: answered after {elapsed:.3f} s: {result.message}")
+        # The fastest verified trajectory found so far, flagged; a failure only when none was found.
+        if result.success:
+            assert not result.time_optimal and "not proven time-optimal" in result.message
+            assert result.duration_infeasible_below < result.duration
+        else:
+            assert "before any feasible trajectory was found" in result.message
+        assert elapsed <= limit + 0.15  # one QP past the deadline at most, on a loaded 2-core machine

@@ -1,7 +1,6 @@
 """The transport planner on the paper's task, checked as the controller would execute it."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ from tray_transport.friction import (
     friction_margin,
     inertial_kinematics,
 )
-from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.planner import TransportPlanner, TransportProblem
 from tray_transport.robot import TrayRobot, level_tray_pose
 from tray_transport.trajectory import sample, validate
 
@@ -140,15 +139,6 @@ def test_impossible_duration_and_bad_states_fail_clearly(planner, endpoints):
     assert not outside.success and "joint limits" in outside.message
     negative = planner.plan(TransportProblem(*endpoints, [CUBE], duration=-1.0))
     assert not negative.success and "duration" in negative.message
-
-
-def test_a_plan_past_its_time_limit_fails_on_time(robot, endpoints):
-    planner = TransportPlanner(robot, PlannerSettings(max_planning_time=0.05))
-    start = time.perf_counter()
-    plan = planner.plan(TransportProblem(*endpoints, [CUBE], FrictionModel.coulomb()))
-    elapsed = time.perf_counter() - start
-    assert elapsed < 0.5
-    assert not plan.success and "time limit" in plan.message
 
 
 def test_batched_check_kinematics_match_the_per_point_loop(robot):

@@ -43,7 +43,14 @@ less than 50 us; the smallest feasible t_step wins. A t_step below the joint-lim
 (Ruckig's time-optimal rest-to-rest time of the slowest joint under the acceleration and
 jerk limits, divided by H) is known infeasible without running the SQP, which gives the same
 answer as the plain bisection with fewer SQPs. Each SQP starts from the last feasible
-solution rescaled in time (same path, accelerations times (t_old / t_new)^2).
+solution rescaled in time (same path, accelerations times (t_old / t_new)^2). A requested
+duration below that bound is refused at once, without an SQP.
+
+Time limit: the deadline is checked before every QP, every linearisation and every 500 Hz
+check, so a plan ends at most one of those past `max_planning_time`. When it ends the search,
+the fastest verified trajectory found so far is returned (anytime) with `time_optimal` False
+and the bracket [duration_infeasible_below, duration] the optimum lies in; a plan fails on
+time only when it found nothing feasible.
 """
 
 from __future__ import annotations
@@ -71,41 +78,93 @@ from tray_transport.robot import TrayRobot
 from tray_transport.trajectory import JointTrajectoryData
 
 _TIME_LIMIT = "planning time limit reached"
+_TIMED_OUT = "timed out"  # the QP status of a QP not started because the deadline had passed
 _ONE_SIDED = 1e6  # the upper bound of one-sided rows (ProxSuite wants finite bounds)
+
+
+def _setting(default, description: str, low=None, high=None):
+    """A PlannerSettings field: its default, what it means (with its unit) and its closed range."""
+    return dataclasses.field(default=default, metadata={"description": description, "range": (low, high)})
 
 
 @dataclasses.dataclass
 class PlannerSettings:
-    """Planner parameters (config/planner.yaml carries the node's copy)."""
+    """The planner's parameters: the one list planner_node declares its ROS parameters from.
 
-    horizon: int = 32  # H: steps of the trajectory
-    initial_t_step: float = 0.25  # s, the search's upper end
-    t_step_tolerance: float = 50e-6  # s, stop when the bracket is narrower
-    acceleration_limit: float = 10.0  # rad/s^2, every joint
-    jerk_limit: float = 100.0  # rad/s^3, every joint
-    velocity_scale: float = 1.0  # fraction of the URDF velocity limits (pi rad/s)
-    interior_points: int = 1  # friction constraint points inside each step
-    friction_buffer: float = 0.02  # m/s^2, the linearised cone asks h >= this
-    lift_off_epsilon: float = LIFT_OFF_EPSILON  # m/s^2, a . n >= this
-    penalty: float = 1e2  # rho of the l-infinity penalty on the shared slack (per m/s^2)
-    proximal_weight: float = 1.0  # weight of ||(u - u_k) / a_max||^2 + kappa ||q - q_k||^2, and its floor
-    proximal_shrink: float = 0.5  # the weight's factor after a full QP step was accepted
-    proximal_growth: float = 1.5  # after a shortened step of this fraction: factor growth / fraction
-    position_proximal_weight: float = 10.0  # kappa, per rad^2 of waypoint position change
-    max_sqp_iterations: int = 15  # 25 finds up to 2 % shorter durations at 1.5-3x the planning time
-    search_jerk_weight: float = 1.0  # jerk cost weight while searching t_step (0: feasibility only)
-    polish_iterations: int = 8  # jerk-minimising SQP iterations at the final t_step
-    line_search_fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # of the QP step, tried in turn
-    infeasible_slack_iterations: int = 2  # QPs in a row needing more slack than this: infeasible
-    infeasible_slack_buffers: float = 1.0  # that slack, in friction buffers (more: the cone fails at 0 margin)
-    infeasible_slack_at_once: float = 10.0  # a QP needing this many buffers of slack: infeasible at once
-    max_verification_rounds: int = 4  # 500 Hz checks that may add constraint points
-    check_rate: float = 500.0  # Hz, the controller rate of the final check
-    max_planning_time: float = 10.0  # s
-    qp_eps_abs: float = 1e-5  # ProxSuite's absolute tolerance (rows carry 1e-3 margins)
-    qp_equilibration_iterations: int = 5  # ProxSuite's Ruiz passes (1 and 10 made some unconstrained QPs 3x slower)
-    working_band: float = 0.15  # rows this close to a bound (in their unit) enter the QP
-    friction_band_unit: float = 1.0  # m/s^2: the unit of the friction rows' slack for the band
+    Each field's metadata carries its description (with the unit) and its closed range
+    (low, high; None: unbounded), which planner_node gives its parameter descriptor and which
+    construction checks (ValueError). config/planner.yaml only overrides these defaults.
+    """
+
+    horizon: int = _setting(32, "H, steps of the trajectory (the paper: 32)", 4, 256)
+    initial_t_step: float = _setting(0.25, "Upper end of the t_step search, s (the paper: 0.25)", 1e-3, 10.0)
+    t_step_tolerance: float = _setting(
+        50e-6, "The search stops when its t_step bracket is narrower than this, s", 1e-7, 0.1
+    )
+    acceleration_limit: float = _setting(10.0, "Joint acceleration limit, rad/s^2 (every joint)", 1e-2, 1e3)
+    jerk_limit: float = _setting(100.0, "Joint jerk limit, rad/s^3 (every joint)", 1e-1, 1e5)
+    velocity_scale: float = _setting(
+        1.0, "Fraction of the URDF joint velocity limits used (pi rad/s on a UR5e)", 1e-2, 1.0
+    )
+    interior_points: int = _setting(1, "Friction constraint points inside every step", 0, 16)
+    friction_buffer: float = _setting(0.02, "The linearised cone asks for at least this margin, m/s^2", 0.0, 1.0)
+    lift_off_epsilon: float = _setting(LIFT_OFF_EPSILON, "Lower bound on the normal acceleration a.n, m/s^2", 0.0, 9.0)
+    penalty: float = _setting(1e2, "Exact-penalty weight rho on the shared friction slack, per m/s^2", 1e-3, 1e6)
+    proximal_weight: float = _setting(
+        1.0, "Weight of the proximal term ||(u - u_k) / a_max||^2 + kappa ||q - q_k||^2, and its floor", 1e-6, 1e6
+    )
+    proximal_shrink: float = _setting(0.5, "Factor of the proximal weight after a full QP step was accepted", 1e-2, 1.0)
+    proximal_growth: float = _setting(
+        1.5, "After a step shortened to fraction f the proximal weight grows by proximal_growth / f", 1.0, 100.0
+    )
+    position_proximal_weight: float = _setting(
+        10.0, "kappa: proximal weight of waypoint position changes, per rad^2", 0.0, 1e6
+    )
+    max_sqp_iterations: int = _setting(
+        15, "SQP iterations allowed at one t_step (25 finds up to 2 % shorter durations at 1.5-3x the time)", 1, 1000
+    )
+    search_jerk_weight: float = _setting(
+        1.0, "Jerk cost weight while searching t_step (0: feasibility only)", 0.0, 1e3
+    )
+    polish_iterations: int = _setting(8, "Jerk-minimising SQP iterations at the final t_step", 0, 1000)
+    line_search_fractions: tuple[float, ...] = _setting(
+        (1.0, 0.5, 0.25, 0.125), "Fractions of the QP step the line search tries in turn, each in (0, 1]"
+    )
+    infeasible_slack_iterations: int = _setting(
+        2, "QPs in a row needing more than infeasible_slack_buffers of slack: the t_step is infeasible", 1, 100
+    )
+    infeasible_slack_buffers: float = _setting(
+        1.0, "That slack, in friction buffers (more: the cone fails at zero margin)", 0.0, 1e3
+    )
+    infeasible_slack_at_once: float = _setting(
+        10.0, "One QP needing more than this many friction buffers of slack: the t_step is infeasible", 0.0, 1e4
+    )
+    max_verification_rounds: int = _setting(4, "500 Hz checks that may add constraint points, per t_step", 0, 100)
+    check_rate: float = _setting(
+        500.0, "Rate of the final check of the executed motion, Hz (the controller's)", 50.0, 1e5
+    )
+    max_planning_time: float = _setting(
+        10.0, "Planning time limit, s: then the best feasible trajectory found is returned, flagged not time-optimal",
+        1e-3, 3600.0,
+    )
+    qp_eps_abs: float = _setting(1e-5, "ProxSuite's absolute tolerance (rows carry 1e-3 margins)", 1e-12, 1e-2)
+    qp_equilibration_iterations: int = _setting(
+        5, "ProxSuite's Ruiz equilibration passes per QP (1 and 10 made some unconstrained QPs 3x slower)", 0, 100
+    )
+    working_band: float = _setting(
+        0.15, "QP rows this close to their bound (in their unit) enter the working set", 0.0, 1e3
+    )
+    friction_band_unit: float = _setting(1.0, "Unit of the friction rows' slack for the working band, m/s^2", 1e-6, 1e6)
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            low, high = field.metadata["range"]
+            if (low is not None and not value >= low) or (high is not None and not value <= high):
+                raise ValueError(f"planner setting {field.name} = {value} is outside [{low}, {high}]")
+        self.line_search_fractions = tuple(float(f) for f in self.line_search_fractions)
+        if not self.line_search_fractions or not all(0.0 < f <= 1.0 for f in self.line_search_fractions):
+            raise ValueError(f"line_search_fractions must be fractions in (0, 1], got {self.line_search_fractions}")
 
 
 @dataclasses.dataclass
@@ -120,6 +179,7 @@ class TransportProblem:
     objects: list[TransportedObject]
     friction: FrictionModel | None = dataclasses.field(default_factory=FrictionModel.coulomb)
     duration: float = 0.0  # s; > 0 plans exactly this duration instead of the fastest
+    max_planning_time: float = 0.0  # s; 0: the settings' max_planning_time, which also caps it
 
 
 @dataclasses.dataclass
@@ -136,6 +196,14 @@ class PlanResult:
     search_steps: int = 0  # t_step values tried with the SQP
     min_friction_margin: float = math.inf  # m/s^2 over the 500 Hz samples (inf: no objects)
     min_normal_acceleration: float = math.inf  # m/s^2 over the 500 Hz samples
+    # True when the t_step search closed its bracket: no feasible trajectory is more than
+    # horizon * t_step_tolerance shorter. False for a requested duration, and when the time
+    # limit ended the search first (the trajectory is feasible and verified all the same).
+    time_optimal: bool = False
+    # s: no trajectory of this duration or shorter was found feasible (the joint-limit bound,
+    # or the longest t_step the SQP found infeasible, times H); the optimum lies between it
+    # and `duration`.
+    duration_infeasible_below: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -259,10 +327,25 @@ class TransportPlanner:
 
     # Public API ----------------------------------------------------------------------------
     def plan(self, problem: TransportProblem) -> PlanResult:
-        """The fastest (or the requested-duration) trajectory; never raises for infeasibility."""
+        """The fastest (or the requested-duration) trajectory; never raises for infeasibility.
+
+        The time limit (problem.max_planning_time, capped by settings.max_planning_time) is
+        checked before every QP, linearisation and 500 Hz check, so a plan overruns it by at
+        most one of those. When it ends the search, the fastest verified trajectory found so
+        far is returned with success, time_optimal False and the bracket the optimum lies in;
+        a plan fails on time only when nothing feasible was found.
+        """
         settings = self.settings
         clock_start = time.perf_counter()
-        deadline = clock_start + settings.max_planning_time
+        requested_limit = problem.max_planning_time
+        if not (math.isfinite(requested_limit) and requested_limit >= 0.0):
+            return PlanResult(
+                False, f"max_planning_time must be >= 0 s (0: the planner's default), got {requested_limit}"
+            )
+        time_limit = settings.max_planning_time
+        if requested_limit > 0:
+            time_limit = min(requested_limit, time_limit)
+        deadline = clock_start + time_limit
         q_start = np.asarray(problem.q_start, dtype=float)
         q_goal = np.asarray(problem.q_goal, dtype=float)
         for name, q in (("start", q_start), ("goal", q_goal)):
@@ -273,15 +356,19 @@ class TransportPlanner:
         extra_points: list[float] = []
         self._multipliers = None
         totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
+        horizon = settings.horizon
 
         def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
+            if time.perf_counter() > deadline:
+                return _Outcome(False, None, _TIME_LIMIT, 0, 0)
             outcome = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points).run(warm, deadline)
             totals["iterations"] += outcome.iterations
             totals["qp_solves"] += outcome.qp_solves
             totals["steps"] += 1
             return outcome
 
-        def result(success: bool, message: str, t_step=math.nan, outcome: _Outcome | None = None) -> PlanResult:
+        def result(success: bool, message: str, t_step=math.nan, outcome: _Outcome | None = None,
+                   time_optimal: bool = False, infeasible_below: float = 0.0) -> PlanResult:
             plan = PlanResult(
                 success,
                 message,
@@ -289,6 +376,8 @@ class TransportPlanner:
                 sqp_iterations=totals["iterations"],
                 qp_solves=totals["qp_solves"],
                 search_steps=totals["steps"],
+                time_optimal=time_optimal,
+                duration_infeasible_below=infeasible_below,
             )
             if outcome is not None and outcome.u is not None:
                 plan.t_step = t_step
@@ -300,50 +389,82 @@ class TransportPlanner:
 
         if problem.duration < 0 or not math.isfinite(problem.duration):
             return result(False, f"duration must be >= 0 s (0: time-optimal), got {problem.duration}")
-        target = problem.duration / settings.horizon  # 0: time-optimal
+        bound = self.joint_limit_bound(q_start, q_goal)  # s, no trajectory is shorter
+        target = problem.duration / horizon  # 0: time-optimal
         if target > 0:
+            if problem.duration < bound:
+                return result(
+                    False,
+                    f"no trajectory of {problem.duration:.4f} s satisfies the constraints: the joint limits need at "
+                    f"least {bound:.4f} s (the slowest joint's time-optimal rest-to-rest move)",
+                    infeasible_below=bound,
+                )
             # The requested duration straight from the initial guess; near the fastest possible
             # duration that SQP may not find a feasible point, and the search below shrinks to
             # it from a feasible longer trajectory instead (the paper: "stop shrinking there").
             outcome = attempt(target, self._initial_guess(q_start, q_goal, target))
-            below_bound = problem.duration < self.joint_limit_bound(q_start, q_goal)  # provably infeasible
-            if outcome.feasible or below_bound or target >= settings.initial_t_step or outcome.reason == _TIME_LIMIT:
-                return self._requested(result, problem.duration, target, outcome)
+            if outcome.feasible or target >= settings.initial_t_step or outcome.reason == _TIME_LIMIT:
+                return self._requested(result, problem.duration, target, outcome, time_limit, bound)
 
         high = settings.initial_t_step
         best = attempt(high, self._initial_guess(q_start, q_goal, high))
         if not best.feasible:
+            if best.reason == _TIME_LIMIT:
+                return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
             return result(False, f"no feasible trajectory even at t_step = {high} s: {best.reason}")
         best_t, low = high, target
-        bound = self.joint_limit_bound(q_start, q_goal) / settings.horizon
+        bound_step = bound / horizon
+        timed_out = False
         while high - low >= settings.t_step_tolerance:
             mid = 0.5 * (low + high)
-            if mid < bound:  # provably infeasible: no SQP needed
+            if mid < bound_step:  # provably infeasible: no SQP needed
                 low = mid
                 continue
-            outcome = attempt(mid, best.u * (best_t / mid) ** 2) if time.perf_counter() < deadline else None
-            if outcome is None or outcome.reason == _TIME_LIMIT:
-                return result(
-                    False,
-                    f"{_TIME_LIMIT} ({settings.max_planning_time} s) before the search converged; "
-                    f"the best so far took {best_t * settings.horizon:.4f} s",
-                )
+            outcome = attempt(mid, best.u * (best_t / mid) ** 2)
+            if outcome.reason == _TIME_LIMIT:
+                timed_out = True
+                break
             if outcome.feasible:
                 best, best_t, high = outcome, mid, mid
             else:
                 low = mid
+        infeasible_below = max(low * horizon, bound)
+        if timed_out:
+            if target > 0:
+                return result(
+                    False,
+                    f"{_TIME_LIMIT} ({time_limit:g} s) before a trajectory of the requested {problem.duration:.4f} s "
+                    f"was found; the fastest feasible one found takes {best_t * horizon:.4f} s",
+                    infeasible_below=infeasible_below,
+                )
+            return result(
+                True,
+                f"not proven time-optimal: {_TIME_LIMIT} ({time_limit:g} s) before the search converged; none "
+                f"found feasible at or below {infeasible_below:.4f} s",
+                best_t, best, time_optimal=False, infeasible_below=infeasible_below,
+            )
         if target > 0:  # the requested duration itself, from the feasible trajectory just above it
-            return self._requested(result, problem.duration, target, attempt(target, best.u * (best_t / target) ** 2))
+            outcome = attempt(target, best.u * (best_t / target) ** 2)
+            return self._requested(result, problem.duration, target, outcome, time_limit, bound)
         polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
         if polished is not None:
             best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
-        return result(True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best)
+        return result(
+            True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best,
+            time_optimal=True, infeasible_below=infeasible_below,
+        )
 
     @staticmethod
-    def _requested(result, duration: float, t_step: float, outcome: _Outcome) -> PlanResult:
+    def _requested(
+        result, duration: float, t_step: float, outcome: _Outcome, time_limit: float, bound: float
+    ) -> PlanResult:
         if outcome.feasible:
-            return result(True, f"planned the requested {duration:.4f} s", t_step, outcome)
-        return result(False, f"no trajectory of {duration:.4f} s satisfies the constraints: {outcome.reason}")
+            return result(True, f"planned the requested {duration:.4f} s", t_step, outcome, infeasible_below=bound)
+        if outcome.reason == _TIME_LIMIT:
+            message = f"{_TIME_LIMIT} ({time_limit:g} s) before a trajectory of {duration:.4f} s was found"
+        else:
+            message = f"no trajectory of {duration:.4f} s satisfies the constraints: {outcome.reason}"
+        return result(False, message, infeasible_below=bound)
 
     def states(self, q_start: np.ndarray, u: np.ndarray, t_step: float):
         """(q, qd, qdd) at the H+1 waypoints for the free accelerations u (K, 6)."""
@@ -479,6 +600,7 @@ class _FixedStepSQP:
         )
         self.extra_points = extra_points
         self.jerk_weight = settings.search_jerk_weight
+        self.deadline = math.inf  # perf_counter() time; run() and polish() set it
         self._set_points()
 
     def _set_points(self) -> None:
@@ -634,6 +756,9 @@ class _FixedStepSQP:
         offset = rows[:, :n_u] @ self.w_goal  # what w_goal contributes to each row
         solves = 0
         for _ in range(6):
+            if time.perf_counter() > self.deadline:
+                self.duals = None
+                return _TIMED_OUT, None, None, solves
             selected = rows[working]
             reduced_rows = np.empty((len(selected), n_reduced + 1))
             reduced_rows[:, :n_reduced] = selected[:, :n_u] @ basis
@@ -668,10 +793,17 @@ class _FixedStepSQP:
         self.duals = None
         return proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED, None, None, solves
 
+    def _out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline
+
     def run(self, warm, deadline) -> _Outcome:
+        """The SQP from `warm` (K, 6) until feasible and verified at 500 Hz, judged infeasible, or `deadline`."""
         settings = self.settings
+        self.deadline = deadline
         u = np.clip(np.asarray(warm, dtype=float).reshape(self.k, self.n), -self.a_max, self.a_max)
         values = self._values(u)
+        if self._out_of_time():
+            return _Outcome(False, None, _TIME_LIMIT, 0, 0)
         if self._violation(values) == 0.0 and self._meets_joint_rows(u):
             # Already feasible (typically the last solution, slowed down): no QP needed.
             ok, margin, normal, _ = self.planner._verify(
@@ -684,7 +816,7 @@ class _FixedStepSQP:
         history: list[float] = []
         slack_history: list[float] = []
         while iterations < settings.max_sqp_iterations:
-            if time.perf_counter() > deadline:
+            if self._out_of_time():
                 return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
             iterations += 1
             rows, low, high, unit = self._rows(u)
@@ -692,6 +824,8 @@ class _FixedStepSQP:
             for _ in range(3):
                 status, w_new, sigma, solves = self._solve_qp(u, values, proximal, rows, low, high, unit)
                 qp_solves += solves
+                if status is _TIMED_OUT:
+                    return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
                 if status == proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
                     return _Outcome(False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves)
                 if w_new is None:
@@ -728,6 +862,8 @@ class _FixedStepSQP:
             # A warm start may break the joint-space rows (accelerations clipped, jerk grown by
             # the rescaling); a fraction of the QP step then still breaks them a little.
             if current == 0.0 and self._meets_joint_rows(u):
+                if self._out_of_time():
+                    return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
                 ok, margin, normal, worst = self.planner._verify(
                     self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
                 )
@@ -766,12 +902,13 @@ class _FixedStepSQP:
         Returns (u, min margin, min normal) verified at 500 Hz, or None if nothing improved.
         """
         settings = self.settings
+        self.deadline = deadline
         self.jerk_weight = 1.0
         values = self._values(u)
         start_cost = cost = self._jerk_cost(u)
         proximal = settings.proximal_weight
         for _ in range(settings.polish_iterations):
-            if time.perf_counter() > deadline:
+            if self._out_of_time():
                 break
             rows, low, high, unit = self._rows(u)
             _, w_new, _, _ = self._solve_qp(u, values, proximal, rows, low, high, unit)
@@ -789,7 +926,7 @@ class _FixedStepSQP:
             u, values, cost = u_try, values_try, self._jerk_cost(u_try)
             if improvement < 1e-3 * start_cost:
                 break
-        if cost >= start_cost:
+        if cost >= start_cost or self._out_of_time():
             return None
         ok, margin, normal, _ = self.planner._verify(
             self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
