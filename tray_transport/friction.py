@@ -398,11 +398,19 @@ def cone_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedObje
     return slides_at
 
 
+MAX_CURVE_POINTS = 4096  # samples of a friction curve: 1 mm/s spacing up to 4 m/s, 200 KiB of interpolant
+
+
 class SampledFrictionScale:
     """alpha(speed) from a sampled curve (speeds in m/s increasing, alphas), C^1 via PCHIP.
 
     Held constant beyond the sampled speeds (derivative 0), so the planner never
     extrapolates a trend it was not trained on.
+
+    alpha is a reduction of the measured friction, so every sample must lie in (0, 1]: a
+    model may make the planner more careful than Coulomb, never less. PCHIP does not
+    overshoot (on each interval it stays between the samples at its ends), so the whole
+    curve then lies in (0, 1]. At most MAX_CURVE_POINTS samples. ValueError says what is wrong.
     """
 
     def __init__(self, speeds, alphas):
@@ -411,12 +419,19 @@ class SampledFrictionScale:
         speeds, alphas = np.asarray(speeds, dtype=float), np.asarray(alphas, dtype=float)
         if speeds.ndim != 1 or speeds.shape != alphas.shape or len(speeds) < 2:
             raise ValueError("a sampled friction curve needs >= 2 speeds and as many alphas")
+        if len(speeds) > MAX_CURVE_POINTS:
+            raise ValueError(f"a sampled friction curve has {len(speeds)} points; at most {MAX_CURVE_POINTS} are taken")
         if not (np.all(np.isfinite(speeds)) and np.all(np.isfinite(alphas))):
             raise ValueError("a sampled friction curve must be finite")
         if np.any(np.diff(speeds) <= 0.0) or speeds[0] < 0.0:
             raise ValueError("speeds of a friction curve must be >= 0 and strictly increasing")
-        if np.any(alphas <= 0.0):
-            raise ValueError("alphas of a friction curve must be > 0")
+        outside = (alphas <= 0.0) | (alphas > 1.0)
+        if np.any(outside):
+            worst = int(np.argmax(outside))
+            raise ValueError(
+                f"alphas of a friction curve must be in (0, 1] (a reduction of the measured friction): "
+                f"alpha = {alphas[worst]:.6g} at {speeds[worst]:.4g} m/s"
+            )
         self.speeds, self.alphas = speeds, alphas
         self._curve = PchipInterpolator(speeds, alphas, extrapolate=False)
         self._slope = self._curve.derivative()
