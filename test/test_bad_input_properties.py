@@ -6,6 +6,7 @@ Examples are derandomised so that every run (CI included) checks the same 300 ca
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -15,7 +16,13 @@ from tray_transport.friction import TransportedObject
 from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg
 from tray_transport.robot import TrayRobot
 from tray_transport.trajectory import TrajectoryRejected, validate
-from tray_transport.transport_request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
+from tray_transport.transport_request import (
+    QUATERNION_TOLERANCE,
+    RequestError,
+    TransportRequest,
+    build_problem,
+    pose_from_position_quaternion,
+)
 
 ROBOT = TrayRobot()
 SEED = np.array([0.55, -2.75, -1.07, -0.88, -1.57, -2.1])
@@ -98,3 +105,20 @@ def test_any_joint_trajectory_is_accepted_or_rejected_with_a_reason(joint_names,
         validate(trajectory, UR_JOINT_NAMES, ROBOT.lower, ROBOT.upper, ROBOT.velocity_limit)
     except TrajectoryRejected as error:
         assert str(error)
+
+
+@pytest.mark.parametrize("norm_error", [0.99e-4, -0.99e-4, 1.01e-4, -1.01e-4, 1e-3, -1e-3])
+def test_a_quaternion_is_refused_exactly_when_its_norm_is_off_by_more_than_the_tolerance(norm_error):
+    unit = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+    quaternion = unit * (1.0 + norm_error)
+    if abs(norm_error) > QUATERNION_TOLERANCE:
+        with pytest.raises(RequestError, match=r"it must be a unit quaternion \(\| \|q\| - 1 \| <= 0.0001\)"):
+            pose_from_position_quaternion((0.1, 0.6, 0.2), quaternion, "goal")
+    else:  # accepted and normalised: the rotation of the unit quaternion
+        pose = pose_from_position_quaternion((0.1, 0.6, 0.2), quaternion, "goal")
+        np.testing.assert_allclose(pose, pose_from_position_quaternion((0.1, 0.6, 0.2), unit, "goal"), atol=1e-12)
+        np.testing.assert_allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3), atol=1e-12)
+
+
+def test_a_quaternion_written_with_four_decimals_is_accepted():
+    pose_from_position_quaternion((0.1, 0.6, 0.2), (0.0, 0.0, 0.7071, 0.7071), "goal")  # norm 0.99999

@@ -141,7 +141,8 @@ def nodes(tmp_path_factory):
                                        "-p", f"data_dir:={data / 'noise'}", "-p", "report_period:=0.3"),
         "trainer": NodeProcess.module("tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}",
                                       "-p", "epochs:=200"),
-        "planner": NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml")),
+        "planner": NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+                                      "-p", f"models_dir:={data}"),  # where the test saves its weights
     }
     for name, ready in (("detector", "slip detector up"), ("trainer", "trainer up"), ("planner", "serving /plan_transport")):
         procs[name].wait_for_line(ready, timeout=60)
@@ -242,6 +243,10 @@ def test_bad_joint_states_and_trajectories_leave_the_detector_running(ros_node, 
 def test_bad_joint_states_and_models_leave_the_planner_serving(ros_node, nodes):
     planner = nodes["planner"]
     states = publisher(ros_node, JointState, "/joint_states")
+    deadline = time.monotonic() + 20  # the detector subscribes too: wait for the planner's listener as well
+    while states.get_subscription_count() < 2:
+        assert time.monotonic() < deadline, "the planner does not subscribe to /joint_states"
+        time.sleep(0.02)
     current = paper_request(start_from_current_state=True, duration=1.5)
     states.publish(joint_state(3 * 10**12, positions=[math.inf] * 6))
     planner.wait_for_line("ignoring a joint state")  # these, or the detector test's (one warning per 5 s)

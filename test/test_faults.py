@@ -40,7 +40,9 @@ from tray_transport.recording import bag_paths, read_bag
 from tray_transport.robot import TrayRobot, level_tray_pose
 
 DRIVER = ("tray_transport.nodes.mock_ur5e_driver",)
-PLANNER = ("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
+def planner_args(data_dir):  # weights only from the trainer's models directory
+    return ("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+            "-p", f"models_dir:={data_dir / 'trainer' / 'models'}")
 
 
 def trainer_args(data_dir):
@@ -84,7 +86,7 @@ def cell(tmp_path_factory):
     model.save(data / "trainer" / "models" / "pla_v1.pt")
     (data / "trainer" / "models" / "pla_v2.pt").write_bytes(b"not a model")
     procs = {
-        "driver": start(DRIVER), "planner": start(PLANNER), "mic": start(mic_args(data / "recordings")),
+        "driver": start(DRIVER), "planner": start(planner_args(data)), "mic": start(mic_args(data / "recordings")),
         "trainer": start(trainer_args(data / "trainer")), "detector": start(detector_args(data / "noise")),
     }
     for process in procs.values():
@@ -236,7 +238,7 @@ def test_kill_9_of_the_planner_mid_plan_and_it_serves_again(ros_node, cell):
     ros_node.destroy_client(client)
     assert all_alive(cell, "driver", "mic", "trainer", "detector")
     restarted_at = time.monotonic()
-    cell["planner"] = start(PLANNER)
+    cell["planner"] = start(planner_args(cell["data"]))
     response = until_answered(ros_node, request())
     assert response.success, response.message
     print(f"\nplanner kill -9: serving again {time.monotonic() - restarted_at:.2f} s after the restart")

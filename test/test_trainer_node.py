@@ -27,7 +27,9 @@ def start_trainer(data_dir):
 @pytest.fixture(scope="module")
 def processes(tmp_path_factory):
     data_dir = tmp_path_factory.mktemp("trainer")
-    planner = NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
+    # The planner reads weights only from the trainer's models directory.
+    planner = NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+                                 "-p", f"models_dir:={data_dir / 'models'}")
     planner.wait_for_line("serving /plan_transport", timeout=30)
     trainer = start_trainer(data_dir)
     state = {"planner": planner, "trainer": trainer, "data_dir": data_dir}

@@ -24,7 +24,9 @@ from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected, s
 
 MAX_OBJECTS = 32  # each object adds 2 constraints per point; more is not a tray of objects
 MAX_DURATION = 60.0  # s
-QUATERNION_TOLERANCE = 1e-3  # | |q| - 1 | allowed
+# | |q| - 1 | allowed: a unit quaternion written with 4 decimals passes (its norm is off by up
+# to 1e-4), one of norm 1.001 is refused; what passes is normalised.
+QUATERNION_TOLERANCE = 1e-4
 
 
 class RequestError(ValueError):
@@ -33,7 +35,10 @@ class RequestError(ValueError):
 
 @dataclasses.dataclass
 class TransportRequest:
-    """start_pose None: start from the current joint state. Poses are 4x4 in `frame`."""
+    """start_pose None: start from the current joint state. Poses are 4x4 in `frame`.
+
+    max_planning_time: s; 0 asks for the planner's default, which also caps it.
+    """
 
     goal_pose: np.ndarray
     goal_frame: str
@@ -42,6 +47,7 @@ class TransportRequest:
     duration: float = 0.0
     start_pose: np.ndarray | None = None
     start_frame: str = "base"
+    max_planning_time: float = 0.0
 
 
 def pose_from_position_quaternion(position, quaternion_xyzw, what: str) -> np.ndarray:
@@ -55,7 +61,10 @@ def pose_from_position_quaternion(position, quaternion_xyzw, what: str) -> np.nd
     largest = float(np.abs(quaternion).max())
     norm = largest * float(np.linalg.norm(quaternion / largest)) if largest > 0.0 else 0.0  # no overflow
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-        raise RequestError(f"{what} orientation quaternion has norm {norm:.6g}; it must be a unit quaternion")
+        raise RequestError(
+            f"{what} orientation quaternion has norm {norm:.6g}; it must be a unit quaternion "
+            f"(| |q| - 1 | <= {QUATERNION_TOLERANCE:g})"
+        )
     x, y, z, w = quaternion / norm
     pose = np.eye(4)
     pose[:3, :3] = [
@@ -125,6 +134,10 @@ def build_problem(
         raise RequestError(f"duration must be >= 0 s (0: time-optimal), got {request.duration}")
     if request.duration > MAX_DURATION:
         raise RequestError(f"duration {request.duration} s exceeds the {MAX_DURATION} s limit")
+    if not math.isfinite(request.max_planning_time) or request.max_planning_time < 0.0:
+        raise RequestError(
+            f"max_planning_time must be >= 0 s (0: the planner's default), got {request.max_planning_time}"
+        )
     for what, frame in (("goal", request.goal_frame), ("start", request.start_frame)):
         if (what == "goal" or request.start_pose is not None) and frame not in FRAMES:
             raise RequestError(f"unknown {what} frame '{frame}': use one of {FRAMES}")
@@ -160,7 +173,9 @@ def build_problem(
             if np.any(row < 0.0):
                 name = request.objects[int(np.argmin(row))].name
                 raise RequestError(f"object '{name}' slides at the {end} pose even at rest: the tray is tilted too far")
-    return TransportProblem(q_start, q_goal, list(request.objects), friction, request.duration)
+    return TransportProblem(
+        q_start, q_goal, list(request.objects), friction, request.duration, request.max_planning_time
+    )
 
 
 

@@ -5,6 +5,14 @@ SQP of tray_transport.planner. Listens to /joint_states (for "start from the cur
 state") and to /friction_model (transient local) for learned friction models, which take
 effect for the next request without a restart.
 
+Parameters: every field of tray_transport.planner.PlannerSettings, declared from its
+metadata (description, range), plus the node's own below; config/planner.yaml overrides them.
+
+Friction models are checked by tray_transport.friction_intake before they are taken (alpha
+in (0, 1], bounded curves, weights only from regular files under `models_dir`); a refused
+one is logged with the reason and the previous model stays. Weights are read and loaded on
+a worker thread, so a slow or hostile file never holds up the models that follow.
+
 Callback groups: the service runs in its own mutually exclusive group (one plan at a time),
 /friction_model in another, on a multi-threaded executor, so a long plan never delays a
 newly trained model. /joint_states (500 Hz, 2,850 Hz from the mock in fast mode) arrive on a
@@ -14,13 +22,16 @@ multi-threaded executor costs ~3x more per message, and the states never wait fo
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import itertools
 import math
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
@@ -31,7 +42,7 @@ from tray_transport_interfaces.srv import PlanTransport
 
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
 from tray_transport.friction import FrictionModel, SampledFrictionScale
-from tray_transport.learning import load_alpha
+from tray_transport.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
 from tray_transport.nodes.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.nodes.draining import create_draining_subscription
 from tray_transport.nodes.runner import run_node
@@ -45,40 +56,30 @@ from tray_transport.transport_request import (
     pose_from_position_quaternion,
 )
 
-SETTING_DESCRIPTIONS = {
-    "horizon": "H, steps of the trajectory",
-    "initial_t_step": "Upper end of the t_step search, s (the paper: 0.25)",
-    "t_step_tolerance": "The search stops when t_step changes by less than this, s",
-    "acceleration_limit": "Joint acceleration limit, rad/s^2 (every joint)",
-    "jerk_limit": "Joint jerk limit, rad/s^3 (every joint)",
-    "velocity_scale": "Fraction of the URDF joint velocity limits used",
-    "interior_points": "Friction constraint points inside every step",
-    "friction_buffer": "The linearised cone asks for at least this margin, m/s^2",
-    "lift_off_epsilon": "Lower bound on the normal acceleration a.n, m/s^2",
-    "penalty": "Exact-penalty weight on the friction slack, per m/s^2",
-    "proximal_weight": "Weight of the proximal step term (accelerations scaled by their limit)",
-    "max_sqp_iterations": "SQP iterations allowed at one t_step",
-    "search_jerk_weight": "Jerk cost weight during the t_step search",
-    "polish_iterations": "Jerk-minimising SQP iterations at the final t_step",
-    "max_verification_rounds": "500 Hz checks that may add constraint points, per t_step",
-    "check_rate": "Rate of the final check of the executed motion, Hz (the controller's)",
-    "max_planning_time": "A plan gives up after this long, s",
-    "working_band": "QP rows this close to their bound (in their unit) enter the working set",
-    "friction_band_unit": "Unit of the friction rows' slack for the working band, m/s^2",
-}
+RESERVED_MODEL_NAMES = ("none", "coulomb", "learned")
+
+
+def setting_descriptor(field: dataclasses.Field) -> ParameterDescriptor:
+    """The read-only parameter descriptor of a PlannerSettings field: its description and range."""
+    descriptor = ParameterDescriptor(description=field.metadata["description"], read_only=True)
+    low, high = field.metadata["range"]
+    if low is not None and high is not None:
+        if isinstance(field.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
+            ]
+    return descriptor
 
 
 class PlannerNode(Node):
-    def __init__(self):
-        super().__init__("planner")
-        defaults = PlannerSettings()
+    def __init__(self, **node_options):
+        """node_options: passed to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("planner", **node_options)
         for field in dataclasses.fields(PlannerSettings):
-            if field.name in SETTING_DESCRIPTIONS:
-                self.declare_parameter(
-                    field.name,
-                    getattr(defaults, field.name),
-                    ParameterDescriptor(description=SETTING_DESCRIPTIONS[field.name], read_only=True),
-                )
+            default = list(field.default) if isinstance(field.default, tuple) else field.default
+            self.declare_parameter(field.name, default, setting_descriptor(field))
         self.declare_parameter(
             "robot_config", "", ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True)
         )
@@ -98,21 +99,38 @@ class PlannerNode(Node):
                 read_only=True,
             ),
         )
+        self.declare_parameter(
+            "models_dir",
+            str(default_models_dir()),
+            ParameterDescriptor(
+                description="Friction model weights are read only from regular files under this directory "
+                "(the trainer's <data_dir>/models; '~' is expanded)",
+                read_only=True,
+            ),
+        )
         self.joint_state_timeout = self.get_parameter("joint_state_timeout").value
+        self.models_dir = Path(self.get_parameter("models_dir").value).expanduser()
         settings = PlannerSettings(
-            **{name: self.get_parameter(name).value for name in SETTING_DESCRIPTIONS}
+            **{
+                field.name: (tuple if isinstance(field.default, tuple) else type(field.default))(
+                    self.get_parameter(field.name).value
+                )
+                for field in dataclasses.fields(PlannerSettings)
+            }
         )
         config = RobotConfig.load(self.get_parameter("robot_config").value or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.planner = TransportPlanner(self.robot, settings)
         self.seed = np.array(self.get_parameter("ik_seed").value, dtype=float)
 
-        self._lock = threading.Lock()  # guards the joint state and the model table
+        self._lock = threading.Lock()  # guards the joint state
         self._joint_state: np.ndarray | None = None
         self._joint_state_received = 0.0  # time.monotonic() of its arrival
         self._joint_state_check = JointStateCheck(self.robot.joint_names, self.joint_state_timeout)
-        self._models: dict[str, FrictionModel] = {}
-        self._current_model: str | None = None
+        self.models = FrictionModelTable()
+        self._model_messages = itertools.count(1)  # arrival order of /friction_model messages
+        # One worker: weight files are read and loaded in arrival order, off the model callback.
+        self._weights_loader = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="model_loader")
 
         topics = MutuallyExclusiveCallbackGroup()
         # Named after this node and deaf to the command line's remaps (a `__node:=` remap would
@@ -137,7 +155,8 @@ class PlannerNode(Node):
         )
         self.get_logger().info(
             f"serving /plan_transport (H = {settings.horizon}, a_max = {settings.acceleration_limit} rad/s^2, "
-            f"j_max = {settings.jerk_limit} rad/s^3)"
+            f"j_max = {settings.jerk_limit} rad/s^3, max_planning_time {settings.max_planning_time} s, "
+            f"models from {self.models_dir})"
         )
 
     def _on_joint_state(self, msg: JointState) -> None:
@@ -153,22 +172,42 @@ class PlannerNode(Node):
             self._joint_state, self._joint_state_received = q, arrival
 
     def _on_friction_model(self, msg: FrictionModelMsg) -> None:
-        if not msg.name or msg.name in ("none", "coulomb", "learned"):
-            self.get_logger().error(f"ignoring a friction model named '{msg.name}': the name is reserved")
+        sequence = next(self._model_messages)
+        if not msg.name or msg.name in RESERVED_MODEL_NAMES:
+            self.get_logger().error(f"ignoring a friction model named '{msg.name[:80]}': the name is reserved")
             return
-        # The trained network itself when its weights are named, else the sampled curve.
+        label = f"friction model '{msg.name[:80]}' v{msg.version} ({msg.material[:80]}, mu_s {msg.mu_s})"
+        if msg.weights_path:  # the trained network itself, loaded on the worker thread
+            self._weights_loader.submit(self._load_weights, sequence, msg.name, label, msg.weights_path)
+            return
         try:
-            alpha = load_alpha(msg.weights_path).exported() if msg.weights_path else SampledFrictionScale(msg.speeds, msg.alphas)
+            alpha = SampledFrictionScale(msg.speeds, msg.alphas)
         except ValueError as error:
-            self.get_logger().error(f"ignoring friction model '{msg.name}' (the previous one stays): {error}")
+            self._refused(label, error)
             return
-        with self._lock:
-            self._models[msg.name] = FrictionModel.learned(msg.name, alpha)
-            self._current_model = msg.name
-        speeds, alphas = alpha.curve() if msg.weights_path else (alpha.speeds, alpha.alphas)
+        self._take(sequence, msg.name, label, alpha, alpha.speeds, alpha.alphas)
+
+    def _load_weights(self, sequence: int, name: str, label: str, path: str) -> None:
+        try:
+            alpha = load_weights(path, self.models_dir)
+        except ModelRefused as error:
+            self._refused(label, error)
+            return
+        except Exception as error:  # nothing a file holds may end the loader
+            self._refused(label, f"loading {path} failed: {type(error).__name__}: {error}")
+            return
+        self._take(sequence, name, label, alpha, *alpha.curve())
+
+    def _refused(self, label: str, reason) -> None:
+        self.get_logger().error(f"ignoring {label} (the previous one stays): {reason}")
+
+    def _take(self, sequence: int, name: str, label: str, alpha, speeds, alphas) -> None:
+        if not self.models.offer(sequence, FrictionModel.learned(name, alpha)):
+            self.get_logger().info(f"{label} not taken: a later model of that name arrived while it loaded")
+            return
         self.get_logger().info(
-            f"friction model '{msg.name}' v{msg.version} ({msg.material}, mu_s {msg.mu_s}) in force: "
-            f"alpha from {alphas.min():.3f} to {alphas.max():.3f} over {speeds[0]:.2f}-{speeds[-1]:.2f} m/s"
+            f"{label} in force: alpha from {alphas.min():.3f} to {alphas.max():.3f} over "
+            f"{speeds[0]:.2f}-{speeds[-1]:.2f} m/s"
         )
 
     def _request_from_msg(self, request: PlanTransport.Request) -> TransportRequest:
@@ -183,6 +222,7 @@ class PlannerNode(Node):
             objects=objects,
             friction_model=request.friction_model,
             duration=request.duration,
+            max_planning_time=request.max_planning_time,
             start_pose=None if request.start_from_current_state else pose(request.start, "start"),
             start_frame=request.start.header.frame_id,
         )
@@ -191,7 +231,7 @@ class PlannerNode(Node):
         with self._lock:
             current_q = None if self._joint_state is None else self._joint_state.copy()
             current_age = time.monotonic() - self._joint_state_received
-            models, current_model = dict(self._models), self._current_model
+        models, current_model = self.models.snapshot()
         try:
             problem = build_problem(
                 self._request_from_msg(request), self.robot, current_q, self.seed, models, current_model,
@@ -202,11 +242,17 @@ class PlannerNode(Node):
             self.get_logger().warn(f"plan request refused: {error}")
             return response
         result = self.planner.plan(problem)
+        limit = self.planner.settings.max_planning_time
+        clamped = ""
+        if problem.max_planning_time > limit:
+            clamped = f" (max_planning_time clamped to this node's {limit:g} s)"
         response.success = result.success
         response.planning_time = result.planning_time
         response.sqp_iterations = result.sqp_iterations
         response.qp_solves = result.qp_solves
         response.search_steps = result.search_steps
+        response.time_optimal = result.time_optimal
+        response.duration_infeasible_below = result.duration_infeasible_below
         if result.success:
             response.trajectory = trajectory_to_msg(result.trajectory(self.robot.joint_names))
             response.duration = result.duration
@@ -216,12 +262,12 @@ class PlannerNode(Node):
                 f"{result.message}: {result.duration:.4f} s in {result.planning_time:.3f} s planning, "
                 f"{result.sqp_iterations} SQP iterations, {result.search_steps} search steps, "
                 f"min friction margin at {self.planner.settings.check_rate:.0f} Hz "
-                f"{result.min_friction_margin:.4f} m/s^2"
+                f"{result.min_friction_margin:.4f} m/s^2{clamped}"
             )
             self.get_logger().info(f"planned '{request.friction_model}' with {len(problem.objects)} objects: {response.message}")
         else:
-            response.message = result.message
-            self.get_logger().warn(f"planning failed: {result.message}")
+            response.message = result.message + clamped
+            self.get_logger().warn(f"planning failed: {response.message}")
         return response
 
 
@@ -232,6 +278,7 @@ class PlannerNode(Node):
             pass
 
     def destroy_node(self):
+        self._weights_loader.shutdown(wait=False, cancel_futures=True)
         # The listener's thread must be out of its wait before its subscription is freed.
         self._state_executor.shutdown()
         self._state_thread.join(timeout=5.0)
