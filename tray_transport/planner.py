@@ -324,6 +324,7 @@ class TransportPlanner:
         self.n_joints = len(self.robot.joint_names)
         self._multipliers = None  # inequality multipliers of the last QP solved
         self._unit_step_cache = None
+        self._unit_step()  # built here, not in the first plan's time (100+ ms on a loaded machine)
 
     # Public API ----------------------------------------------------------------------------
     def plan(self, problem: TransportProblem) -> PlanResult:

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import threadpoolctl
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -287,6 +288,10 @@ class PlannerNode(Node):
 
 
 def main(args=None):
+    # The planner's matrices are small (at most a few hundred rows): BLAS threads cost more than
+    # they gain, and on a shared machine they multiply the planning time (the SQP's set-up took
+    # 95-160 ms with OpenBLAS's threads and 4-16 ms without, at load 16 on 2 cores).
+    threadpoolctl.threadpool_limits(1, user_api="blas")
     run_node(PlannerNode, args, make_executor=lambda: MultiThreadedExecutor(num_threads=3))
 
 
