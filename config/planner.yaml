@@ -1,7 +1,12 @@
-# Parameters of planner_node (/plan_transport). Defaults in tray_transport/planner.py.
+# Parameters of planner_node (/plan_transport). The planner's settings, with their descriptions,
+# ranges and defaults, are the fields of tray_transport.planner.PlannerSettings: planner_node
+# declares every one of them (read-only, range-checked) and this file only overrides.
 planner:
   ros__parameters:
     robot_config: ""            # empty: the package's config/ur5e.yaml
+    # Friction model weights are read only from regular files under this directory: the
+    # trainer's <data_dir>/models ("~" is expanded).
+    models_dir: ~/.ros/tray_transport/models
     joint_states_topic: /joint_states
     joint_state_timeout: 0.5    # s: start from the current state only if /joint_states is this fresh
     # Start IK preference before any /joint_states: the paper's start pose, elbow up (rad).
@@ -25,7 +30,7 @@ planner:
     polish_iterations: 8
     max_verification_rounds: 4
     check_rate: 500.0           # Hz: the controller's rate, at which the result is verified
-    max_planning_time: 10.0     # s
+    max_planning_time: 10.0     # s; then the fastest feasible trajectory found, flagged not time-optimal
     infeasible_slack_iterations: 2   # QPs in a row needing more slack than one friction buffer: infeasible
     infeasible_slack_at_once: 10.0   # one QP needing more than this many buffers of slack: infeasible
     qp_equilibration_iterations: 5   # ProxSuite's Ruiz equilibration passes per QP
