@@ -440,8 +440,8 @@ class TransportPlanner:
                 )
             return result(
                 True,
-                f"not proven time-optimal: {_TIME_LIMIT} ({time_limit:g} s) before the search converged; none "
-                f"found feasible at or below {infeasible_below:.4f} s",
+                f"not proven time-optimal: {_TIME_LIMIT} ({time_limit:g} s) before the search converged; the "
+                f"fastest lies in [{infeasible_below:.4f}, {best_t * horizon:.4f}] s",
                 best_t, best, time_optimal=False, infeasible_below=infeasible_below,
             )
         if target > 0:  # the requested duration itself, from the feasible trajectory just above it
