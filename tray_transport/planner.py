@@ -436,7 +436,7 @@ class TransportPlanner:
                     False,
                     f"{_TIME_LIMIT} ({time_limit:g} s) before a trajectory of the requested {problem.duration:.4f} s "
                     f"was found; the fastest feasible one found takes {best_t * horizon:.4f} s",
-                    infeasible_below=infeasible_below,
+                    infeasible_below=bound,  # the search stopped above the request: only the bound is known
                 )
             return result(
                 True,
