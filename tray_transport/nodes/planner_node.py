@@ -10,8 +10,8 @@ metadata (description, range), plus the node's own below; config/planner.yaml ov
 
 Friction models are checked by tray_transport.friction_intake before they are taken (alpha
 in (0, 1], bounded curves, weights only from regular files under `models_dir`); a refused
-one is logged with the reason and the previous model stays. Weights are read and loaded on
-a worker thread, so a slow or hostile file never holds up the models that follow.
+one is logged with the reason and the previous model stays. They are checked and taken on a
+worker thread in arrival order, so a slow or hostile file never holds up the callback.
 
 Callback groups: the service runs in its own mutually exclusive group (one plan at a time),
 /friction_model in another, on a multi-threaded executor, so a long plan never delays a
@@ -42,7 +42,7 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
 from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
-from tray_transport.friction import FrictionModel, SampledFrictionScale
+from tray_transport.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
 from tray_transport.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
 from tray_transport.nodes.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.nodes.draining import create_draining_subscription
@@ -130,8 +130,11 @@ class PlannerNode(Node):
         self._joint_state_check = JointStateCheck(self.robot.joint_names, self.joint_state_timeout)
         self.models = FrictionModelTable()
         self._model_messages = itertools.count(1)  # arrival order of /friction_model messages
-        # One worker: weight files are read and loaded in arrival order, off the model callback.
-        self._weights_loader = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="model_loader")
+        # One worker checks and takes every model in arrival order, off the model callback: a
+        # weights file never holds up the callback, and a model's memory is made and freed on
+        # one thread (made on the executor's threads, 100 models after 10 grew the RSS by 1.7-6.4
+        # MiB; on one thread by 0.4-2.6 MiB).
+        self._model_worker = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="models")
 
         topics = MutuallyExclusiveCallbackGroup()
         # Named after this node and deaf to the command line's remaps (a `__node:=` remap would
@@ -178,15 +181,21 @@ class PlannerNode(Node):
             self.get_logger().error(f"ignoring a friction model named '{msg.name[:80]}': the name is reserved")
             return
         label = f"friction model '{msg.name[:80]}' v{msg.version} ({msg.material[:80]}, mu_s {msg.mu_s})"
-        if msg.weights_path:  # the trained network itself, loaded on the worker thread
-            self._weights_loader.submit(self._load_weights, sequence, msg.name, label, msg.weights_path)
-            return
+        if msg.weights_path:  # the trained network itself
+            self._model_worker.submit(self._load_weights, sequence, msg.name, label, msg.weights_path)
+        elif len(msg.speeds) > MAX_CURVE_POINTS or len(msg.alphas) > MAX_CURVE_POINTS:  # not even queued
+            self._refused(label, f"a sampled friction curve has {max(len(msg.speeds), len(msg.alphas))} points; "
+                                 f"at most {MAX_CURVE_POINTS} are taken")
+        else:
+            self._model_worker.submit(self._load_curve, sequence, msg.name, label, msg.speeds, msg.alphas)
+
+    def _load_curve(self, sequence: int, name: str, label: str, speeds, alphas) -> None:
         try:
-            alpha = SampledFrictionScale(msg.speeds, msg.alphas)
+            alpha = SampledFrictionScale(speeds, alphas)
         except ValueError as error:
             self._refused(label, error)
             return
-        self._take(sequence, msg.name, label, alpha, alpha.speeds, alpha.alphas)
+        self._take(sequence, name, label, alpha, alpha.speeds, alpha.alphas)
 
     def _load_weights(self, sequence: int, name: str, label: str, path: str) -> None:
         try:
@@ -279,7 +288,7 @@ class PlannerNode(Node):
             pass
 
     def destroy_node(self):
-        self._weights_loader.shutdown(wait=False, cancel_futures=True)
+        self._model_worker.shutdown(wait=False, cancel_futures=True)
         # The listener's thread must be out of its wait before its subscription is freed.
         self._state_executor.shutdown()
         self._state_thread.join(timeout=5.0)
