@@ -40,7 +40,9 @@ from tray_transport.recording import bag_paths, read_bag
 from tray_transport.robot import TrayRobot, level_tray_pose
 
 DRIVER = ("tray_transport.nodes.mock_ur5e_driver",)
-PLANNER = ("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
+def planner_args(data_dir):  # weights only from the trainer's models directory
+    return ("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+            "-p", f"models_dir:={data_dir / 'trainer' / 'models'}")
 
 
 def trainer_args(data_dir):
@@ -84,7 +86,7 @@ def cell(tmp_path_factory):
     model.save(data / "trainer" / "models" / "pla_v1.pt")
     (data / "trainer" / "models" / "pla_v2.pt").write_bytes(b"not a model")
     procs = {
-        "driver": start(DRIVER), "planner": start(PLANNER), "mic": start(mic_args(data / "recordings")),
+        "driver": start(DRIVER), "planner": start(planner_args(data)), "mic": start(mic_args(data / "recordings")),
         "trainer": start(trainer_args(data / "trainer")), "detector": start(detector_args(data / "noise")),
     }
     for process in procs.values():
@@ -236,7 +238,7 @@ def test_kill_9_of_the_planner_mid_plan_and_it_serves_again(ros_node, cell):
     ros_node.destroy_client(client)
     assert all_alive(cell, "driver", "mic", "trainer", "detector")
     restarted_at = time.monotonic()
-    cell["planner"] = start(PLANNER)
+    cell["planner"] = start(planner_args(cell["data"]))
     response = until_answered(ros_node, request())
     assert response.success, response.message
     print(f"\nplanner kill -9: serving again {time.monotonic() - restarted_at:.2f} s after the restart")
@@ -377,7 +379,7 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     ros_node.destroy_subscription(audio)
 
 
-def test_a_plan_over_its_time_limit_fails_clearly_and_on_time():
+def test_a_plan_over_its_time_limit_ends_on_time_with_the_best_it_found():
     robot = TrayRobot()
     q0 = np.array(PAPER_START_POSITIONS)
     q_goal = robot.ik_tray_nearest(level_tray_pose((0.15, 0.80, 0.20)), seed=q0)
@@ -387,6 +389,11 @@ def test_a_plan_over_its_time_limit_fails_clearly_and_on_time():
         started = time.perf_counter()
         result = planner.plan(TransportProblem(q0, q_goal, objects, FrictionModel.coulomb()))
         elapsed = time.perf_counter() - started
-        print(f"\nplanning time limit {limit} s: failed after {elapsed:.3f} s")
-        assert not result.success and "planning time limit reached" in result.message
-        assert elapsed <= limit + 0.15  # one SQP iteration past the deadline at most, on a loaded 2-core machine
+        print(f"\nplanning time limit {limit} s: answered after {elapsed:.3f} s: {result.message}")
+        # The fastest verified trajectory found so far, flagged; a failure only when none was found.
+        if result.success:
+            assert not result.time_optimal and "not proven time-optimal" in result.message
+            assert result.duration_infeasible_below < result.duration
+        else:
+            assert "before any feasible trajectory was found" in result.message
+        assert elapsed <= limit + 0.15  # one QP past the deadline at most, on a loaded 2-core machine
