@@ -8,7 +8,7 @@ acceleration_limits: [1.5, 2.5]   # m/s^2 along the line
 jerk_limits: [5.5, 10.0]          # m/s^3 along the line
 executions_per_direction: 3
 object_free_checks_per_direction: 0
-start_delay: 0.3                # s
+start_delay: 0.5               # s from sending a trajectory to its start (the driver refuses late ones)
 settle_time: 0.3                # s
 objects:
   - {name: cube, material: PLA, mu_s: 0.21, mass: 0.1, centroid: [0.0, 0.0, 0.025]}

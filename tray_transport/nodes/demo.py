@@ -60,7 +60,7 @@ from tray_transport.nodes.conversions import (
 from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
 from tray_transport.robot import TrayRobot, level_tray_pose
 
-START_DELAY = 0.3  # s from sending a trajectory to its start
+START_DELAY = 0.5  # s from sending a trajectory to its start: the driver refuses one that arrives late
 SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
 REPOSITION_SPEED = 2.0  # rad/s, peak of the farthest joint on the way back to the start (UR5e: pi)
 TILT_MOVE = 0.3  # s per tilt step of the mu_s measurement
@@ -317,7 +317,8 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         # for them).
         phase_done("training")
         progress("4. transports: starting planner_node")
-        processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml")
+        processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml",
+                        {"models_dir": str(out_dir / "trainer" / "models")})
         results["planning_failures"] = []
         results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
         phase_done("transports")
