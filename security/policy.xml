@@ -105,6 +105,7 @@
         <profile ns="/" node="trainer">
           <topics publish="ALLOW">
             <topic>/friction_model</topic>
+            <topic>/diagnostics</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>
