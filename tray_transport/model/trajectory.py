@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-import math
 from typing import Sequence
 
 import numpy as np
@@ -31,52 +30,6 @@ _CHUNK = 8192  # samples evaluated at once: bounded memory, and short numpy call
 
 class TrajectoryRejected(ValueError):
     """The trajectory is not executable; the message says why."""
-
-
-class BadJointState(ValueError):
-    """A JointState that cannot be used; the message names the field."""
-
-
-class JointStateCheck:
-    """Checks sensor_msgs/JointState fields in arrival order and maps them to `joint_names`.
-
-    Refused (BadJointState): missing or duplicate joint names, positions or velocities of
-    another length than name (velocities may be empty), non-finite values, and a stamp (ns)
-    earlier than the last accepted one (out of order) while that one is less than
-    `restart_after` s old; after such a silence an earlier stamp is a restarted publisher
-    (a simulated clock starts again) and is accepted. Extra joints are ignored.
-    """
-
-    def __init__(self, joint_names: Sequence[str], restart_after: float = 0.5):
-        self.joint_names = tuple(joint_names)
-        self.restart_after = restart_after
-        self._last_stamp_ns: int | None = None
-        self._last_arrival = -math.inf
-
-    def check(self, stamp_ns: int, names, positions, velocities=(), arrival: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
-        """(positions in rad, velocities in rad/s or None) in `joint_names` order; arrival in s (monotonic)."""
-        names = list(names)
-        if len(set(names)) != len(names):
-            raise BadJointState(f"duplicate joint names in name {names}")
-        missing = [n for n in self.joint_names if n not in names]
-        if missing:
-            raise BadJointState(f"name lacks the joints {missing}")
-        if len(positions) != len(names):
-            raise BadJointState(f"{len(positions)} positions for {len(names)} names")
-        if len(velocities) not in (0, len(names)):
-            raise BadJointState(f"{len(velocities)} velocities for {len(names)} names")
-        index = [names.index(n) for n in self.joint_names]
-        q = np.asarray(positions, dtype=float)[index]
-        qd = np.asarray(velocities, dtype=float)[index] if len(velocities) else None
-        if not np.all(np.isfinite(q)) or (qd is not None and not np.all(np.isfinite(qd))):
-            raise BadJointState("non-finite position or velocity")
-        recent = arrival - self._last_arrival <= self.restart_after
-        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns and recent:
-            raise BadJointState(
-                f"header.stamp {(self._last_stamp_ns - stamp_ns) * 1e-6:.3f} ms before the previous state's: out of order"
-            )
-        self._last_stamp_ns, self._last_arrival = stamp_ns, arrival
-        return q, qd
 
 
 @dataclasses.dataclass

@@ -1,9 +1,8 @@
-"""Inertial acceleration at the objects on the tray, and the friction constraints on it.
+"""The friction constraints on the inertial acceleration at the objects on the tray.
 
 For an object whose centroid c sits fixed on the tray, the tray must supply the specific
-force a = (classical acceleration of c) - g: Euler, Coriolis and centrifugal terms included,
-computed with Pinocchio's forward kinematics (the RNEA's forward pass) and its analytic
-derivative algorithms. With n the tray's outward normal, the object stays put while
+force a = (classical acceleration of c) - g (physics.inertial). With n the tray's outward
+normal, the object stays put while
 
     mu (a . n) >= || a - (a . n) n ||          (Coulomb cone, Paper Eq. 1)
     a . n >= eps                               (it stays pressed on the tray)
@@ -29,27 +28,15 @@ depend on it. Arrays are vectorised over N waypoints and m objects.
 from __future__ import annotations
 
 import dataclasses
-import math
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 
-from tray_transport.robot import TrayRobot
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.inertial import InertialKinematics, inertial_kinematics
 
 STANDARD_GRAVITY = 9.81  # m/s^2, as in the Pinocchio model and the paper
 LIFT_OFF_EPSILON = 0.5  # m/s^2, default lower bound on a . n (the object stays pressed)
-
-
-@dataclasses.dataclass(frozen=True)
-class TransportedObject:
-    """An object on the tray: centroid in the `tray` frame (m), mass (kg), static friction."""
-
-    name: str
-    centroid: tuple[float, float, float]
-    mu_s: float
-    mass: float = 0.1
-    material: str = ""
 
 
 class FrictionScale(Protocol):
@@ -72,181 +59,6 @@ class FrictionModel:
     @classmethod
     def learned(cls, name: str, alpha: FrictionScale) -> "FrictionModel":
         return cls(name, alpha)
-
-
-@dataclasses.dataclass
-class InertialKinematics:
-    """The inertial acceleration at each object and what the constraints need beside it.
-
-    Shapes: N waypoints, m objects; derivative blocks end in the 6 joint coordinates.
-    """
-
-    acceleration: np.ndarray  # (N, m, 3) a = classical acceleration of the centroid - g, m/s^2
-    velocity: np.ndarray  # (N, m, 3) linear velocity of the centroid, m/s
-    normal: np.ndarray  # (N, 3) tray outward normal
-    da_dq: np.ndarray | None = None  # (N, m, 3, 6)
-    da_dqd: np.ndarray | None = None
-    da_dqdd: np.ndarray | None = None
-    dv_dq: np.ndarray | None = None  # (N, m, 3, 6)
-    dv_dqd: np.ndarray | None = None
-    dn_dq: np.ndarray | None = None  # (N, 3, 6)
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """Skew matrices [w]x for vectors w of shape (..., 3): [w]x @ u = w x u."""
-    out = np.zeros(w.shape + (3,))
-    out[..., 0, 1], out[..., 0, 2] = -w[..., 2], w[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = w[..., 2], -w[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -w[..., 1], w[..., 0]
-    return out
-
-
-_BATCHED_MIN_POINTS = 150  # below this the per-point Pinocchio loop is faster (0.3 ms at 63 points)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (3), broadcast; cheaper than np.cross on small arrays."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
-def _is_serial_z_chain(model) -> bool:
-    """Whether every joint turns about its own z axis and follows the previous one (the UR arm)."""
-    return all(
-        model.joints[j].shortname() == "JointModelRZ" and model.parents[j] == j - 1 for j in range(1, model.njoints)
-    )
-
-
-def _batched_values(robot: TrayRobot, q, qd, qdd, centroids) -> InertialKinematics:
-    """inertial_kinematics without derivatives, all N states at once (serial z-axis chains only).
-
-    The forward pass in base_link axes with classical quantities: for each joint, its origin,
-    rotation, angular velocity and acceleration, and the velocity and acceleration of its origin;
-    then those of every centroid. 2.4x faster than the per-point loop for 2000 points.
-    """
-    model = robot.model
-    n_points = q.shape[0]
-    rotation = np.broadcast_to(np.eye(3), (n_points, 3, 3))
-    omega, alpha, velocity, acceleration = (np.zeros((n_points, 3)) for _ in range(4))
-    for j in range(1, model.njoints):
-        placement = model.jointPlacements[j]
-        lever = rotation @ placement.translation  # parent joint origin -> this joint's origin
-        acceleration = acceleration + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
-        velocity = velocity + _cross(omega, lever)
-        fixed = rotation @ placement.rotation
-        cos, sin = np.cos(q[:, j - 1, None]), np.sin(q[:, j - 1, None])
-        rotation = np.empty((n_points, 3, 3))
-        rotation[:, :, 0] = cos * fixed[:, :, 0] + sin * fixed[:, :, 1]
-        rotation[:, :, 1] = cos * fixed[:, :, 1] - sin * fixed[:, :, 0]
-        rotation[:, :, 2] = axis = fixed[:, :, 2]
-        spin = axis * qd[:, j - 1, None]
-        alpha = alpha + axis * qdd[:, j - 1, None] + _cross(omega, spin)
-        omega = omega + spin
-    tray = model.frames[robot.tray_frame].placement
-    tray_rotation = rotation @ tray.rotation
-    # Last joint's origin -> each centroid, (N, m, 3).
-    lever = (rotation @ tray.translation)[:, None, :] + np.einsum("nij,mj->nmi", tray_rotation, centroids)
-    omega, alpha = omega[:, None, :], alpha[:, None, :]
-    point_velocity = velocity[:, None, :] + _cross(omega, lever)
-    point_acceleration = acceleration[:, None, :] + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
-    return InertialKinematics(
-        acceleration=point_acceleration - model.gravity.linear,
-        velocity=point_velocity,
-        normal=tray_rotation[:, :, 2].copy(),
-    )
-
-
-def inertial_kinematics(
-    robot: TrayRobot,
-    q: np.ndarray,
-    qd: np.ndarray,
-    qdd: np.ndarray,
-    centroids: np.ndarray,
-    derivatives: bool = True,
-) -> InertialKinematics:
-    """Inertial acceleration, velocity and tray normal at N joint states for m centroids.
-
-    q, qd, qdd: (N, 6) in rad, rad/s, rad/s^2. centroids: (m, 3) in the tray frame, m.
-    With `derivatives`, also their Jacobians from Pinocchio's analytic derivatives.
-    """
-    model, data = robot.model, robot.data
-    q, qd, qdd = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, qd, qdd))
-    centroids = np.atleast_2d(np.asarray(centroids, dtype=float))
-    n_points, n_objects = q.shape[0], centroids.shape[0]
-    if not derivatives and n_points >= _BATCHED_MIN_POINTS and _is_serial_z_chain(model):
-        return _batched_values(robot, q, qd, qdd, centroids)
-    frame_id = robot.tray_frame
-    local = pin.LOCAL
-
-    # Pinocchio gives the tray frame's spatial velocity, acceleration and their analytic
-    # derivatives in the tray's LOCAL axes, where they are plain partial derivatives. A
-    # centroid c fixed in those axes moves with the motion transform X_c = [[I, -[c]x], [0, I]]
-    # (v_c = v + w x c, likewise for the spatial acceleration), applied to all of them at once.
-    # Local vectors u are then turned into base_link axes by the tray rotation R, with
-    # d(R u)/dq_k = R du/dq_k + w_k x (R u).
-    n_rows = (n_points, 6)
-    velocity6 = np.empty(n_rows)
-    spatial_acc6 = np.empty(n_rows)
-    rotation = np.empty((n_points, 3, 3))
-    if derivatives:
-        dv_dq6, da_dq6, da_dqd6, jac6 = (np.empty((n_points, 6, 6)) for _ in range(4))
-    for i in range(n_points):
-        if derivatives:
-            pin.computeForwardKinematicsDerivatives(model, data, q[i], qd[i], qdd[i])
-        else:
-            pin.forwardKinematics(model, data, q[i], qd[i], qdd[i])
-        rotation[i] = pin.updateFramePlacement(model, data, frame_id).rotation
-        velocity6[i] = pin.getFrameVelocity(model, data, frame_id, local).vector
-        spatial_acc6[i] = pin.getFrameAcceleration(model, data, frame_id, local).vector
-        if derivatives:
-            dv_dq6[i], da_dq6[i], da_dqd6[i], jac6[i] = pin.getFrameAccelerationDerivatives(
-                model, data, frame_id, local
-            )
-
-    shift = np.tile(np.eye(6), (n_objects, 1, 1))
-    shift[:, :3, 3:] = -_skew(centroids)
-
-    def at_centroids(rows: np.ndarray) -> np.ndarray:
-        """(N, 6[, 6]) tray-frame quantities -> (N, m, 6[, 6]) at every centroid."""
-        if rows.ndim == 2:
-            return np.einsum("mij,nj->nmi", shift, rows)
-        return np.einsum("mij,njk->nmik", shift, rows)
-
-    velocity6 = at_centroids(velocity6)
-    spatial_acc6 = at_centroids(spatial_acc6)
-    if derivatives:
-        dv_dq6, da_dq6, da_dqd6, jac6 = (at_centroids(x) for x in (dv_dq6, da_dq6, da_dqd6, jac6))
-
-    rot = rotation[:, None]  # (N, 1, 3, 3), broadcast over objects
-    v_local, w_local = velocity6[..., :3], velocity6[..., 3:]
-    # Classical acceleration of the point (local axes): spatial linear acceleration + w x v.
-    acc_local = spatial_acc6[..., :3] + np.cross(w_local, v_local)
-    velocity = (rot @ v_local[..., None])[..., 0]
-    acc_world = (rot @ acc_local[..., None])[..., 0]
-    kin = InertialKinematics(
-        acceleration=acc_world - model.gravity.linear,
-        velocity=velocity,
-        normal=rotation[:, :, 2].copy(),
-    )
-    if not derivatives:
-        return kin
-
-    skew_w, skew_v = _skew(w_local), _skew(v_local)
-    jac_v, jac_w = jac6[..., :3, :], jac6[..., 3:, :]
-    jac_w_world = rot @ jac_w[:, :1]  # (N, 1, 3, 6): angular Jacobian in base_link axes
-    dacc_local_dq = da_dq6[..., :3, :] + skew_w @ dv_dq6[..., :3, :] - skew_v @ dv_dq6[..., 3:, :]
-    dacc_local_dqd = da_dqd6[..., :3, :] + skew_w @ jac_v - skew_v @ jac_w
-    kin.da_dq = rot @ dacc_local_dq - _skew(acc_world) @ jac_w_world
-    kin.da_dqd = rot @ dacc_local_dqd
-    kin.da_dqdd = rot @ jac_v
-    kin.dv_dq = rot @ dv_dq6[..., :3, :] - _skew(velocity) @ jac_w_world
-    kin.dv_dqd = kin.da_dqdd.copy()
-    # dn/dq_k = w_k x n with w_k the k-th angular Jacobian column (same for every point).
-    kin.dn_dq = -_skew(kin.normal) @ jac_w_world[:, 0]
-    return kin
 
 
 @dataclasses.dataclass
@@ -364,39 +176,6 @@ def friction_margin(
     kin = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
     s, tangential_sq, mu, _ = contact_terms(kin, mu_s, model)
     return mu * s - np.sqrt(tangential_sq), s
-
-
-def measure_static_friction(slides_at: Callable[[float], bool], step: float = 0.01, max_tilt: float = 1.5) -> float:
-    """The paper's one-shot measurement: tilt by `step` rad until the object first slides.
-
-    `slides_at(theta)` tilts the tray statically to theta (rad) and says whether the object
-    slides. Returns mu_s = tan(theta_min); raises ValueError if nothing slides by `max_tilt`.
-    """
-    for k in range(1, int(math.floor(max_tilt / step)) + 1):
-        theta = k * step
-        if slides_at(theta):
-            return math.tan(theta)
-    raise ValueError(f"the object did not slide on a tray tilted up to {max_tilt} rad")
-
-
-def cone_tilt_slides(robot: TrayRobot, q_level: np.ndarray, obj: TransportedObject) -> Callable[[float], bool]:
-    """slides_at(theta) for a tray held still, tilted by theta about its x axis from q_level.
-
-    The tilt is made by the IK (tray origin fixed) and judged by the Coulomb cone at the
-    object's centroid with the arm at rest: only gravity acts.
-    """
-    level_pose = robot.tray_pose(q_level)
-    zeros = np.zeros((1, 6))
-
-    def slides_at(theta: float) -> bool:
-        tilt = np.eye(4)
-        tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
-        q = robot.ik_tray_nearest(level_pose @ tilt, seed=q_level)
-        margin, _ = friction_margin(robot, q[None, :], zeros, zeros, [obj.centroid], [obj.mu_s])
-        return bool(margin[0, 0] < 0.0)
-
-    return slides_at
-
 
 MAX_CURVE_POINTS = 4096  # samples of a friction curve: 1 mm/s spacing up to 4 m/s, 200 KiB of interpolant
 

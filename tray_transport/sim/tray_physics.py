@@ -33,14 +33,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from tray_transport.friction import STANDARD_GRAVITY, TransportedObject
+from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.friction import STANDARD_GRAVITY
+from tray_transport.physics.inertial import skew
+from tray_transport.physics.tray_motion import TrayMotionSample
 
 GRAVITY = np.array([0.0, 0.0, -STANDARD_GRAVITY])
 
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """[w]x, the 3x3 matrix with [w]x @ u = w x u (rows x: x @ [w]x.T = w x x)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 _STOPPED = 1e-9  # m/s: relative speeds below this count as at rest
 
 
@@ -88,20 +87,7 @@ class VibrationModel:
         normal, tangential = self.amplitudes(speed)
         return 1.0 - self.peak * (normal / STANDARD_GRAVITY + tangential / (mu_s * STANDARD_GRAVITY))
 
-
 NO_VIBRATION = VibrationModel(normal_gain=0.0, tangential_gain=0.0)
-
-
-@dataclasses.dataclass
-class TrayMotionSample:
-    """The tray's rigid motion at one instant, world frame: rotation, origin velocity and
-    acceleration, angular velocity and acceleration."""
-
-    rotation: np.ndarray  # (3, 3) tray axes in world
-    velocity: np.ndarray  # (3,) m/s of the tray origin
-    acceleration: np.ndarray  # (3,) m/s^2 of the tray origin (classical, without gravity)
-    angular_velocity: np.ndarray  # (3,) rad/s
-    angular_acceleration: np.ndarray  # (3,) rad/s^2
 
 
 @dataclasses.dataclass
@@ -175,7 +161,7 @@ class TrayPhysics:
         w, dw = motion.angular_velocity, motion.angular_acceleration
         relative_velocity = np.column_stack([self.velocity, np.zeros(len(self.objects))]) @ rotation.T
         # a + dw x r + w x (w x r) + 2 w x v_rel - g, for every centroid at once.
-        spin, spin_rate = _skew(w), _skew(dw)
+        spin, spin_rate = skew(w), skew(dw)
         specific = (
             motion.acceleration - GRAVITY + r @ (spin_rate + spin @ spin).T + 2.0 * relative_velocity @ spin.T
         )
@@ -301,25 +287,3 @@ def physics_tilt_slides(obj: TransportedObject, tray_radius: float, hold: float 
         return truth.final_displacement_mm > 1e-6
 
     return slides_at
-
-
-def robot_tray_motion(robot, q, qd, qdd) -> TrayMotionSample:
-    """The tray's rigid motion for the arm at joint state (q, qd, qdd), through Pinocchio.
-
-    The same forward kinematics as the planner's inertial acceleration (world = base_link).
-    """
-    import pinocchio as pin
-
-    model, data, frame = robot.model, robot.data, robot.tray_frame
-    pin.forwardKinematics(model, data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
-    placement = pin.updateFramePlacement(model, data, frame)
-    twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-    classical = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-    spatial = pin.getFrameAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-    return TrayMotionSample(
-        rotation=placement.rotation.copy(),
-        velocity=twist.linear.copy(),
-        acceleration=classical.linear.copy(),
-        angular_velocity=twist.angular.copy(),
-        angular_acceleration=spatial.angular.copy(),
-    )

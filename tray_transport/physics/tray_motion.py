@@ -1,0 +1,47 @@
+"""The tray's rigid motion at one instant, from the arm's joint state (Pinocchio).
+
+What the slip detector and the tray physics need of the arm's motion: the tray's rotation, the
+velocity and classical acceleration of its origin, and its angular velocity and acceleration,
+all in Pinocchio's world frame (`base_link`). Units: m, s, rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+
+@dataclasses.dataclass
+class TrayMotionSample:
+    """The tray's rigid motion at one instant, world frame: rotation, origin velocity and
+    acceleration, angular velocity and acceleration."""
+
+    rotation: np.ndarray  # (3, 3) tray axes in world
+    velocity: np.ndarray  # (3,) m/s of the tray origin
+    acceleration: np.ndarray  # (3,) m/s^2 of the tray origin (classical, without gravity)
+    angular_velocity: np.ndarray  # (3,) rad/s
+    angular_acceleration: np.ndarray  # (3,) rad/s^2
+
+
+def robot_tray_motion(robot, q, qd, qdd) -> TrayMotionSample:
+    """The tray's rigid motion for the arm at joint state (q, qd, qdd), through Pinocchio.
+
+    The same forward kinematics as the planner's inertial acceleration (world = base_link).
+    """
+    import pinocchio as pin
+
+    model, data, frame = robot.model, robot.data, robot.tray_frame
+    pin.forwardKinematics(model, data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
+    placement = pin.updateFramePlacement(model, data, frame)
+    twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+    classical = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+    spatial = pin.getFrameAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+    return TrayMotionSample(
+        rotation=placement.rotation.copy(),
+        velocity=twist.linear.copy(),
+        acceleration=classical.linear.copy(),
+        angular_velocity=twist.angular.copy(),
+        angular_acceleration=spatial.angular.copy(),
+    )
