@@ -24,12 +24,12 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "mock_ur5e_driver_node = tray_transport.nodes.mock_ur5e_driver:main",
-            "planner_node = tray_transport.nodes.planner_node:main",
-            "trainer_node = tray_transport.nodes.trainer_node:main",
-            "slip_detector_node = tray_transport.nodes.slip_detector_node:main",
-            "mic_capture_node = tray_transport.nodes.mic_capture_node:main",
-            "tray-transport = tray_transport.cli:main",
+            "mock_ur5e_driver_node = tray_transport.ros.mock_ur5e_driver_node:main",
+            "planner_node = tray_transport.ros.planner_node:main",
+            "trainer_node = tray_transport.ros.trainer_node:main",
+            "slip_detector_node = tray_transport.ros.slip_detector_node:main",
+            "mic_capture_node = tray_transport.ros.mic_capture_node:main",
+            "tray-transport = tray_transport.apps.cli:main",
         ],
     },
 )

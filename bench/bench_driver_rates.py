@@ -2,7 +2,7 @@
 speed-up against the wall clock — what the tests do not assert, since both depend on the machine.
 
 One mock_ur5e_driver_node process (config/mock_ur5e_driver.yaml, the simulated workcell on,
-loopback DDS, a domain of its own via tray_transport.ros_env) and this process's rclpy node
+loopback DDS, a domain of its own via tray_transport.ros.environment) and this process's rclpy node
 subscribing to /joint_states as the tests' DriverClient does (reliable, depth 1000, drained) and
 to /clock:
 
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.ros_env import isolated_ros_environment
+from tray_transport.ros.environment import isolated_ros_environment
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
@@ -94,7 +94,7 @@ class Recorder:
         self.states: list[tuple[int, int]] = []
         self.clock: list[tuple[int, int]] = []
         self.recording = False
-        from tray_transport.nodes.draining import create_draining_subscription
+        from tray_transport.ros.draining import create_draining_subscription
 
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)  # as DriverClient's
         create_draining_subscription(node, JointState, "/joint_states", self._on_state, qos)
@@ -112,7 +112,7 @@ class Recorder:
 def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_up: float) -> dict:
     recorder.states, recorder.clock = [], []
     log_path = Path(tempfile.mkstemp(prefix="driver_rates_", suffix=".log")[1])
-    command = [sys.executable, "-m", "tray_transport.nodes.mock_ur5e_driver", "--ros-args",
+    command = [sys.executable, "-m", "tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
                "--params-file", str(DRIVER_CONFIG), "-p", f"fast_mode:={str(fast).lower()}",
                "-p", f"fast_mode_steps_per_tick:={steps}"]
     with log_path.open("w") as log:
@@ -197,7 +197,7 @@ def main() -> int:
 
     import rclpy
 
-    from tray_transport.nodes.driver_client import spin_in_background
+    from tray_transport.ros.driver_client import spin_in_background
 
     git_head = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False,
                               capture_output=True, text=True).stdout.strip()

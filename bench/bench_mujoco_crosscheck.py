@@ -9,7 +9,7 @@ import json
 import time
 from pathlib import Path
 
-from tray_transport.friction import STANDARD_GRAVITY
+from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.sim.mujoco_check import compare
 
 RESULTS = Path(__file__).resolve().parent / "results" / "mujoco_crosscheck.json"

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.acoustics import OnsetDetector, plot_onset, sliding_features, trial_spectrogram
-from tray_transport.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.friction import TransportedObject
-from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.hearing.onset import OnsetDetector, sliding_features
+from tray_transport.hearing.spectrogram import plot_onset, trial_spectrogram
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import run_trial
 

@@ -12,7 +12,7 @@ with the PLA cube (mu_s 0.21) and 5 with the small glass (0.17). Measured:
   against the audio it processed (real-time factor, with all its ROS traffic), and the wall
   time from the arrival of the chunk that completes an onset to the arrival of its event, both
   seen by this process's subscriber;
-- offline, from the recorded bags (tray_transport.acoustics.OnsetDetector, both noise
+- offline, from the recorded bags (tray_transport.hearing.onset.OnsetDetector, both noise
   methods): noise from the 5 calibration executions, threshold from the first half of the
   checks, false alarms on the other half;
 - the detector core alone (StreamingOnset fed 1024-frame chunks) on one core: real-time factor.
@@ -49,11 +49,11 @@ def collect_online(grid_path: Path, out: Path) -> dict:
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-    from tray_transport.collection import CollectionGrid
-    from tray_transport.nodes.collector import GridCollector
-    from tray_transport.nodes.driver_client import spin_in_background
-    from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
-    from tray_transport.ros_env import isolated_ros_environment
+    from tray_transport.data.collection import CollectionGrid
+    from tray_transport.apps.collect import GridCollector
+    from tray_transport.ros.driver_client import spin_in_background
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
+    from tray_transport.ros.environment import isolated_ros_environment
 
     isolated_ros_environment()
     processes = NodeProcesses(out / "logs")
@@ -127,8 +127,8 @@ def onset_metrics(rows: list[dict], free_rows: list[dict]) -> dict:
 
 
 def offline(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
-    from tray_transport.acoustics import OnsetDetector
-    from tray_transport.collection import load_recorded_trial
+    from tray_transport.hearing.onset import OnsetDetector
+    from tray_transport.data.collection import load_recorded_trial
 
     results = {"profile": ([], []), "stationary": ([], [])}
     for a_lim, j_lim in grid.settings():
@@ -163,8 +163,9 @@ def first_before(onsets, until):
 
 def core_real_time_factor(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
     """StreamingOnset alone, fed 1024-frame chunks of recorded object trials, pinned to one core."""
-    from tray_transport.acoustics import NoiseProfile, OnsetDetector, StreamingOnset, binned_spectrogram
-    from tray_transport.collection import load_recorded_trial
+    from tray_transport.hearing.onset import NoiseProfile, OnsetDetector, StreamingOnset
+    from tray_transport.hearing.spectrogram import binned_spectrogram
+    from tray_transport.data.collection import load_recorded_trial
 
     os.sched_setaffinity(0, {0})
     a_lim, j_lim = grid.settings()[-1]
@@ -189,8 +190,8 @@ def core_real_time_factor(grid, out: Path, records: list[dict], audio_topic: str
 
 
 def main() -> dict:
-    from tray_transport.collection import CollectionGrid
-    from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID
+    from tray_transport.data.collection import CollectionGrid
+    from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="config/collection_quick.yaml's grid")

@@ -1,7 +1,7 @@
 """Benchmark: planner_node under load — sequential calls, then concurrent clients.
 
 One planner_node process (config/planner.yaml, loopback DDS, a domain of its own via
-tray_transport.ros_env) serves /plan_transport to client processes, each with its own rclpy
+tray_transport.ros.environment) serves /plan_transport to client processes, each with its own rclpy
 node: first one client making 1,000 sequential calls, then 4 clients at once making 50 calls
 each. The requests mix the paper's task (one cube, mu_s cycling over 0.17 / 0.21 / 0.30) with
 an invalid request every 25th call (NaN goal, unknown frame, mu_s = 0, negative duration).
@@ -41,7 +41,7 @@ for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np
 import yaml
 
-from tray_transport.ros_env import isolated_ros_environment
+from tray_transport.ros.environment import isolated_ros_environment
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
@@ -101,15 +101,12 @@ def request_msg(kind: str, value):
 
 def reference_durations() -> dict[float, float]:
     """Duration (s) of the core planner's plan of each valid request, without ROS."""
-    from tray_transport.description import (
-        DEFAULT_ROBOT_CONFIG,
-        PAPER_START_POSITIONS,
-        RobotConfig,
-    )
-    from tray_transport.friction import TransportedObject
-    from tray_transport.planner import PlannerSettings, TransportPlanner
-    from tray_transport.robot import TrayRobot, level_tray_pose
-    from tray_transport.transport_request import TransportRequest, build_problem
+    from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+    from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
+    from tray_transport.model.objects import TransportedObject
+    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+    from tray_transport.model.robot import TrayRobot, level_tray_pose
+    from tray_transport.planning.request import TransportRequest, build_problem
 
     parameters = yaml.safe_load(PLANNER_CONFIG.read_text())["planner"]["ros__parameters"]
     known = PlannerSettings.__dataclass_fields__
@@ -270,7 +267,7 @@ def main() -> int:
     log_path = Path(tempfile.mkstemp(prefix="planner_load_", suffix=".log")[1])
     log = log_path.open("w")
     planner = subprocess.Popen(
-        [sys.executable, "-m", "tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(PLANNER_CONFIG)],
+        [sys.executable, "-m", "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(PLANNER_CONFIG)],
         stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
     )
     rss_trace: list[tuple[float, float]] = []

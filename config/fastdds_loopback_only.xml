@@ -2,7 +2,7 @@
 <!--
   Fast DDS participant profile that keeps DDS on this host: UDPv4 bound to the loopback
   interface only (interfaceWhiteList 127.0.0.1) plus shared memory, instead of the builtin
-  transports on every interface. tray_transport.ros_env sets FASTRTPS_DEFAULT_PROFILES_FILE to
+  transports on every interface. tray_transport.ros.environment sets FASTRTPS_DEFAULT_PROFILES_FILE to
   this file for every process the project starts (tests, benches, the demo); leave it unset
   on nodes that must be reached from other hosts.
 

@@ -1,5 +1,5 @@
 # Parameters of planner_node (/plan_transport). The planner's settings, with their descriptions,
-# ranges and defaults, are the fields of tray_transport.planner.PlannerSettings: planner_node
+# ranges and defaults, are the fields of tray_transport.planning.planner.PlannerSettings: planner_node
 # declares every one of them (read-only, range-checked) and this file only overrides.
 planner:
   ros__parameters:

@@ -11,7 +11,7 @@
   Only the planner enclave may publish the controller's trajectory topic; the driver and the
   slip detector subscribe to it. Every node also publishes /rosout and /parameter_events and
   serves its parameter and type-description services (`ros2 param` from the operator enclave).
-  Topics are those of tray_transport/nodes/*.py and config/*.yaml (test/test_security.py
+  Topics are those of tray_transport/ros/*_node.py and config/*.yaml (test/system/test_security.py
   checks them against the sources).
 -->
 <policy version="0.2.0">

@@ -1,7 +1,7 @@
 """`tray-transport`'s arguments: every subcommand's --help, and every missing or invalid argument,
 get argparse's usage message (exit 0 and 2), never a traceback, and start nothing.
 
-Each case runs as a subprocess, through `python -m tray_transport.cli` and through the
+Each case runs as a subprocess, through `python -m tray_transport.apps.cli` and through the
 console script installed in this venv's bin (the `.venv/bin/tray-transport` of the README).
 """
 
@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from tray_transport.description import CONFIG_DIR
+from tray_transport.resources import CONFIG_DIR
 
 INSTALLED = Path(sys.prefix) / "bin" / "tray-transport"
 EXECUTABLES = {
-    "python -m tray_transport.cli": [sys.executable, "-m", "tray_transport.cli"],
+    "python -m tray_transport.apps.cli": [sys.executable, "-m", "tray_transport.apps.cli"],
     "installed": [str(INSTALLED)],
 }
 SUBCOMMANDS = ("urdf", "ik", "plan", "sample-run", "collect", "demo")
@@ -27,7 +27,7 @@ def run(executable, *args, cwd=None):
 
 
 def test_the_tests_cover_every_subcommand():
-    from tray_transport.cli import build_parser
+    from tray_transport.apps.cli import build_parser
 
     (commands,) = [action for action in build_parser()._actions if isinstance(action, argparse._SubParsersAction)]
     assert set(commands.choices) == set(SUBCOMMANDS)
@@ -126,6 +126,6 @@ def test_an_invalid_argument_gets_argparses_message_and_starts_nothing(tmp_path,
     (tmp_path / "grid.yaml").write_text(BAD_GRID)
     paths = dict(tmp=tmp_path, file=tmp_path / "file", grid=tmp_path / "grid.yaml", config=CONFIG_DIR)
     args = [a.format(**paths) for a in args]
-    result = run("python -m tray_transport.cli", *args, cwd=tmp_path)
+    result = run("python -m tray_transport.apps.cli", *args, cwd=tmp_path)
     assert_usage_error(result, prog or f"tray-transport {args[0]}", message)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "grid.yaml"]  # nothing written, no folder made

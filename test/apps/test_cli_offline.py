@@ -1,4 +1,4 @@
-"""The core imports no rclpy; the command-line tool's offline subcommands work."""
+"""The command-line tool's offline subcommands work (the rooms' rules: test/system/test_architecture.py)."""
 
 import json
 import subprocess
@@ -6,30 +6,11 @@ import sys
 
 import numpy as np
 
-from tray_transport.robot import TrayRobot, level_tray_pose
-
-CORE_MODULES = [
-    "tray_transport.description",
-    "tray_transport.ur_ik",
-    "tray_transport.robot",
-    "tray_transport.friction",
-    "tray_transport.trajectory",
-    "tray_transport.mock_arm",
-    "tray_transport.planner",
-    "tray_transport.transport_request",
-    "tray_transport.ros_env",
-    "tray_transport.cli",
-]
-
-
-def test_core_modules_import_no_rclpy():
-    code = "import sys\n" + "".join(f"import {m}\n" for m in CORE_MODULES) + "print('rclpy' in sys.modules)"
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert result.stdout.strip() == "False"
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "tray_transport.cli", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "tray_transport.apps.cli", *args], capture_output=True, text=True)
 
 
 def test_ik_subcommand_prints_solutions_that_reach_the_pose():

@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pytest
 
-from tray_transport.demo_protocol import (
+from tray_transport.apps.demo_protocol import (
     METHOD_LABELS,
     DemoProtocol,
     machine_context,
@@ -21,9 +21,9 @@ from tray_transport.demo_protocol import (
     summarise,
     write_report,
 )
-from tray_transport.description import CONFIG_DIR
+from tray_transport.resources import CONFIG_DIR
 
-REPO_RESULTS = os.path.join(os.path.dirname(__file__), "..", "bench", "results", "demo", "results.json")
+REPO_RESULTS = os.path.join(os.path.dirname(__file__), "..", "..", "bench", "results", "demo", "results.json")
 CPUS = 7  # a CPU count no test machine is likely to have, so the report must have taken it from the results
 FELL_MM = 150.0  # the mock's displacement of an object that fell off
 

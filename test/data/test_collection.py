@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from tray_transport.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.robot import TrayRobot, level_tray_pose
-from tray_transport.trajectory import sample, validate
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import sample, validate
 
 START, GOAL = (0.20, 0.60, 0.20), (-0.30, 0.60, 0.20)
 
@@ -41,8 +41,8 @@ def test_joint_trajectory_follows_the_line_with_the_tray_level_as_executed():
 
 
 def test_grid_from_config_runs_every_setting_and_chains_the_moves():
-    from tray_transport.collection import CollectionGrid
-    from tray_transport.description import DEFAULT_COLLECTION_GRID
+    from tray_transport.data.collection import CollectionGrid
+    from tray_transport.resources import DEFAULT_COLLECTION_GRID
 
     grid = CollectionGrid.load(DEFAULT_COLLECTION_GRID)
     runs = grid.executions()
@@ -67,8 +67,8 @@ def test_grid_from_config_runs_every_setting_and_chains_the_moves():
 def test_grid_refuses_bad_settings(tmp_path):
     import yaml
 
-    from tray_transport.collection import CollectionGrid
-    from tray_transport.description import DEFAULT_COLLECTION_GRID
+    from tray_transport.data.collection import CollectionGrid
+    from tray_transport.resources import DEFAULT_COLLECTION_GRID
 
     raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
     for field, value, words in [

@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.recording import (
+from tray_transport.data.recording import (
     SENSOR_DATA_QOS,
     BagRecorder,
     SegmentedRecorder,
@@ -121,7 +121,7 @@ import sys, time
 from pathlib import Path
 from rclpy.serialization import serialize_message
 from test_recording import AUDIO, audio_chunk
-from tray_transport.recording import BagRecorder, SegmentedRecorder
+from tray_transport.data.recording import BagRecorder, SegmentedRecorder
 single = BagRecorder(Path(sys.argv[1]) / "single")
 single.add_topic("/audio/contact_mic", AUDIO)
 recorder = SegmentedRecorder(Path(sys.argv[1]) / "segmented", segment_s=1.0)

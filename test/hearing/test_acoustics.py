@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from tray_transport.acoustics import OnsetDetector, binned_spectrogram, plot_onset, sliding_features, trial_spectrogram
-from tray_transport.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.friction import TransportedObject
-from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.hearing.onset import OnsetDetector, sliding_features
+from tray_transport.hearing.spectrogram import binned_spectrogram, plot_onset, trial_spectrogram
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import run_trial
 
@@ -106,7 +107,7 @@ def test_stationary_noisereduce_method_runs_and_is_less_accurate(setting):
 
 
 def test_streaming_detector_scores_each_bin_as_offline_and_finds_the_same_onset(setting):
-    from tray_transport.acoustics import StreamingOnset
+    from tray_transport.hearing.onset import StreamingOnset
 
     profile = setting["profile"]
     until = float(profile.times[np.argmax(profile.speed())])

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import soundfile
 
-from tray_transport.audio_sources import (
+from tray_transport.hearing.sources import (
     AudioBlock,
     DeviceSource,
     FileSource,

@@ -12,17 +12,17 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from tray_transport.acoustics import (
+from tray_transport.hearing.stream_check import (
     MAX_AUDIO_GAP_S,
     MAX_SAMPLE_INDEX,
     AudioStreamCheck,
     BadAudio,
     RecentAudio,
-    listening_bins,
 )
-from tray_transport.audio_sources import AudioBlock, Rechunker, frames_to_ns
-from tray_transport.recording import folder_under
-from tray_transport.trajectory import JointTrajectoryData, TrajectoryRejected, minimum_jerk
+from tray_transport.hearing.onset import listening_bins
+from tray_transport.hearing.sources import AudioBlock, Rechunker, frames_to_ns
+from tray_transport.data.recording import folder_under
+from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, minimum_jerk
 
 FS = 44100
 T0 = 10**12

@@ -6,11 +6,14 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 
 import pytest
+
+from tray_transport.ros.processes import module_command, node_environment
+
+TEST_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # test/: its helpers and tests import
 
 
 class NodeProcess:
@@ -19,12 +22,11 @@ class NodeProcess:
     @classmethod
     def module(cls, module: str, *args: str) -> "NodeProcess":
         """Start `python -m module args...` with this interpreter."""
-        return cls([sys.executable, "-m", module, *args])
+        return cls(module_command(module, *args))
 
     def __init__(self, command: list[str]):
-        test_dir = os.path.dirname(os.path.abspath(__file__))  # for helper modules under test/
-        python_path = os.pathsep.join(filter(None, [test_dir, os.environ.get("PYTHONPATH")]))
-        env = dict(os.environ, PYTHONPATH=python_path, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+        python_path = os.pathsep.join(filter(None, [TEST_DIR, os.environ.get("PYTHONPATH")]))
+        env = node_environment(PYTHONPATH=python_path)
         self.process = subprocess.Popen(
             command,
             stdout=subprocess.PIPE,

@@ -7,9 +7,10 @@ import math
 import os
 
 import pytest
-from disk_helpers import PAGE, fill, remount, small_tmpfs
+from helpers.disk import PAGE, fill, remount, small_tmpfs
 
-from tray_transport.event_log import MAX_NAME_LENGTH, JsonLinesLog, LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.learning.event_log import MAX_NAME_LENGTH, LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.data.jsonl import JsonLinesLog
 
 
 def event(i, score=4.0):

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tray_transport.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
-from tray_transport.friction_intake import (
+from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
+from tray_transport.learning.friction_intake import (
     MAX_WEIGHTS_BYTES,
     FrictionModelTable,
     ModelRefused,
@@ -19,10 +19,10 @@ from tray_transport.friction_intake import (
     load_weights,
     read_weights,
 )
-from tray_transport.learning import ExportedAlpha, train_alpha
-from tray_transport.planner import TransportPlanner, TransportProblem
+from tray_transport.learning.alpha_model import ExportedAlpha, train_alpha
+from tray_transport.planning.planner import TransportPlanner, TransportProblem
 
-from test_planner import CUBE, check_executed_motion, endpoints, robot  # noqa: F401 (fixtures)
+from planning.test_planner import CUBE, check_executed_motion, endpoints, robot  # noqa: F401 (fixtures)
 
 SPEEDS = np.linspace(0.0, 1.5, 16)
 

@@ -7,11 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tray_transport import ur_ik
-from tray_transport.description import DEFAULT_URDF, RobotConfig, urdf_xml
-from tray_transport.robot import TrayRobot
+from tray_transport.model import ur_ik
+from tray_transport.resources import DEFAULT_URDF
+from tray_transport.model.description import RobotConfig, urdf_xml
+from tray_transport.model.robot import TrayRobot
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parent
 EXAMPLE_ROBOT_DATA = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
 
 

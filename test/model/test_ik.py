@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tray_transport import ur_ik
-from tray_transport.robot import TrayRobot, UnreachablePose, level_tray_pose
+from tray_transport.model import ur_ik
+from tray_transport.model.robot import TrayRobot, UnreachablePose, level_tray_pose
 
 PAPER_START = (0.75, 0.30, 0.20)
 PAPER_GOAL = (0.15, 0.80, 0.20)

@@ -4,8 +4,8 @@ motion it executes from the arm's state at the takeover, checked against the lim
 import numpy as np
 import pytest
 
-from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.trajectory import (
+from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.model.trajectory import (
     MAX_TRAJECTORY_POINTS,
     Interpolant,
     JointTrajectoryData,

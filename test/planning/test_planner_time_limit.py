@@ -16,12 +16,13 @@ import proxsuite
 import pytest
 import ruckig
 
-import tray_transport.planner as planner_module
-from tray_transport.friction import FrictionModel, TransportedObject
-from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
-from tray_transport.robot import TrayRobot, level_tray_pose
+import tray_transport.planning.planner as planner_module
+from tray_transport.physics.friction import FrictionModel
+from tray_transport.model.objects import TransportedObject
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
-from test_planner import CUBE, GOAL, START, check_executed_motion
+from planning.test_planner import CUBE, GOAL, START, check_executed_motion
 
 FOUR = [
     TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), 0.21)

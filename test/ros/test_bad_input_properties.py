@@ -11,12 +11,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.friction import TransportedObject
-from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg
-from tray_transport.robot import TrayRobot
-from tray_transport.trajectory import TrajectoryRejected, validate
-from tray_transport.transport_request import (
+from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.model.objects import TransportedObject
+from tray_transport.ros.conversions import seconds_to_duration, trajectory_from_msg
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import TrajectoryRejected, validate
+from tray_transport.planning.request import (
     QUATERNION_TOLERANCE,
     RequestError,
     TransportRequest,

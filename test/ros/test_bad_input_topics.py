@@ -20,22 +20,24 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from ros_helpers import NodeProcess, Topic, last_counters, last_status, statuses
+from helpers.ros import NodeProcess, Topic, last_counters, last_status, statuses
 from sensor_msgs.msg import JointState
-from test_planner_node import paper_request
-from test_trainer_node import call_service, slip_events
+from ros.test_planner_node import paper_request
+from ros.test_trainer_node import call_service, slip_events
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
 
-from tray_transport.acoustics import AudioStreamCheck, BadAudio
-from tray_transport.description import CONFIG_DIR, PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.event_log import LoggedSlip, check_slip
-from tray_transport.learning import train_alpha
-from tray_transport.nodes.conversions import nanoseconds_to_time, trajectory_to_msg
-from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
-from tray_transport.trajectory import BadJointState, JointStateCheck, minimum_jerk
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.learning.event_log import LoggedSlip, check_slip
+from tray_transport.learning.alpha_model import train_alpha
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
+from tray_transport.model.trajectory import minimum_jerk
 
 FS = 44100
 samples = st.one_of(st.floats(-1.0, 1.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf]))
@@ -137,11 +139,11 @@ def test_an_untrainable_slip_event_names_its_field(field, value):
 def nodes(tmp_path_factory):
     data = tmp_path_factory.mktemp("bad_input")
     procs = {
-        "detector": NodeProcess.module("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/test/mic",
+        "detector": NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/test/mic",
                                        "-p", f"data_dir:={data / 'noise'}", "-p", "report_period:=0.3"),
-        "trainer": NodeProcess.module("tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}",
+        "trainer": NodeProcess.module("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}",
                                       "-p", "epochs:=200"),
-        "planner": NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+        "planner": NodeProcess.module("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
                                       "-p", f"models_dir:={data}"),  # where the test saves its weights
     }
     for name, ready in (("detector", "slip detector up"), ("trainer", "trainer up"), ("planner", "serving /plan_transport")):

@@ -13,18 +13,18 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
 
-from ros_helpers import NodeProcess
-from test_trainer_node import call_service
-from tray_transport.description import CONFIG_DIR
-from tray_transport.nodes.planner_node import PlannerNode
-from tray_transport.planner import PlannerSettings
+from helpers.ros import NodeProcess
+from ros.test_trainer_node import call_service
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.ros.planner_node import PlannerNode
+from tray_transport.planning.planner import PlannerSettings
 
 NODES = {  # node name -> (module, the line it prints once up)
-    "planner": ("tray_transport.nodes.planner_node", "serving /plan_transport"),
-    "trainer": ("tray_transport.nodes.trainer_node", "trainer up"),
-    "slip_detector": ("tray_transport.nodes.slip_detector_node", "slip detector up"),
-    "mic_capture": ("tray_transport.nodes.mic_capture_node", "mic capture up"),
-    "mock_ur5e_driver": ("tray_transport.nodes.mock_ur5e_driver", "mock ur5e driver up"),
+    "planner": ("tray_transport.ros.planner_node", "serving /plan_transport"),
+    "trainer": ("tray_transport.ros.trainer_node", "trainer up"),
+    "slip_detector": ("tray_transport.ros.slip_detector_node", "slip detector up"),
+    "mic_capture": ("tray_transport.ros.mic_capture_node", "mic capture up"),
+    "mock_ur5e_driver": ("tray_transport.ros.mock_ur5e_driver_node", "mock ur5e driver up"),
 }
 
 

@@ -7,7 +7,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int32
 
-from tray_transport.nodes.draining import MAX_PER_WAKE_UP, create_draining_subscription
+from tray_transport.ros.draining import MAX_PER_WAKE_UP, create_draining_subscription
 
 BURST = 3 * MAX_PER_WAKE_UP + 7
 

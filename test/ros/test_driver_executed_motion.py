@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ros_helpers import NodeProcess
-from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.nodes.conversions import nanoseconds_to_time, seconds_to_duration, trajectory_to_msg
-from tray_transport.nodes.driver_client import DriverClient, wait_until
-from tray_transport.trajectory import JointTrajectoryData, executed_motion, minimum_jerk, sample
+from helpers.ros import NodeProcess
+from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.ros.conversions import nanoseconds_to_time, seconds_to_duration, trajectory_to_msg
+from tray_transport.ros.driver_client import DriverClient, wait_until
+from tray_transport.model.trajectory import JointTrajectoryData, executed_motion, minimum_jerk, sample
 
 VELOCITY_LIMIT = np.pi  # rad/s, every joint of config/ur5e.yaml
 PAN = np.eye(6)[0]  # a move of shoulder_pan_joint alone
@@ -27,7 +27,7 @@ MAX_STAMP_GAP = 0.25  # s between consecutive /joint_states stamps while a big m
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args",
+    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
                                  "-p", "simulate_workcell:=false")
     process.wait_for_line("mock ur5e driver up", timeout=60)
     yield process

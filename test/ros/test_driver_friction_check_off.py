@@ -8,21 +8,21 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess
-from test_driver_safety import plan_to, send_and_wait
-from test_mock_workcell_node import call, cube_msg
+from helpers.ros import NodeProcess
+from ros.test_driver_safety import plan_to, send_and_wait
+from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.nodes.driver_client import DriverClient, get_node_parameter
-from tray_transport.robot import TrayRobot
+from tray_transport.ros.driver_client import DriverClient, get_node_parameter
+from tray_transport.model.robot import TrayRobot
 
 ROBOT = TrayRobot()
 
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args",
+    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
                                  "-p", "reject_friction_violations:=false")
     process.wait_for_line("mock ur5e driver up", timeout=60)
     yield process

@@ -16,11 +16,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from ros_helpers import NodeProcess
-from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.nodes.conversions import time_to_nanoseconds
-from tray_transport.nodes.driver_client import DriverClient, spin_in_background
-from tray_transport.trajectory import minimum_jerk, sample
+from helpers.ros import NodeProcess
+from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.ros.conversions import time_to_nanoseconds
+from tray_transport.ros.driver_client import DriverClient, spin_in_background
+from tray_transport.model.trajectory import minimum_jerk, sample
 
 PERIOD_NS = 2_000_000  # one controller period at 500 Hz
 STEPS_PER_TICK = 10  # fast_mode_steps_per_tick's default: the clock advances 20 ms per tick
@@ -49,7 +49,7 @@ class ClockRecord:
 
 @pytest.fixture(scope="module")
 def sim_client():
-    driver = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", "fast_mode:=true")
+    driver = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "fast_mode:=true")
     driver.wait_for_line("fast mode on simulated time", timeout=30)
     rclpy.init()
     node = rclpy.create_node("fast_mode_test", parameter_overrides=[Parameter("use_sim_time", value=True)])

@@ -13,17 +13,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import NodeProcess, Topic, last_counters
+from helpers.ros import NodeProcess, Topic, last_counters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
-from test_mock_workcell_node import call
-from test_slip_detector_inputs import DEGENERATE, good_move
+from ros.test_mock_workcell_node import call
+from ros.test_slip_detector_inputs import DEGENERATE, good_move
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.audio_sources import frames_to_ns
-from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
+from tray_transport.hearing.sources import frames_to_ns
+from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
 
 FS = 44100
 MIC = "mic_hear"
@@ -38,10 +38,10 @@ def nodes(tmp_path_factory):
     (root / "session").mkdir(parents=True)
     (data / "elsewhere").mkdir()
     (root / "out").symlink_to(data / "elsewhere")
-    detector = NodeProcess.module("tray_transport.nodes.slip_detector_node", "--ros-args",
+    detector = NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args",
                                   "-p", "audio_topic:=/hear/mic", "-p", f"data_dir:={data / 'noise'}",
                                   "-p", "report_period:=0.3")
-    mic = NodeProcess.module("tray_transport.nodes.mic_capture_node", "--ros-args", "-r", f"__node:={MIC}",
+    mic = NodeProcess.module("tray_transport.ros.mic_capture_node", "--ros-args", "-r", f"__node:={MIC}",
                              "-r", f"/audio/contact_mic:=/{MIC}/audio", "-p", "reliable:=true",
                              "-p", "report_period:=0.3", "-p", "source:=sim", "-p", f"sim_topic:=/{MIC}/fake",
                              "-p", f"record_dir:={root}")
@@ -338,7 +338,7 @@ def test_a_record_dir_under_the_root_is_taken_and_checked_again_when_recording(r
 
 @pytest.mark.parametrize("value", ["0.5", "61.0", "5"])
 def test_a_recent_audio_s_out_of_range_stops_the_detector_with_the_reason(value):
-    process = NodeProcess.module("tray_transport.nodes.slip_detector_node", "--ros-args",
+    process = NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args",
                                  "-p", f"recent_audio_s:={value}")
     process.wait_for_line(r"bad parameters: recent_audio_s must be a float in \[1, 60\]", timeout=60)
     process.process.wait(timeout=20)

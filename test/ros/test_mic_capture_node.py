@@ -8,18 +8,18 @@ import pytest
 import soundfile
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, Topic, last_counters
+from helpers.ros import NodeProcess, Topic, last_counters
 from std_srvs.srv import SetBool
-from test_audio_sources import LEAD_IN, known_signal, pulse  # noqa: F401 (pulse: the PulseAudio fixture)
-from test_mock_workcell_node import call
+from hearing.test_audio_sources import LEAD_IN, known_signal, pulse  # noqa: F401 (pulse: the PulseAudio fixture)
+from ros.test_mock_workcell_node import call
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.audio_sources import frames_to_ns
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
-from tray_transport.recording import read_bag
+from tray_transport.hearing.sources import frames_to_ns
+from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
+from tray_transport.data.recording import read_bag
 
 RATE = 44100
-NODE = "tray_transport.nodes.mic_capture_node"
+NODE = "tray_transport.ros.mic_capture_node"
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -83,7 +83,7 @@ def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
         while not (ros_node.count_publishers("/mic_sim/audio") and ros_node.count_subscribers("/mic_sim/mock")):
             assert time.monotonic() < deadline, "mic_sim's topics not discovered"
             time.sleep(0.05)
-        driver = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock")
+        driver = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock")
         driver.wait_for_line("simulated workcell on", timeout=60)
         # Deadlines: 60 chunks are 2.8 s of audio, a report comes every 0.3 s; 60 s leave room
         # for the start-up and a machine busy with other work without hiding a count that never

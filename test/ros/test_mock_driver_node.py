@@ -13,11 +13,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ros_helpers import NodeProcess, Topic
-from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.nodes.conversions import seconds_to_duration, trajectory_from_msg, trajectory_to_msg
-from tray_transport.nodes.driver_client import DriverClient, wait_until
-from tray_transport.trajectory import JointTrajectoryData, minimum_jerk, sample
+from helpers.ros import NodeProcess, Topic
+from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.ros.conversions import seconds_to_duration, trajectory_from_msg, trajectory_to_msg
+from tray_transport.ros.driver_client import DriverClient, wait_until
+from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk, sample
 
 REJECTED = r"trajectory rejected: "
 PERIOD_NS = 2_000_000  # the controller's 500 Hz cycle
@@ -25,7 +25,7 @@ PERIOD_NS = 2_000_000  # the controller's 500 Hz cycle
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver")
+    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node")
     process.wait_for_line("mock ur5e driver up", timeout=30)
     yield process
     assert process.stop() == 0, "the driver did not exit cleanly on SIGINT"

@@ -9,12 +9,12 @@ from std_srvs.srv import Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent, TransportObject
 from tray_transport_interfaces.srv import SetObjects
 
-from ros_helpers import NodeProcess
-from tray_transport.description import PAPER_START_POSITIONS
-from tray_transport.friction import TransportedObject
-from tray_transport.nodes.driver_client import DriverClient, wait_until
-from tray_transport.planner import TransportPlanner, TransportProblem
-from tray_transport.robot import TrayRobot, level_tray_pose
+from helpers.ros import NodeProcess
+from tray_transport.model.description import PAPER_START_POSITIONS
+from tray_transport.model.objects import TransportedObject
+from tray_transport.ros.driver_client import DriverClient, wait_until
+from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 FS = 44100
 
@@ -22,7 +22,7 @@ FS = 44100
 @pytest.fixture(scope="module")
 def driver():
     # These motions slide the cube on purpose: the driver's friction check is off.
-    process = NodeProcess.module("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", "reject_friction_violations:=false")
+    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "reject_friction_violations:=false")
     process.wait_for_line("simulated workcell on", timeout=30)
     yield process
     assert process.stop() == 0

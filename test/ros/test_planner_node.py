@@ -10,14 +10,15 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
-from ros_helpers import NodeProcess
-from tray_transport.description import CONFIG_DIR, UR_JOINT_NAMES
+from helpers.ros import NodeProcess
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.model.description import UR_JOINT_NAMES
 
 
 @pytest.fixture(scope="module")
 def planner_process():
     process = NodeProcess.module(
-        "tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml")
+        "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml")
     )
     process.wait_for_line("serving /plan_transport", timeout=30)
     yield process

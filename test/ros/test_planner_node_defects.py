@@ -13,12 +13,12 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
-from ros_helpers import NodeProcess
-from test_planner_node import call, paper_request
-from tray_transport.description import CONFIG_DIR
-from tray_transport.friction import MAX_CURVE_POINTS
-from tray_transport.learning import train_alpha
-from tray_transport.planner import PlannerSettings
+from helpers.ros import NodeProcess
+from ros.test_planner_node import call, paper_request
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.physics.friction import MAX_CURVE_POINTS
+from tray_transport.learning.alpha_model import train_alpha
+from tray_transport.planning.planner import PlannerSettings
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SEARCH_RESOLUTION = PlannerSettings().horizon * PlannerSettings().t_step_tolerance  # s of duration
@@ -32,7 +32,7 @@ def models_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def planner(models_dir):
     process = NodeProcess.module(
-        "tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+        "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
         "-p", f"models_dir:={models_dir}",
     )
     process.wait_for_line("serving /plan_transport", timeout=60)

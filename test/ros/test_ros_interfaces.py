@@ -7,7 +7,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import SlipEvent, TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
-from ros_helpers import NodeProcess
+from helpers.ros import NodeProcess
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.nodes.conversions import nanoseconds_to_time, trajectory_to_msg
-from tray_transport.trajectory import minimum_jerk
+from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.model.trajectory import minimum_jerk
 
 FS = 44100
 START = np.asarray(PAPER_START_POSITIONS, dtype=float)
@@ -28,7 +28,7 @@ START = np.asarray(PAPER_START_POSITIONS, dtype=float)
 
 @pytest.fixture(scope="module")
 def detector(tmp_path_factory):
-    from tray_transport.nodes.slip_detector_node import SlipDetectorNode
+    from tray_transport.ros.slip_detector_node import SlipDetectorNode
 
     rclpy.init(args=["--ros-args", "-p", f"data_dir:={tmp_path_factory.mktemp('noise')}"])
     node = SlipDetectorNode()

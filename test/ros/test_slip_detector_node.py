@@ -8,11 +8,11 @@ from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from ros_helpers import NodeProcess
-from test_mock_workcell_node import call, cube_msg
-from tray_transport.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.nodes.driver_client import DriverClient, wait_until
-from tray_transport.robot import TrayRobot, level_tray_pose
+from helpers.ros import NodeProcess
+from ros.test_mock_workcell_node import call, cube_msg
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.ros.driver_client import DriverClient, wait_until
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 LINE = ((0.20, 0.60, 0.20), (-0.30, 0.60, 0.20))
 
@@ -22,11 +22,11 @@ def nodes(tmp_path_factory):
     robot = TrayRobot()
     start = robot.ik_tray_nearest(level_tray_pose(LINE[0]), seed=[1.46, -2.49, -1.75, -0.48, -1.57, -3.03])
     driver = NodeProcess.module(
-        "tray_transport.nodes.mock_ur5e_driver", "--ros-args", "-p", f"initial_positions:={[float(x) for x in start]}",
+        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", f"initial_positions:={[float(x) for x in start]}",
         "-p", "reject_friction_violations:=false",  # the cube is made to slide
     )
     detector = NodeProcess.module(
-        "tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/mock/contact_mic",
+        "tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/mock/contact_mic",
         "-p", "object_name:=cube", "-p", "material:=PLA", "-p", "mu_s:=0.21",
         "-p", f"data_dir:={tmp_path_factory.mktemp('noise')}",
     )

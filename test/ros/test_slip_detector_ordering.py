@@ -14,10 +14,10 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.friction import TransportedObject
-from tray_transport.nodes.conversions import nanoseconds_to_time, trajectory_to_msg
-from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.model.objects import TransportedObject
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import run_trial
 
@@ -70,7 +70,7 @@ class Feed:
 
 @pytest.fixture(scope="module")
 def detector(tmp_path_factory):
-    from tray_transport.nodes.slip_detector_node import SlipDetectorNode
+    from tray_transport.ros.slip_detector_node import SlipDetectorNode
 
     rclpy.init(args=["--ros-args", "-p", f"data_dir:={tmp_path_factory.mktemp('noise')}", "-p", "mu_s:=0.21"])
     node = SlipDetectorNode()

@@ -8,25 +8,25 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from disk_helpers import fill, remount, small_tmpfs
+from helpers.disk import fill, remount, small_tmpfs
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, Topic, counters, statuses
-from test_learning import samples
-from test_trainer_node import call_service, slip_events
+from helpers.ros import NodeProcess, Topic, counters, statuses
+from learning.test_learning import samples
+from ros.test_trainer_node import call_service, slip_events
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.event_log import MAX_NAME_LENGTH, SlipLog
-from tray_transport.learning import MAX_VALIDATION_RMSE, train_alpha
-from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.learning.event_log import MAX_NAME_LENGTH, SlipLog
+from tray_transport.learning.alpha_model import MAX_VALIDATION_RMSE, train_alpha
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 
 LOG = "slip_events.jsonl"
 
 
 def start_trainer(data_dir):
     process = NodeProcess.module(
-        "tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=200",
+        "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=200",
         "-p", "retry_period:=0.5", "-p", "report_period:=0.5",
     )
     process.wait_for_line("trainer up", timeout=60)

@@ -5,21 +5,21 @@ import time
 
 import numpy as np
 import pytest
-from ros_helpers import NodeProcess
-from test_planner_node import call, paper_request
+from helpers.ros import NodeProcess
+from ros.test_planner_node import call, paper_request
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
 
-from tray_transport.description import CONFIG_DIR
-from tray_transport.event_log import SlipLog
-from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.learning.event_log import SlipLog
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.sim.tray_physics import VibrationModel
 
 N_EVENTS = 30
 
 
 def start_trainer(data_dir):
-    process = NodeProcess.module("tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=800")
+    process = NodeProcess.module("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=800")
     process.wait_for_line("trainer up", timeout=30)
     return process
 
@@ -28,7 +28,7 @@ def start_trainer(data_dir):
 def processes(tmp_path_factory):
     data_dir = tmp_path_factory.mktemp("trainer")
     # The planner reads weights only from the trainer's models directory.
-    planner = NodeProcess.module("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+    planner = NodeProcess.module("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
                                  "-p", f"models_dir:={data_dir / 'models'}")
     planner.wait_for_line("serving /plan_transport", timeout=30)
     trainer = start_trainer(data_dir)

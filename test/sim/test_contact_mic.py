@@ -121,6 +121,6 @@ def test_a_burst_is_a_short_click():
 
 
 def test_the_shipped_config_file_is_the_default():
-    from tray_transport.description import CONFIG_DIR
+    from tray_transport.resources import CONFIG_DIR
 
     assert ContactMicConfig.load(CONFIG_DIR / "contact_mic.yaml") == ContactMicConfig()

@@ -2,7 +2,7 @@
 
 import pytest
 
-from tray_transport.friction import STANDARD_GRAVITY as G
+from tray_transport.physics.friction import STANDARD_GRAVITY as G
 from tray_transport.sim.mujoco_check import mujoco_slide, tray_physics_slide
 
 pytest.importorskip("mujoco")

@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 import yaml
 
-from tray_transport.collection import CollectionGrid
-from tray_transport.description import DEFAULT_COLLECTION_GRID
-from tray_transport.recording import read_bag
-from tray_transport.robot import TrayRobot
+from tray_transport.data.collection import CollectionGrid
+from tray_transport.resources import DEFAULT_COLLECTION_GRID
+from tray_transport.data.recording import read_bag
+from tray_transport.model.robot import TrayRobot
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 
 
 def collect_command(out, grid_path):
-    return [sys.executable, "-m", "tray_transport.cli", "collect", "--start-mock", "--out", str(out), "--grid", str(grid_path)]
+    return [sys.executable, "-m", "tray_transport.apps.cli", "collect", "--start-mock", "--out", str(out), "--grid", str(grid_path)]
 
 
 def manifest(out):

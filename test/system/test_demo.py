@@ -17,14 +17,14 @@ import pytest
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    run = subprocess.run([sys.executable, "-m", "tray_transport.cli", "demo", "--quick", "--out", str(out)],
+    run = subprocess.run([sys.executable, "-m", "tray_transport.apps.cli", "demo", "--quick", "--out", str(out)],
                          capture_output=True, text=True, timeout=1500)
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
     return out, json.loads((out / "results.json").read_text()), run.stdout
 
 
 def cells(results):
-    from tray_transport.demo_protocol import summarise
+    from tray_transport.apps.demo_protocol import summarise
 
     return summarise(results["transports"])
 
@@ -33,8 +33,8 @@ def test_measured_mu_s_is_the_first_tilt_past_the_true_one(demo):
     _, results, _ = demo
     import math
 
-    from tray_transport.demo_protocol import DemoProtocol
-    from tray_transport.description import CONFIG_DIR
+    from tray_transport.apps.demo_protocol import DemoProtocol
+    from tray_transport.resources import CONFIG_DIR
 
     protocol = DemoProtocol.load(CONFIG_DIR / "demo.yaml", quick=True)
     for material, measured in results["mu_s"].items():

@@ -21,42 +21,44 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, Topic, counters, last_counters, statuses
+from helpers.ros import NodeProcess, Topic, counters, last_counters, statuses
 from std_srvs.srv import SetBool
-from test_planner_node import paper_request
-from test_trainer_node import call_service, slip_events
+from ros.test_planner_node import paper_request
+from ros.test_trainer_node import call_service, slip_events
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TransportObject
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.description import CONFIG_DIR, PAPER_START_POSITIONS
-from tray_transport.event_log import SlipLog
-from tray_transport.friction import FrictionModel, TransportedObject
-from tray_transport.learning import train_alpha
-from tray_transport.nodes.driver_client import DriverClient
-from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
-from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem
-from tray_transport.recording import bag_paths, read_bag
-from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.model.description import PAPER_START_POSITIONS
+from tray_transport.learning.event_log import SlipLog
+from tray_transport.physics.friction import FrictionModel
+from tray_transport.model.objects import TransportedObject
+from tray_transport.learning.alpha_model import train_alpha
+from tray_transport.ros.driver_client import DriverClient
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.data.recording import bag_paths, read_bag
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
-DRIVER = ("tray_transport.nodes.mock_ur5e_driver",)
+DRIVER = ("tray_transport.ros.mock_ur5e_driver_node",)
 def planner_args(data_dir):  # weights only from the trainer's models directory
-    return ("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
+    return ("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
             "-p", f"models_dir:={data_dir / 'trainer' / 'models'}")
 
 
 def trainer_args(data_dir):
-    return ("tray_transport.nodes.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=200")
+    return ("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=200")
 
 
 def detector_args(data_dir):
-    return ("tray_transport.nodes.slip_detector_node", "--ros-args", "-p", "audio_topic:=/audio/contact_mic",
+    return ("tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/audio/contact_mic",
             "-p", f"data_dir:={data_dir}", "-p", "report_period:=0.5")
 
 
 def mic_args(record_dir):
     """The simulator's microphone re-chunked onto /audio/contact_mic (sensor-data QoS), as in the mock launch."""
-    return ("tray_transport.nodes.mic_capture_node", "--ros-args", "-p", "source:=sim", "-p", "sim_topic:=/mock/contact_mic",
+    return ("tray_transport.ros.mic_capture_node", "--ros-args", "-p", "source:=sim", "-p", "sim_topic:=/mock/contact_mic",
             "-p", f"record_dir:={record_dir}", "-p", "record_segment_s:=0.5", "-p", "report_period:=1.0")
 
 

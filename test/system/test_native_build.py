@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from ros_helpers import NodeProcess
+from helpers.ros import NodeProcess
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
 
 
@@ -52,7 +52,7 @@ def test_installed_node_runs_from_the_install_space(colcon_install, monkeypatch)
     monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([str(colcon_install / "tray_transport"), str(colcon_install / "tray_transport_interfaces"), str(VENV)]))
     monkeypatch.chdir(colcon_install.parent)  # not the repo: the config must come from share/
     probe = subprocess.run(
-        [sys.executable, "-c", "import tray_transport, tray_transport_interfaces; from tray_transport.description import CONFIG_DIR; print(tray_transport.__file__); print(CONFIG_DIR)"],
+        [sys.executable, "-c", "import tray_transport, tray_transport_interfaces; from tray_transport.resources import CONFIG_DIR; print(tray_transport.__file__); print(CONFIG_DIR)"],
         capture_output=True, text=True, check=True,
     )
     module_file, config_dir = probe.stdout.split()

@@ -5,11 +5,11 @@ as a script). Each host has its own loopback and its own /dev/shm (Fast DDS's sh
 transport could otherwise join processes of one machine whatever the network says).
 
 (a) Under the project's settings (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, as
-    tray_transport.ros_env sets) a participant on B, with the same settings or multicasting on
+    tray_transport.ros.environment sets) a participant on B, with the same settings or multicasting on
     its subnet, neither sees A's nodes nor reaches the driver's trajectory topic or
     /plan_transport; a probe on A itself (the control) does all three. Nor does a participant
     on B that names A's address in ROS_STATIC_PEERS: LOCALHOST alone would answer it, the
-    loopback profile that ros_env also sets (config/fastdds_loopback_only.xml) does not.
+    loopback profile that ros.environment also sets (config/fastdds_loopback_only.xml) does not.
 (b) With the multi-host opt-in (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET on both hosts, or
     ROS_STATIC_PEERS=<the other host's address> on both) a planner_node on A plans the paper's
     task for a client on B.
@@ -29,10 +29,10 @@ import tempfile
 import time
 
 import pytest
-from ros_helpers import NodeProcess
+from helpers.ros import NodeProcess
 
-from tray_transport.description import CONFIG_DIR
-from tray_transport.ros_env import LOOPBACK_PROFILE
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.ros.environment import LOOPBACK_PROFILE
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"  # config/mock_ur5e_driver.yaml
 DRIVER_RECEIVED = r"executing a trajectory|trajectory rejected"  # the driver logs one of these per message
@@ -49,7 +49,7 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     from tray_transport_interfaces.srv import PlanTransport
 
-    from tray_transport.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+    from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
 
     rclpy.init()
     node = rclpy.create_node("isolation_probe")
@@ -63,7 +63,7 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     move.points = [JointTrajectoryPoint(positions=target, velocities=[0.0] * 6)]
     move.points[0].time_from_start.sec = 1
 
-    from test_planner_node import paper_request  # the probe runs with test/ on its path
+    from ros.test_planner_node import paper_request  # the probe runs with test/ on its path
 
     request = paper_request("coulomb")
 
@@ -101,7 +101,8 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     return {k: sorted(v) if isinstance(v, set) else v for k, v in seen.items()}
 
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TEST_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(TEST_DIR)
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess:
@@ -130,7 +131,7 @@ class Host:
         run = subprocess.run(
             self.command([sys.executable, script, str(wait_s), ",".join(goals)], env),
             capture_output=True, text=True, timeout=wait_s + 90, cwd=REPO, check=False,
-            env=dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [os.path.dirname(script), os.environ.get("PYTHONPATH")]))),
+            env=dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [TEST_DIR, os.environ.get("PYTHONPATH")]))),
         )
         lines = [line for line in run.stdout.splitlines() if line.startswith("PROBE ")]
         assert run.returncode == 0 and lines, f"probe failed ({run.returncode}):\n{run.stdout}\n{run.stderr}"
@@ -186,9 +187,9 @@ def received(driver: NodeProcess) -> int:
 def host_a_default(hosts):
     """Host A with the project's settings (inherited: LOCALHOST, this test's ROS_DOMAIN_ID)."""
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    driver = hosts["A"].node("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "--params-file",
+    driver = hosts["A"].node("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "--params-file",
                              str(CONFIG_DIR / "mock_ur5e_driver.yaml"), "-p", "simulate_workcell:=false")
-    planner = hosts["A"].node("tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
+    planner = hosts["A"].node("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
     try:
         driver.wait_for_line("driver up", timeout=60)
         planner.wait_for_line("serving /plan_transport", timeout=60)
@@ -233,8 +234,8 @@ def test_project_settings_keep_out_a_host_that_names_host_a_as_static_peer(hosts
 
 
 def test_without_the_loopback_profile_a_static_peer_gets_in(hosts):
-    """The control for the test above: LOCALHOST alone is no boundary (why ros_env sets the profile)."""
-    driver = hosts["A"].node("tray_transport.nodes.mock_ur5e_driver", "--ros-args", "--params-file",
+    """The control for the test above: LOCALHOST alone is no boundary (why ros.environment sets the profile)."""
+    driver = hosts["A"].node("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "--params-file",
                              str(CONFIG_DIR / "mock_ur5e_driver.yaml"), "-p", "simulate_workcell:=false",
                              "-r", "__node:=unguarded_driver", FASTRTPS_DEFAULT_PROFILES_FILE=None)
     try:
@@ -253,11 +254,11 @@ def test_without_the_loopback_profile_a_static_peer_gets_in(hosts):
 )
 def test_multi_host_opt_in_serves_plans_across_hosts(hosts, host_a_default, opt_in):
     def settings(peer: Host) -> dict[str, str | None]:
-        # The opt-in: the variables set, and the loopback profile (which ros_env sets) left out.
+        # The opt-in: the variables set, and the loopback profile (which ros.environment sets) left out.
         return {**{k: (peer.address if v == "<peer>" else v) for k, v in opt_in.items()}, "FASTRTPS_DEFAULT_PROFILES_FILE": None}
 
     _, default_planner = host_a_default
-    planner = hosts["A"].node("tray_transport.nodes.planner_node", "--ros-args", "--params-file",
+    planner = hosts["A"].node("tray_transport.ros.planner_node", "--ros-args", "--params-file",
                               str(CONFIG_DIR / "planner.yaml"), "-r", "__node:=remote_planner", **settings(hosts["B"]))
     try:
         planner.wait_for_line("serving /plan_transport", timeout=60)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SETUP_STEPS_PROVIDED_BY_THE_LAYER = ("requirements", "interfaces")  # stamp names in scripts/setup.sh
 
 

@@ -15,14 +15,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 SCHEMAS = REPO / "security" / "schemas"
-NODES = REPO / "tray_transport" / "nodes"
+NODES = REPO / "tray_transport" / "ros"
 TRAJECTORY = "rt/scaled_joint_trajectory_controller/joint_trajectory"
 # Node source -> (enclave, its config file, if any)
 NODE_ENCLAVES = {
     "planner_node.py": ("/tray_transport/planner_node", "planner.yaml"),
-    "mock_ur5e_driver.py": ("/tray_transport/mock_ur5e_driver_node", "mock_ur5e_driver.yaml"),
+    "mock_ur5e_driver_node.py": ("/tray_transport/mock_ur5e_driver_node", "mock_ur5e_driver.yaml"),
     "slip_detector_node.py": ("/tray_transport/slip_detector_node", None),
     "trainer_node.py": ("/tray_transport/trainer_node", None),
     "mic_capture_node.py": ("/tray_transport/mic_capture_node", None),

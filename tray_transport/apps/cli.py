@@ -14,7 +14,7 @@ import numpy as np
 
 
 def _cmd_urdf(args) -> int:
-    from tray_transport.description import RobotConfig, urdf_xml
+    from tray_transport.model.description import RobotConfig, urdf_xml
 
     xml = urdf_xml(RobotConfig.load(args.config))
     if args.output == "-":
@@ -27,7 +27,7 @@ def _cmd_urdf(args) -> int:
 
 
 def _cmd_ik(args) -> int:
-    from tray_transport.robot import TrayRobot, level_tray_pose
+    from tray_transport.model.robot import TrayRobot, level_tray_pose
 
     robot = TrayRobot.from_config_file(args.config)
     seed = np.array(args.seed) if args.seed else None
@@ -43,15 +43,12 @@ def _cmd_ik(args) -> int:
 
 def _cmd_plan(args) -> int:
     """Plan offline with the core planner (no ROS), as planner_node would."""
-    from tray_transport.description import PAPER_START_POSITIONS
-    from tray_transport.friction import FrictionModel, TransportedObject
-    from tray_transport.planner import PlannerSettings, TransportPlanner
-    from tray_transport.robot import TrayRobot, level_tray_pose
-    from tray_transport.transport_request import (
-        RequestError,
-        TransportRequest,
-        build_problem,
-    )
+    from tray_transport.model.description import PAPER_START_POSITIONS
+    from tray_transport.physics.friction import FrictionModel
+    from tray_transport.model.objects import TransportedObject
+    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+    from tray_transport.model.robot import TrayRobot, level_tray_pose
+    from tray_transport.planning.request import RequestError, TransportRequest, build_problem
 
     robot = TrayRobot.from_config_file(args.config)
     objects = [TransportedObject(f"object{i}", tuple(args.centroid), mu) for i, mu in enumerate(args.mu_s)]
@@ -95,14 +92,14 @@ def _cmd_plan(args) -> int:
 
 
 def _cmd_sample_run(args) -> int:
-    from tray_transport.nodes.sample_run import run_sample
+    from tray_transport.apps.sample_run import run_sample
 
     result = run_sample(duration=args.duration)
     return 0 if result["max_tracking_error_rad"] < 1e-6 else 1
 
 
 def _cmd_collect(args) -> int:
-    from tray_transport.nodes.collector import collect
+    from tray_transport.apps.collect import collect
 
     summary = collect(args.out, args.grid, start_mock=args.start_mock, fast=not args.real_time,
                       detector=None if args.no_detector else args.detector, audio_topic=args.audio_topic)
@@ -110,7 +107,7 @@ def _cmd_collect(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from tray_transport.nodes.demo import run_demo
+    from tray_transport.apps.demo import run_demo
 
     run_demo(args.out, quick=args.quick)
     return 0
@@ -149,7 +146,7 @@ def _robot_config(text: str) -> str:
     """A robot configuration file (config/ur5e.yaml) that loads."""
     import yaml
 
-    from tray_transport.description import RobotConfig
+    from tray_transport.model.description import RobotConfig
 
     try:
         RobotConfig.load(text)
@@ -162,7 +159,7 @@ def _collection_grid(text: str) -> str:
     """A collection grid file (config/collection.yaml) that loads and passes its checks."""
     import yaml
 
-    from tray_transport.collection import CollectionGrid
+    from tray_transport.data.collection import CollectionGrid
 
     try:
         CollectionGrid.load(text)
@@ -229,13 +226,8 @@ def _ros_topic_name(text: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of `tray-transport` and its subcommands (each names its handler as `run`)."""
-    from tray_transport.description import (
-        CONFIG_DIR,
-        DEFAULT_COLLECTION_GRID,
-        DEFAULT_ROBOT_CONFIG,
-        DEFAULT_URDF,
-    )
-    from tray_transport.planner import PlannerSettings
+    from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
+    from tray_transport.planning.planner import PlannerSettings
 
     parser = argparse.ArgumentParser(prog="tray-transport", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -1,6 +1,6 @@
 """`tray-transport collect`: run the data-collection grid through the driver interface.
 
-For every execution of the grid (tray_transport.collection.CollectionGrid, in its order) the
+For every execution of the grid (tray_transport.data.collection.CollectionGrid, in its order) the
 collector puts the tray in the right state (on the mock driver through /mock/set_objects and
 /mock/reset_objects, on a real robot by asking the operator), sends the Ruckig line move as a
 JointTrajectory on the driver's trajectory topic and records, from just before the start to
@@ -39,29 +39,25 @@ from std_srvs.srv import SetBool, Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.collection import (
-    CollectionGrid,
-    GridExecution,
-    line_joint_trajectory,
-)
-from tray_transport.event_log import JsonLinesLog
-from tray_transport.nodes.conversions import (
+from tray_transport.data.collection import CollectionGrid, GridExecution, line_joint_trajectory
+from tray_transport.data.jsonl import JsonLinesLog
+from tray_transport.ros.conversions import (
     nanoseconds_to_time,
     time_to_nanoseconds,
     trajectory_to_msg,
     transport_object_to_msg,
 )
-from tray_transport.nodes.draining import create_draining_subscription
-from tray_transport.nodes.driver_client import (
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.driver_client import (
     DriverClient,
     call_service,
     get_node_parameter,
     set_node_parameters,
     wait_until,
 )
-from tray_transport.recording import BagRecorder
-from tray_transport.robot import TrayRobot, level_tray_pose
-from tray_transport.trajectory import JointTrajectoryData
+from tray_transport.data.recording import BagRecorder
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import JointTrajectoryData
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
@@ -346,9 +342,9 @@ def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, det
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from tray_transport.nodes.driver_client import spin_in_background
-    from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
-    from tray_transport.ros_env import isolated_ros_environment
+    from tray_transport.ros.driver_client import spin_in_background
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
+    from tray_transport.ros.environment import isolated_ros_environment
 
     grid = CollectionGrid.load(grid_path)
     out_dir = Path(out_dir)

@@ -15,7 +15,7 @@ services only:
    constraint, Coulomb, Learned-PLA, Learned-Glass and the ablations at the Learned-Glass
    duration (AS-No Constraints, AS-Coulomb), each planned once by /plan_transport (from the
    arm at the start) and executed `executions` times; displacement and falls from the mock;
-5. the report (tray_transport.demo_protocol.write_report): Markdown and PNG plots.
+5. the report (tray_transport.apps.demo_protocol.write_report): Markdown and PNG plots.
 
 The mock driver's friction check is off here: the baselines are meant to make objects slide.
 Everything goes to `out_dir`: node logs, the collection's bags, the trainer's log and models,
@@ -39,8 +39,8 @@ from std_srvs.srv import Trigger
 from tray_transport_interfaces.msg import ObjectTruth
 from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
 
-from tray_transport.collection import CollectionGrid
-from tray_transport.demo_protocol import (
+from tray_transport.data.collection import CollectionGrid
+from tray_transport.apps.demo_protocol import (
     CAPPED_AT,
     METHODS,
     DemoProtocol,
@@ -49,16 +49,13 @@ from tray_transport.demo_protocol import (
     machine_context,
     write_report,
 )
-from tray_transport.description import CONFIG_DIR, DEFAULT_COLLECTION_GRID
-from tray_transport.friction import TransportedObject, measure_static_friction
-from tray_transport.nodes.collector import GridCollector
-from tray_transport.nodes.conversions import (
-    nanoseconds_to_time,
-    time_to_nanoseconds,
-    transport_object_to_msg,
-)
-from tray_transport.nodes.driver_client import DriverClient, call_service, set_node_parameters, wait_until
-from tray_transport.robot import TrayRobot, level_tray_pose
+from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
+from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.tilt import measure_static_friction
+from tray_transport.apps.collect import GridCollector
+from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, transport_object_to_msg
+from tray_transport.ros.driver_client import DriverClient, call_service, set_node_parameters, wait_until
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 START_DELAY = 0.5  # s from sending a trajectory to its start: the driver refuses one that arrives late
 SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
@@ -246,9 +243,9 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
-    from tray_transport.nodes.driver_client import spin_in_background
-    from tray_transport.nodes.processes import NodeProcesses, start_simulated_workcell
-    from tray_transport.ros_env import isolated_ros_environment
+    from tray_transport.ros.driver_client import spin_in_background
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
+    from tray_transport.ros.environment import isolated_ros_environment
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -263,7 +260,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
                                            driver_parameters={"reject_friction_violations": False})
     # The trainer reads no clock that matters here (stamps come with the messages): on wall
     # time it skips /clock. The planner starts before the transports (see below).
-    processes.start("trainer", "tray_transport.nodes.trainer_node", "trainer up", "trainer.yaml",
+    processes.start("trainer", "tray_transport.ros.trainer_node", "trainer up", "trainer.yaml",
                     {"data_dir": str(out_dir / "trainer")})
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_demo", parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -317,7 +314,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         # for them).
         phase_done("training")
         progress("4. transports: starting planner_node")
-        processes.start("planner", "tray_transport.nodes.planner_node", "serving /plan_transport", "planner.yaml",
+        processes.start("planner", "tray_transport.ros.planner_node", "serving /plan_transport", "planner.yaml",
                         {"models_dir": str(out_dir / "trainer" / "models")})
         results["planning_failures"] = []
         results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])

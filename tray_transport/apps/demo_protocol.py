@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.friction import TransportedObject
+from tray_transport.model.objects import TransportedObject
 
 # method -> (friction model asked of the planner, whether its duration is the Learned-Glass one)
 METHODS = {
@@ -125,7 +125,7 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     """
     import yaml
 
-    from tray_transport.learning import load_alpha
+    from tray_transport.learning.alpha_model import load_alpha
     from tray_transport.sim.tray_physics import VibrationModel
 
     with open(driver_config, encoding="utf-8") as stream:

@@ -15,11 +15,11 @@ import sys
 import numpy as np
 import rclpy
 
-from tray_transport.description import CONFIG_DIR
-from tray_transport.nodes.driver_client import DriverClient, spin_in_background, wait_until
-from tray_transport.robot import TrayRobot, level_tray_pose
-from tray_transport.ros_env import isolated_ros_environment
-from tray_transport.trajectory import minimum_jerk, sample
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.ros.driver_client import DriverClient, spin_in_background, wait_until
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.ros.environment import isolated_ros_environment
+from tray_transport.model.trajectory import minimum_jerk, sample
 
 PAPER_GOAL = (0.15, 0.80, 0.20)  # m in `base`, tray level
 
@@ -29,7 +29,7 @@ def run_sample(duration: float = 2.0, out=print) -> dict:
     env = isolated_ros_environment()
     out(f"DDS: discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, domain {env['ROS_DOMAIN_ID']}")
     driver = subprocess.Popen(
-        [sys.executable, "-m", "tray_transport.nodes.mock_ur5e_driver", "--ros-args",
+        [sys.executable, "-m", "tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
          "--params-file", str(CONFIG_DIR / "mock_ur5e_driver.yaml")],
     )
     rclpy.init()

@@ -23,9 +23,9 @@ import numpy as np
 import pinocchio as pin
 import ruckig
 
-from tray_transport.friction import TransportedObject
-from tray_transport.robot import BASE_FROM_BASE_LINK, TrayRobot, level_tray_pose
-from tray_transport.trajectory import JointTrajectoryData
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import BASE_FROM_BASE_LINK, TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import JointTrajectoryData
 
 
 @dataclasses.dataclass
@@ -216,7 +216,7 @@ def load_recorded_trial(bag_path, audio_topic: str | None = None) -> RecordedTri
     The motion start is the header stamp of the planned trajectory in the bag; `audio_topic`
     None takes the bag's only AudioChunk topic.
     """
-    from tray_transport.recording import read_bag
+    from tray_transport.data.recording import read_bag
 
     chunks, motion_start_ns = [], None
     for topic, _, msg in read_bag(bag_path):

@@ -37,7 +37,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from tray_transport.description import PACKAGE_ROOT
+from tray_transport.resources import PACKAGE_ROOT
 
 INTERFACES_PACKAGE = "tray_transport_interfaces"
 PARTIAL_SUFFIX = ".partial"

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.friction import FrictionModel, FrictionScale
+from tray_transport.physics.friction import FrictionModel, FrictionScale
 
 MAX_WEIGHTS_BYTES = 4 * 1024 * 1024  # a saved alpha MLP (32 hidden units) is about 10 KB
 MAX_MODELS = 8  # names kept (a 4096-point curve holds 0.36 MB); a new name beyond them drops the oldest
@@ -119,7 +119,7 @@ def load_weights(path: str, models_dir: str | os.PathLike, max_bytes: int = MAX_
     so what was checked is what is loaded. Slow (the first call imports torch): call it off the
     thread that serves the model topic.
     """
-    from tray_transport.learning import load_alpha
+    from tray_transport.learning.alpha_model import load_alpha
 
     content = read_weights(path, models_dir, max_bytes)
     memory = os.memfd_create("friction_model", os.MFD_CLOEXEC)

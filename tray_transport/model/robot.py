@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from tray_transport import ur_ik
-from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig, urdf_xml
-from tray_transport.ur_ik import UnreachablePose
+from tray_transport.model import ur_ik
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+from tray_transport.model.description import RobotConfig, urdf_xml
+from tray_transport.model.ur_ik import UnreachablePose
 
 FRAMES = ("base", "base_link")
 

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from tray_transport.description import DH
+from tray_transport.model.description import DH
 
 _UR_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
 

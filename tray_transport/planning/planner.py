@@ -64,18 +64,18 @@ import numpy as np
 import proxsuite
 import ruckig
 
-from tray_transport.friction import (
+from tray_transport.physics.friction import (
     LIFT_OFF_EPSILON,
     FrictionModel,
-    TransportedObject,
     cone_function,
     contact_terms,
     friction_constraints,
     friction_margin,
-    inertial_kinematics,
 )
-from tray_transport.robot import TrayRobot
-from tray_transport.trajectory import JointTrajectoryData
+from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.inertial import inertial_kinematics
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import JointTrajectoryData
 
 _TIME_LIMIT = "planning time limit reached"
 _TIMED_OUT = "timed out"  # the QP status of a QP not started because the deadline had passed

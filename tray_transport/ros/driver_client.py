@@ -22,14 +22,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from tray_transport.description import UR_JOINT_NAMES
-from tray_transport.nodes.conversions import (
-    nanoseconds_to_time,
-    time_to_nanoseconds,
-    trajectory_to_msg,
-)
-from tray_transport.nodes.draining import create_draining_subscription
-from tray_transport.trajectory import JointTrajectoryData, minimum_jerk
+from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_to_msg
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk
 
 
 class JointStateRecord:

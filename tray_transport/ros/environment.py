@@ -18,7 +18,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from tray_transport.description import CONFIG_DIR
+from tray_transport.resources import CONFIG_DIR
 
 LOOPBACK_PROFILE = CONFIG_DIR / "fastdds_loopback_only.xml"
 _LOCK_DIR = Path(tempfile.gettempdir()) / "tray_transport_ros_domains"

@@ -6,12 +6,12 @@ shows as a jump) with sensor-data QoS, or reliable with `reliable: true`. `sourc
 
 - `device`: a PortAudio input (sounddevice) by name or index, stamped by PortAudio's ADC time
   mapped to the ROS clock (offset between the stream's time base and the ROS clock measured
-  every `clock_sync_period`; see tray_transport.audio_sources.DeviceSource); input overflows
+  every `clock_sync_period`; see tray_transport.hearing.sources.DeviceSource); input overflows
   are counted and the frames they lost skipped in the index.
 - `file`: a WAV/FLAC file replayed at real speed from start-up (optionally looped).
 - `sim`: the simulator's /mock/contact_mic re-chunked to `chunk_frames`, indices and stamps
   kept; jumps in its first_sample_index are counted as dropped frames. Its chunks are checked
-  as slip_detector_node checks its own (tray_transport.acoustics.AudioStreamCheck, with the
+  as slip_detector_node checks its own (tray_transport.hearing.stream_check.AudioStreamCheck, with the
   configured `sample_rate` and `channels`): one of another rate or channel count, empty,
   not whole frames, non-finite, out of order or repeated is dropped with a rate-limited
   warning and counted (`refused_chunks`); an index jump of over MAX_AUDIO_GAP_S of audio, or
@@ -45,18 +45,12 @@ from rclpy.serialization import serialize_message
 from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.acoustics import AudioStreamCheck, BadAudio
-from tray_transport.audio_sources import (
-    AudioBlock,
-    DeviceSource,
-    FileSource,
-    Rechunker,
-    check_chunk_frames,
-)
-from tray_transport.nodes.conversions import nanoseconds_to_time, time_to_nanoseconds
-from tray_transport.nodes.draining import create_draining_subscription
-from tray_transport.nodes.runner import run_node
-from tray_transport.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
+from tray_transport.hearing.sources import AudioBlock, DeviceSource, FileSource, Rechunker, check_chunk_frames
+from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.runner import run_node
+from tray_transport.data.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
 
 SOURCES = ("device", "file", "sim")
 AUDIO_CHUNK_TYPE = "tray_transport_interfaces/msg/AudioChunk"

@@ -1,14 +1,14 @@
 """planner_node: serves /plan_transport (tray_transport_interfaces/srv/PlanTransport).
 
 Plans the fastest trajectory that keeps every object on the tray from sliding, with the
-SQP of tray_transport.planner. Listens to /joint_states (for "start from the current
+SQP of tray_transport.planning.planner. Listens to /joint_states (for "start from the current
 state") and to /friction_model (transient local) for learned friction models, which take
 effect for the next request without a restart.
 
-Parameters: every field of tray_transport.planner.PlannerSettings, declared from its
+Parameters: every field of tray_transport.planning.planner.PlannerSettings, declared from its
 metadata (description, range), plus the node's own below; config/planner.yaml overrides them.
 
-Friction models are checked by tray_transport.friction_intake before they are taken (alpha
+Friction models are checked by tray_transport.learning.friction_intake before they are taken (alpha
 in (0, 1], bounded curves, weights only from regular files under `models_dir`); a refused
 one is logged with the reason and the previous model stays. They are checked and taken on a
 worker thread in arrival order, so a slow or hostile file never holds up the callback.
@@ -41,21 +41,17 @@ from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.description import DEFAULT_ROBOT_CONFIG, PAPER_START_POSITIONS, RobotConfig
-from tray_transport.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
-from tray_transport.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
-from tray_transport.nodes.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
-from tray_transport.nodes.draining import create_draining_subscription
-from tray_transport.nodes.runner import run_node
-from tray_transport.planner import PlannerSettings, TransportPlanner
-from tray_transport.robot import TrayRobot
-from tray_transport.trajectory import BadJointState, JointStateCheck
-from tray_transport.transport_request import (
-    RequestError,
-    TransportRequest,
-    build_problem,
-    pose_from_position_quaternion,
-)
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
+from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
+from tray_transport.learning.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
+from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.runner import run_node
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
+from tray_transport.planning.request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
 
 RESERVED_MODEL_NAMES = ("none", "coulomb", "learned")
 

@@ -2,7 +2,7 @@
 
 What `ros2 launch` does on a full ROS install, for machines that have only the wheels: each
 node runs `python -m <module> --ros-args ...` in its own process, inheriting the loopback DDS
-settings of `tray_transport.ros_env`; its output goes line by line to `<log_dir>/<name>.log`
+settings of `tray_transport.ros.environment`; its output goes line by line to `<log_dir>/<name>.log`
 (unbuffered, so a crash loses none of it); `start` returns once the node has printed its
 ready line; `stop_all` sends SIGINT (the nodes' clean Ctrl-C path), then SIGKILL after a grace
 period.
@@ -18,7 +18,18 @@ import sys
 import time
 from pathlib import Path
 
-from tray_transport.description import CONFIG_DIR
+from tray_transport.resources import CONFIG_DIR
+
+
+def module_command(module: str, *args: str) -> list[str]:
+    """`python -m module args...` with this interpreter."""
+    return [sys.executable, "-m", module, *args]
+
+
+def node_environment(**overrides: str) -> dict[str, str]:
+    """This process's environment (loopback DDS included) for a node process, with unbuffered
+    output so that a crash loses none of it, and `overrides`."""
+    return dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0", **overrides)
 
 
 def ros_arguments(params_file: str | None = None, parameters: dict | None = None) -> list[str]:
@@ -48,11 +59,10 @@ class NodeProcesses:
               parameters: dict | None = None, timeout: float = 60.0) -> subprocess.Popen:
         """Start `module` as node `name`; returns once a log line matches `ready` (RuntimeError if not)."""
         log_path = self.log_dir / f"{name}.log"
-        env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
         with open(log_path, "a", encoding="utf-8") as log:
             process = subprocess.Popen(
-                [sys.executable, "-m", module, *ros_arguments(params_file, parameters)],
-                stdout=log, stderr=subprocess.STDOUT, env=env,
+                module_command(module, *ros_arguments(params_file, parameters)),
+                stdout=log, stderr=subprocess.STDOUT, env=node_environment(),
             )
         self.processes[name] = process
         pattern, deadline = re.compile(ready), time.monotonic() + timeout
@@ -92,14 +102,14 @@ def start_simulated_workcell(processes: NodeProcesses, data_dir: Path, fast: boo
     simulated time (mic_capture_node keeps the source's stamps and needs no clock); the
     caller's own node must set use_sim_time too.
     """
-    processes.start("mock_ur5e_driver", "tray_transport.nodes.mock_ur5e_driver", "driver up",
+    processes.start("mock_ur5e_driver", "tray_transport.ros.mock_ur5e_driver_node", "driver up",
                     "mock_ur5e_driver.yaml", {"fast_mode": fast, **(driver_parameters or {})})
     audio_topic = "/mock/contact_mic"
     if mic_capture:
-        processes.start("mic_capture", "tray_transport.nodes.mic_capture_node", "mic capture up", "mic_capture.yaml",
+        processes.start("mic_capture", "tray_transport.ros.mic_capture_node", "mic capture up", "mic_capture.yaml",
                         {"source": "sim", "sim_topic": audio_topic, "record_dir": str(Path(data_dir) / "recordings")})
         audio_topic = "/audio/contact_mic"
     if detector:
-        processes.start("slip_detector", "tray_transport.nodes.slip_detector_node", "slip detector up", None,
+        processes.start("slip_detector", "tray_transport.ros.slip_detector_node", "slip detector up", None,
                         {"audio_topic": audio_topic, "data_dir": str(Path(data_dir) / "noise"), "use_sim_time": fast})
     return audio_topic

@@ -3,7 +3,7 @@
 The slip detector publishes reliable + transient local with a bounded KEEP_LAST history, so a
 trainer that was down (crashed, restarted) is sent the events it missed as soon as it matches
 again; the trainer subscribes reliable + transient local (keep-all) and skips what its log
-already holds (tray_transport.event_log.slip_identity). DDS matching: a transient-local
+already holds (tray_transport.learning.event_log.slip_identity). DDS matching: a transient-local
 publisher also serves volatile subscribers (the collector, the tests, the benchmarks: they get
 only what is published after they match, as before), but a transient-local subscriber does not
 match a volatile publisher, so anything that publishes slip events to the trainer must use

@@ -8,7 +8,7 @@ noise profile and a leave-one-out threshold, stored under `data_dir`. Each calib
 execution is written to `data_dir/calibration/` as soon as it ends, so a calibration
 interrupted by a crash (of this node or of whoever drives it) goes on where it stopped;
 building the references consumes those files. When a calibrated
-trajectory runs, its bins are scored causally (tray_transport.acoustics.StreamingOnset); the
+trajectory runs, its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the
 first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
 /joint_states stamp, that joint state, the planned tray velocity and acceleration at the
 onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
@@ -16,18 +16,18 @@ onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured obj
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
 
-Bad input is dropped with a rate-limited warning (tray_transport.acoustics.AudioStreamCheck,
-tray_transport.trajectory.JointStateCheck, tray_transport.trajectory.validate): chunks of
+Bad input is dropped with a rate-limited warning (tray_transport.hearing.stream_check.AudioStreamCheck,
+tray_transport.model.joint_state.JointStateCheck, tray_transport.model.trajectory.validate): chunks of
 another sample rate or channel count, empty, ragged or non-finite, out of order or
 repeated; joint states without the UR joints, non-finite or out of order; trajectories the
 controller would refuse (validate with the robot's joint and velocity limits) and those
-there is nothing to listen to in (tray_transport.acoustics.listening_bins: a motion shorter
+there is nothing to listen to in (tray_transport.hearing.onset.listening_bins: a motion shorter
 than one 2 ms bin, such as a single point at t = 0, or longer than `max_execution_s`). An
 audio dropout (a jump in first_sample_index of at most MAX_AUDIO_GAP_S of audio) is heard
 as silence while detecting and discards that execution during calibration; a restarted
 capture (the index starts again, or jumps further ahead than that) ends the execution being
 listened to. The last `recent_audio_s` of audio are kept, bounded in frames whatever the
-chunk sizes (tray_transport.acoustics.RecentAudio), for executions registered late.
+chunk sizes (tray_transport.hearing.stream_check.RecentAudio), for executions registered late.
 
 What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
@@ -60,34 +60,27 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-from tray_transport.acoustics import (
-    AudioStreamCheck,
-    BadAudio,
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
+from tray_transport.hearing.onset import (
     NoiseProfile,
     OnsetDetector,
-    RecentAudio,
     StreamingOnset,
     band_score,
-    binned_spectrogram,
     check_listenable,
     listening_bins,
 )
-from tray_transport.description import DEFAULT_ROBOT_CONFIG, RobotConfig
-from tray_transport.friction import TransportedObject
-from tray_transport.nodes.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
-from tray_transport.nodes.draining import create_draining_subscription
-from tray_transport.nodes.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
-from tray_transport.nodes.runner import run_node
-from tray_transport.robot import TrayRobot
-from tray_transport.sim.tray_physics import robot_tray_motion
-from tray_transport.trajectory import (
-    MAX_TRAJECTORY_DURATION,
-    BadJointState,
-    JointStateCheck,
-    TrajectoryRejected,
-    sample,
-    validate,
-)
+from tray_transport.hearing.spectrogram import binned_spectrogram
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+from tray_transport.model.description import RobotConfig
+from tray_transport.model.objects import TransportedObject
+from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.ros.runner import run_node
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.model.trajectory import MAX_TRAJECTORY_DURATION, TrajectoryRejected, sample, validate
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)

@@ -2,9 +2,9 @@
 
 Subscribes /slip_events (SlipEvent, reliable, transient local: the slip detector's history
 brings the events published while this node was down) and appends each event to a JSON-lines
-log, fsynced per event; an event the log already holds (tray_transport.event_log.slip_identity)
+log, fsynced per event; an event the log already holds (tray_transport.learning.event_log.slip_identity)
 is not appended again, so a restart never logs one twice. An event that cannot be trained on
-(tray_transport.event_log.check_slip: NaN, no acceleration, an object name or material over
+(tray_transport.learning.event_log.check_slip: NaN, no acceleration, an object name or material over
 MAX_NAME_LENGTH characters, ...) is refused with a rate-limited warning.
 
 A full or read-only disk does not stop the node: an append that fails is undone (no torn line)
@@ -15,7 +15,7 @@ events wait behind it, so once the disk takes writes again every event lands onc
 The events waiting are lost if the node dies, unless the detector's history still holds them.
 
 /train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
-(tray_transport.learning), checks the fit (learning.check_fit: finite weights, validation RMSE
+(tray_transport.learning.alpha_model), checks the fit (alpha_model.check_fit: finite weights, validation RMSE
 finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), saves the weights
 atomically and publishes a FrictionModel on /friction_model (reliable, transient local), which
 the planner takes without a restart. Degenerate data, a failed fit or a model that cannot be
@@ -47,9 +47,9 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
-from tray_transport.friction import STANDARD_GRAVITY
-from tray_transport.learning import (
+from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.physics.friction import STANDARD_GRAVITY
+from tray_transport.learning.alpha_model import (
     MAX_VALIDATION_RMSE,
     DegenerateData,
     TrainedAlpha,
@@ -58,9 +58,9 @@ from tray_transport.learning import (
     load_alpha,
     train_alpha,
 )
-from tray_transport.nodes.conversions import time_to_nanoseconds
-from tray_transport.nodes.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
-from tray_transport.nodes.runner import run_node
+from tray_transport.ros.conversions import time_to_nanoseconds
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
+from tray_transport.ros.runner import run_node
 
 RESERVED_NAMES = ("none", "coulomb", "learned")
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")

@@ -21,8 +21,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from tray_transport import trajectory as jtc
-from tray_transport.trajectory import Interpolant, JointTrajectoryData, TrajectoryRejected
+from tray_transport.model import trajectory as jtc
+from tray_transport.model.trajectory import Interpolant, JointTrajectoryData, TrajectoryRejected
 
 StateObserver = Callable[[float, np.ndarray, np.ndarray, np.ndarray], None]
 

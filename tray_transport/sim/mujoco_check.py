@@ -13,8 +13,9 @@ import dataclasses
 
 import numpy as np
 
-from tray_transport.friction import TransportedObject
-from tray_transport.sim.tray_physics import TrayMotionSample, TrayPhysics, simulate
+from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.tray_motion import TrayMotionSample
+from tray_transport.sim.tray_physics import TrayPhysics, simulate
 
 _MODEL = """
 <mujoco model="tray_check">

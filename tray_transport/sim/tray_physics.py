@@ -275,7 +275,7 @@ def tilted_tray(theta: float) -> TrayMotionSample:
 
 
 def physics_tilt_slides(obj: TransportedObject, tray_radius: float, hold: float = 0.2) -> Callable[[float], bool]:
-    """slides_at(theta) for friction.measure_static_friction, judged by this physics.
+    """slides_at(theta) for physics.tilt.measure_static_friction, judged by this physics.
 
     Holds the tray still at theta for `hold` s and says whether the object moved.
     """

@@ -17,11 +17,12 @@ from typing import Sequence
 
 import numpy as np
 
-from tray_transport.friction import TransportedObject
-from tray_transport.mock_arm import MockArm
-from tray_transport.robot import TrayRobot
+from tray_transport.model.objects import TransportedObject
+from tray_transport.sim.mock_arm import MockArm
+from tray_transport.model.robot import TrayRobot
 from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
-from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel, robot_tray_motion
+from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel
+from tray_transport.physics.tray_motion import robot_tray_motion
 
 
 @dataclasses.dataclass
