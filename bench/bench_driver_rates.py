@@ -70,10 +70,22 @@ def stats(values, unit_scale: float = 1.0, digits: int = 3) -> dict:
     values = np.asarray(values, dtype=float) * unit_scale
     if not len(values):
         return {"n": 0}
-    return {"n": int(len(values)), **{k: round(float(v), digits) for k, v in (
-        ("mean", values.mean()), ("std", values.std()), ("min", values.min()), ("p1", np.percentile(values, 1)),
-        ("median", np.median(values)), ("p95", np.percentile(values, 95)), ("p99", np.percentile(values, 99)),
-        ("max", values.max()))}}
+    return {
+        "n": int(len(values)),
+        **{
+            k: round(float(v), digits)
+            for k, v in (
+                ("mean", values.mean()),
+                ("std", values.std()),
+                ("min", values.min()),
+                ("p1", np.percentile(values, 1)),
+                ("median", np.median(values)),
+                ("p95", np.percentile(values, 95)),
+                ("p99", np.percentile(values, 99)),
+                ("max", values.max()),
+            )
+        },
+    }
 
 
 def per_window(times_ns: np.ndarray, values: np.ndarray, window_ns: int = 1_000_000_000) -> np.ndarray:
@@ -112,12 +124,22 @@ class Recorder:
 def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_up: float) -> dict:
     recorder.states, recorder.clock = [], []
     log_path = Path(tempfile.mkstemp(prefix="driver_rates_", suffix=".log")[1])
-    command = [sys.executable, "-m", "tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
-               "--params-file", str(DRIVER_CONFIG), "-p", f"fast_mode:={str(fast).lower()}",
-               "-p", f"fast_mode_steps_per_tick:={steps}"]
+    command = [
+        sys.executable,
+        "-m",
+        "tray_transport.ros.mock_ur5e_driver_node",
+        "--ros-args",
+        "--params-file",
+        str(DRIVER_CONFIG),
+        "-p",
+        f"fast_mode:={str(fast).lower()}",
+        "-p",
+        f"fast_mode_steps_per_tick:={steps}",
+    ]
     with log_path.open("w") as log:
-        driver = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                  env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        driver = subprocess.Popen(
+            command, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1")
+        )
     try:
         deadline = time.monotonic() + 60
         while "driver up" not in log_path.read_text():
@@ -143,9 +165,12 @@ def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_u
     states = np.array(recorder.states, dtype=np.int64).reshape(-1, 2)
     stamps, arrivals = states[:, 0], states[:, 1]
     phase = {
-        "fast_mode": fast, "fast_mode_steps_per_tick": steps if fast else None,
-        "recorded_wall_s": round(wall, 2), "load_at_start": load,
-        "driver_cpu_s": round(driver_cpu, 2), "driver_cpu_share_of_one_core": round(driver_cpu / wall, 3),
+        "fast_mode": fast,
+        "fast_mode_steps_per_tick": steps if fast else None,
+        "recorded_wall_s": round(wall, 2),
+        "load_at_start": load,
+        "driver_cpu_s": round(driver_cpu, 2),
+        "driver_cpu_share_of_one_core": round(driver_cpu / wall, 3),
         "states_received": int(len(stamps)),
     }
     if not len(stamps) > 2:
@@ -155,32 +180,45 @@ def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_u
     if fast:  # one state per period of simulated time was published: what did not arrive here
         gaps = np.nonzero(np.diff(stamps) != PERIOD_NS)[0]
         phase["states_missing"] = int(simulated_span_periods + 1 - len(stamps))
-        phase["gaps_first_20"] = [{"after_wall_s": round(float((arrivals[i] - arrivals[0]) * 1e-9), 2),
-                                   "periods": int((stamps[i + 1] - stamps[i]) // PERIOD_NS)} for i in gaps[:20]]
+        phase["gaps_first_20"] = [
+            {
+                "after_wall_s": round(float((arrivals[i] - arrivals[0]) * 1e-9), 2),
+                "periods": int((stamps[i + 1] - stamps[i]) // PERIOD_NS),
+            }
+            for i in gaps[:20]
+        ]
     if not fast:
         rate_1s = per_window(stamps, np.arange(len(stamps), dtype=float))  # states per 1 s of stamps
-        phase.update({
-            "rate_hz": round(float((len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)), 2),
-            "rate_hz_per_1s_window": stats(rate_1s, digits=1),
-            "1s_windows_outside_500_hz_2_percent": int(np.sum(np.abs(rate_1s / 500.0 - 1) > TEST_RATE_TOLERANCE)),
-            "stamp_interval_ms": stats(np.diff(stamps), 1e-6, 4),
-            "stamp_interval_jitter_ms": stats(np.abs(np.diff(stamps) - PERIOD_NS), 1e-6, 4),
-            "stamp_intervals_over_1.5_periods": int(np.sum(np.diff(stamps) > 1.5 * PERIOD_NS)),
-            "arrival_interval_ms": stats(np.diff(arrivals), 1e-6, 4),
-            "delay_stamp_to_arrival_ms": stats(arrivals - stamps, 1e-6, 3),
-        })
+        phase.update(
+            {
+                "rate_hz": round(float((len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)), 2),
+                "rate_hz_per_1s_window": stats(rate_1s, digits=1),
+                "1s_windows_outside_500_hz_2_percent": int(np.sum(np.abs(rate_1s / 500.0 - 1) > TEST_RATE_TOLERANCE)),
+                "stamp_interval_ms": stats(np.diff(stamps), 1e-6, 4),
+                "stamp_interval_jitter_ms": stats(np.abs(np.diff(stamps) - PERIOD_NS), 1e-6, 4),
+                "stamp_intervals_over_1.5_periods": int(np.sum(np.diff(stamps) > 1.5 * PERIOD_NS)),
+                "arrival_interval_ms": stats(np.diff(arrivals), 1e-6, 4),
+                "delay_stamp_to_arrival_ms": stats(arrivals - stamps, 1e-6, 3),
+            }
+        )
     else:
         clock = np.array(recorder.clock, dtype=np.int64).reshape(-1, 2)
         values, clock_arrivals = clock[:, 0], clock[:, 1]
         factor_1s = per_window(clock_arrivals, values.astype(float)) / 1e9  # simulated s per 1 s of wall time
-        phase.update({
-            "speed_up_vs_wall": round(float((values[-1] - values[0]) / (clock_arrivals[-1] - clock_arrivals[0])), 3),
-            "speed_up_nominal": steps,
-            "speed_up_per_1s_window": stats(factor_1s, digits=3),
-            "ticks_per_wall_s": round(float((len(values) - 1) / ((clock_arrivals[-1] - clock_arrivals[0]) * 1e-9)), 1),
-            "ticks_per_wall_s_nominal": 500,
-            "clock_steps_not_one_tick": int(np.sum(np.diff(values) != steps * PERIOD_NS)),
-        })
+        phase.update(
+            {
+                "speed_up_vs_wall": round(
+                    float((values[-1] - values[0]) / (clock_arrivals[-1] - clock_arrivals[0])), 3
+                ),
+                "speed_up_nominal": steps,
+                "speed_up_per_1s_window": stats(factor_1s, digits=3),
+                "ticks_per_wall_s": round(
+                    float((len(values) - 1) / ((clock_arrivals[-1] - clock_arrivals[0]) * 1e-9)), 1
+                ),
+                "ticks_per_wall_s_nominal": 500,
+                "clock_steps_not_one_tick": int(np.sum(np.diff(values) != steps * PERIOD_NS)),
+            }
+        )
     return phase
 
 
@@ -188,8 +226,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=15.0, help="recorded wall time per phase, s")
     parser.add_argument("--warm-up", type=float, default=3.0, help="wall time after the driver is up, s")
-    parser.add_argument("--steps", type=int, nargs="+", default=[1, 10, 100],
-                        help="fast_mode_steps_per_tick values to measure (1-100)")
+    parser.add_argument(
+        "--steps", type=int, nargs="+", default=[1, 10, 100], help="fast_mode_steps_per_tick values to measure (1-100)"
+    )
     parser.add_argument("--burners", type=int, default=0, help="CPU-bound processes run meanwhile")
     parser.add_argument("--output", type=Path, help="results file (default: bench/results/driver_rates*.json)")
     args = parser.parse_args()
@@ -199,8 +238,9 @@ def main() -> int:
 
     from tray_transport.ros.driver_client import spin_in_background
 
-    git_head = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False,
-                              capture_output=True, text=True).stdout.strip()
+    git_head = subprocess.run(
+        ["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False, capture_output=True, text=True
+    ).stdout.strip()
     stop = multiprocessing.Event()
     burners = [multiprocessing.Process(target=burn, args=(stop,), daemon=True) for _ in range(args.burners)]
     for burner in burners:
@@ -235,13 +275,16 @@ def main() -> int:
         "burners": args.burners,
         "summary": {
             "real_time_rate_hz": real_time.get("rate_hz"),
-            "real_time_rate_hz_1s_windows_min_max": [real_time.get("rate_hz_per_1s_window", {}).get(k)
-                                                     for k in ("min", "max")],
+            "real_time_rate_hz_1s_windows_min_max": [
+                real_time.get("rate_hz_per_1s_window", {}).get(k) for k in ("min", "max")
+            ],
             "real_time_stamp_jitter_ms_p99": real_time.get("stamp_interval_jitter_ms", {}).get("p99"),
-            "fast_mode_speed_up_vs_wall": {str(p["fast_mode_steps_per_tick"]): p.get("speed_up_vs_wall")
-                                           for p in phases[1:]},
-            "fast_mode_states_missing": {str(p["fast_mode_steps_per_tick"]): p.get("states_missing")
-                                         for p in phases[1:]},
+            "fast_mode_speed_up_vs_wall": {
+                str(p["fast_mode_steps_per_tick"]): p.get("speed_up_vs_wall") for p in phases[1:]
+            },
+            "fast_mode_states_missing": {
+                str(p["fast_mode_steps_per_tick"]): p.get("states_missing") for p in phases[1:]
+            },
         },
         "phases": phases,
         "machine_load": {"start": load_at_start, "end": machine_load()},

@@ -67,14 +67,27 @@ def main() -> dict:
                         samples.append((float(np.linalg.norm(features.velocity)), features.alpha, a_lim, j_lim))
         speeds = np.array([x[0] for x in samples])
         alphas = np.array([x[1] for x in samples])
-        trained = train_alpha(speeds, alphas, name=material.lower(), material=material, mu_s=obj.mu_s,
-                              provenance="bench_learned_alpha simulation", seed=0)
+        trained = train_alpha(
+            speeds,
+            alphas,
+            name=material.lower(),
+            material=material,
+            mu_s=obj.mu_s,
+            provenance="bench_learned_alpha simulation",
+            seed=0,
+        )
         model = trained.exported()
         grid = np.linspace(speeds.min(), speeds.max(), 100)
         truth = vibration.alpha_true(grid, obj.mu_s)
         rmse = float(np.sqrt(np.mean((model(grid)[0] - truth) ** 2)))
-        plot_alpha(speeds, alphas, model, RESULTS / f"fig5_alpha_{material}.png",
-                   f"learned alpha(v), simulated {material} (mu_s {obj.mu_s})", lambda v: vibration.alpha_true(v, obj.mu_s))
+        plot_alpha(
+            speeds,
+            alphas,
+            model,
+            RESULTS / f"fig5_alpha_{material}.png",
+            f"learned alpha(v), simulated {material} (mu_s {obj.mu_s})",
+            lambda v: vibration.alpha_true(v, obj.mu_s),
+        )
         report["materials"][material] = {
             "mu_s": obj.mu_s,
             "slip_samples": len(samples),
@@ -82,7 +95,9 @@ def main() -> dict:
             "rmse_vs_alpha_true": round(rmse, 4),
             "validation_rmse": round(trained.info.validation_rmse, 4),
             "alpha_at": {f"{v:.1f} m/s": round(float(model(np.array([v]))[0][0]), 3) for v in (0.2, 0.4, 0.6, 0.8)},
-            "alpha_true_at": {f"{v:.1f} m/s": round(float(vibration.alpha_true(v, obj.mu_s)), 3) for v in (0.2, 0.4, 0.6, 0.8)},
+            "alpha_true_at": {
+                f"{v:.1f} m/s": round(float(vibration.alpha_true(v, obj.mu_s)), 3) for v in (0.2, 0.4, 0.6, 0.8)
+            },
         }
         print(material, json.dumps(report["materials"][material]), flush=True)
     report.update(

@@ -18,7 +18,9 @@ RESULTS = Path(__file__).resolve().parent / "results" / "mujoco_crosscheck.json"
 def main():
     rows = []
     for mu in (0.21, 0.30):
-        for factor, comparison in zip((0.8, 1.05, 1.5, 2.0), compare(mu, [f * mu * STANDARD_GRAVITY for f in (0.8, 1.05, 1.5, 2.0)])):
+        for factor, comparison in zip(
+            (0.8, 1.05, 1.5, 2.0), compare(mu, [f * mu * STANDARD_GRAVITY for f in (0.8, 1.05, 1.5, 2.0)])
+        ):
             difference = comparison.tray_physics_mm - comparison.mujoco_mm
             rows.append(
                 {

@@ -73,11 +73,21 @@ def collect_online(grid_path: Path, out: Path) -> dict:
         with lock:
             events.append((time.monotonic(), msg.onset_time.sec * 10**9 + msg.onset_time.nanosec))
 
-    node.create_subscription(AudioChunk, audio_topic, on_chunk, QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability))
-    node.create_subscription(SlipEvent, "/slip_events", on_event, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(
+        AudioChunk, audio_topic, on_chunk, QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
+    )
+    node.create_subscription(
+        SlipEvent, "/slip_events", on_event, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    )
     try:
-        collector = GridCollector(node, CollectionGrid.load(grid_path), out, audio_topic=audio_topic, mock=True,
-                                  progress=lambda line: print(line, flush=True))
+        collector = GridCollector(
+            node,
+            CollectionGrid.load(grid_path),
+            out,
+            audio_topic=audio_topic,
+            mock=True,
+            progress=lambda line: print(line, flush=True),
+        )
         cpu_before = cpu_seconds(detector_pid)
         summary = collector.run()
         cpu_after = cpu_seconds(detector_pid)
@@ -87,8 +97,13 @@ def collect_online(grid_path: Path, out: Path) -> dict:
         rclpy.try_shutdown()
         processes.stop_all()
     with lock:
-        return {"summary": summary, "detector_cpu_s": cpu_after - cpu_before, "chunks": chunks, "events": events,
-                "audio_topic": audio_topic}
+        return {
+            "summary": summary,
+            "detector_cpu_s": cpu_after - cpu_before,
+            "chunks": chunks,
+            "events": events,
+            "audio_topic": audio_topic,
+        }
 
 
 def event_latencies_ms(chunks, events) -> list[float]:
@@ -106,8 +121,12 @@ def stats(values, unit_scale=1.0) -> dict:
     if not values:
         return {"n": 0}
     values = np.asarray(values) * unit_scale
-    return {"n": int(len(values)), "median": round(float(np.median(values)), 2), "p95": round(float(np.percentile(values, 95)), 2),
-            "max": round(float(values.max()), 2)}
+    return {
+        "n": int(len(values)),
+        "median": round(float(np.median(values)), 2),
+        "p95": round(float(np.percentile(values, 95)), 2),
+        "max": round(float(values.max()), 2),
+    }
 
 
 def onset_metrics(rows: list[dict], free_rows: list[dict]) -> dict:
@@ -133,7 +152,11 @@ def offline(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
     results = {"profile": ([], []), "stationary": ([], [])}
     for a_lim, j_lim in grid.settings():
         for direction in ("out", "back"):
-            mine = [r for r in records if (r["acceleration_limit"], r["jerk_limit"], r["direction"]) == (a_lim, j_lim, direction)]
+            mine = [
+                r
+                for r in records
+                if (r["acceleration_limit"], r["jerk_limit"], r["direction"]) == (a_lim, j_lim, direction)
+            ]
             trials = {r["id"]: load_recorded_trial(out / r["bag"], audio_topic) for r in mine}
             calibration = [r for r in mine if r["purpose"] == "calibration"]
             checks = [r for r in mine if r["purpose"] == "check"]
@@ -144,13 +167,23 @@ def offline(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
             fs = trials[mine[0]["id"]].sample_rate
             for method, (rows, free_rows) in results.items():
                 detector = OnsetDetector.calibrate(
-                    method, [(trials[r["id"]].audio, trials[r["id"]].audio_start) for r in calibration],
-                    [(trials[r["id"]].audio, trials[r["id"]].audio_start) for r in held_out], fs, bins, until)
+                    method,
+                    [(trials[r["id"]].audio, trials[r["id"]].audio_start) for r in calibration],
+                    [(trials[r["id"]].audio, trials[r["id"]].audio_start) for r in held_out],
+                    fs,
+                    bins,
+                    until,
+                )
                 for r in mine:
                     if r["purpose"] == "object":
                         t = trials[r["id"]]
-                        rows.append({"truth": first_before(r["truth_onsets_s"], until), "slid_mm": max(r["displacement_mm"]),
-                                     "found": detector.onset(t.audio, t.audio_start, until)})
+                        rows.append(
+                            {
+                                "truth": first_before(r["truth_onsets_s"], until),
+                                "slid_mm": max(r["displacement_mm"]),
+                                "found": detector.onset(t.audio, t.audio_start, until),
+                            }
+                        )
                 for r in free_eval:
                     t = trials[r["id"]]
                     free_rows.append({"found": detector.onset(t.audio, t.audio_start, until)})
@@ -174,8 +207,11 @@ def core_real_time_factor(grid, out: Path, records: list[dict], audio_topic: str
     profile = grid.profile(next(e for e in grid.executions() if e.id == mine[0]["id"]))
     bins = np.arange(0.0, profile.duration, 0.002)
     fs = 44100
-    noise = [binned_spectrogram(trials[r["id"]].audio, fs, trials[r["id"]].audio_start, bins) for r in mine
-             if r["purpose"] == "calibration"]
+    noise = [
+        binned_spectrogram(trials[r["id"]].audio, fs, trials[r["id"]].audio_start, bins)
+        for r in mine
+        if r["purpose"] == "calibration"
+    ]
     detector = OnsetDetector("profile", bins, fs, NoiseProfile.from_spectrograms(noise), threshold=1e9)  # never fires
     audio_s = compute_s = 0.0
     for r in mine:
@@ -186,7 +222,11 @@ def core_real_time_factor(grid, out: Path, records: list[dict], audio_topic: str
             stream.feed(i, t.audio[i : i + 1024])
         compute_s += time.process_time() - start
         audio_s += len(t.audio) / fs
-    return {"audio_s": round(audio_s, 2), "cpu_s": round(compute_s, 4), "real_time_factor": round(audio_s / compute_s, 1)}
+    return {
+        "audio_s": round(audio_s, 2),
+        "cpu_s": round(compute_s, 4),
+        "real_time_factor": round(audio_s / compute_s, 1),
+    }
 
 
 def main() -> dict:
@@ -200,7 +240,9 @@ def main() -> dict:
     args = parser.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_online_detector_"))
     out.mkdir(parents=True, exist_ok=True)
-    raw = yaml.safe_load(((CONFIG_DIR / "collection_quick.yaml") if args.quick else DEFAULT_COLLECTION_GRID).read_text())
+    raw = yaml.safe_load(
+        ((CONFIG_DIR / "collection_quick.yaml") if args.quick else DEFAULT_COLLECTION_GRID).read_text()
+    )
     raw["object_free_checks_per_direction"] = args.checks
     grid_path = out / "bench_grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
@@ -214,19 +256,28 @@ def main() -> dict:
         profile = grid.profile(execution)
         peak[execution.id] = float(profile.times[np.argmax(profile.speed())])
     online_rows = [
-        {"truth": first_before(r["truth_onsets_s"], peak[r["id"]]), "slid_mm": max(r["displacement_mm"]),
-         "found": r["heard"][0]["onset_s"] if r["heard"] else None}
-        for r in records if r["purpose"] == "object"
+        {
+            "truth": first_before(r["truth_onsets_s"], peak[r["id"]]),
+            "slid_mm": max(r["displacement_mm"]),
+            "found": r["heard"][0]["onset_s"] if r["heard"] else None,
+        }
+        for r in records
+        if r["purpose"] == "object"
     ]
-    online_free = [{"found": r["heard"][0]["onset_s"] if r["heard"] else None} for r in records if r["purpose"] == "check"]
+    online_free = [
+        {"found": r["heard"][0]["onset_s"] if r["heard"] else None} for r in records if r["purpose"] == "check"
+    ]
     audio_processed_s = sum(grid.start_delay + r["duration_s"] + grid.settle_time for r in records)
     latencies = event_latencies_ms(online["chunks"], online["events"])
     report = {
         "benchmark": "slip onsets heard across the collection grid (simulated workcell) vs ground truth",
-        "grid": {"a_lim_m_s2": grid.acceleration_limits, "j_lim_m_s3": grid.jerk_limits,
-                 "per_setting_and_direction": f"{grid.executions_per_direction} calibration, {args.checks} checks, "
-                                              f"{grid.executions_per_direction} per object",
-                 "objects": [f"{o.name} ({o.material}, mu_s {o.mu_s})" for o in grid.objects]},
+        "grid": {
+            "a_lim_m_s2": grid.acceleration_limits,
+            "j_lim_m_s3": grid.jerk_limits,
+            "per_setting_and_direction": f"{grid.executions_per_direction} calibration, {args.checks} checks, "
+            f"{grid.executions_per_direction} per object",
+            "objects": [f"{o.name} ({o.material}, mu_s {o.mu_s})" for o in grid.objects],
+        },
         "executions": len(records),
         "online": {
             **onset_metrics(online_rows, online_free),
@@ -240,7 +291,9 @@ def main() -> dict:
         "collection_wall_time_s": round(online["summary"]["wall_time_s"], 1),
         "wall_time_s": round(time.monotonic() - started, 1),
         "load_average_1min_at_end": round(os.getloadavg()[0], 2),
-        "command": "python bench/bench_online_detector.py" + (" --quick" if args.quick else "") + f" --checks {args.checks}",
+        "command": "python bench/bench_online_detector.py"
+        + (" --quick" if args.quick else "")
+        + f" --checks {args.checks}",
         "date": time.strftime("%Y-%m-%d"),
     }
     RESULTS.mkdir(exist_ok=True)

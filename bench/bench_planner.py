@@ -55,7 +55,10 @@ def objects_for(mu_s: float, count: int) -> list[TransportedObject]:
     if count == 1:
         return [TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)]
     angles = np.arange(count) * 2 * math.pi / count
-    return [TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), mu_s) for i, a in enumerate(angles)]
+    return [
+        TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), mu_s)
+        for i, a in enumerate(angles)
+    ]
 
 
 def executed_violations(robot, plan, q_start, objects) -> dict:
@@ -97,7 +100,9 @@ def toppra_level_line(robot: TrayRobot, settings: PlannerSettings, q_start, mu_s
         return kin.acceleration[0, 0]
 
     angles = np.arange(POLYGON_SIDES) * 2 * math.pi / POLYGON_SIDES
-    rows = np.column_stack([np.cos(angles), np.sin(angles), -mu_s * math.cos(math.pi / POLYGON_SIDES) * np.ones(POLYGON_SIDES)])
+    rows = np.column_stack(
+        [np.cos(angles), np.sin(angles), -mu_s * math.cos(math.pi / POLYGON_SIDES) * np.ones(POLYGON_SIDES)]
+    )
     friction = toppra.constraint.SecondOrderConstraint(
         inertial_acceleration, lambda q: rows, lambda q: np.zeros(POLYGON_SIDES), dof=n
     )

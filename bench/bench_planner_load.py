@@ -116,9 +116,12 @@ def reference_durations() -> dict[float, float]:
     durations = {}
     for mu_s in MU_S_VALUES:
         request = TransportRequest(
-            goal_pose=level_tray_pose(np.array(GOAL)), goal_frame="base",
+            goal_pose=level_tray_pose(np.array(GOAL)),
+            goal_frame="base",
             objects=[TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)],
-            friction_model="coulomb", duration=0.0, start_pose=level_tray_pose(np.array(START)),
+            friction_model="coulomb",
+            duration=0.0,
+            start_pose=level_tray_pose(np.array(START)),
         )
         result = planner.plan(build_problem(request, robot, None, np.array(PAPER_START_POSITIONS), {}, None))
         assert result.success, result.message
@@ -145,15 +148,21 @@ def run_client(name: str, items: list, results) -> None:
             rclpy.spin_until_future_complete(node, future, timeout_sec=CALL_TIMEOUT)
             latency = time.perf_counter() - sent
             response = future.result()
-            records.append({
-                "client": name, "index": index, "kind": kind, "value": value, "latency_s": latency,
-                "answered": response is not None,
-                "success": bool(response.success) if response else None,
-                "duration_s": response.duration if response else None,
-                "planning_time_s": response.planning_time if response else None,
-                "min_friction_margin": response.min_friction_margin if response else None,
-                "message": response.message if response else f"no answer within {CALL_TIMEOUT:.0f} s",
-            })
+            records.append(
+                {
+                    "client": name,
+                    "index": index,
+                    "kind": kind,
+                    "value": value,
+                    "latency_s": latency,
+                    "answered": response is not None,
+                    "success": bool(response.success) if response else None,
+                    "duration_s": response.duration if response else None,
+                    "planning_time_s": response.planning_time if response else None,
+                    "min_friction_margin": response.min_friction_margin if response else None,
+                    "message": response.message if response else f"no answer within {CALL_TIMEOUT:.0f} s",
+                }
+            )
     finally:
         results.put((name, records))
         node.destroy_node()
@@ -209,7 +218,9 @@ def check(records: list[dict], reference: dict[float, float]) -> list[str]:
             elif r["min_friction_margin"] < 0.0:
                 problems.append(f"{where}: friction margin {r['min_friction_margin']}")
         elif r["success"] or INVALID[r["value"]] not in r["message"]:
-            problems.append(f"{where}: expected failure with '{INVALID[r['value']]}', got {r['success']} '{r['message']}'")
+            problems.append(
+                f"{where}: expected failure with '{INVALID[r['value']]}', got {r['success']} '{r['message']}'"
+            )
     return problems
 
 
@@ -217,7 +228,9 @@ def durations_seen(records: list[dict], reference: dict[float, float]) -> dict:
     """Per mu_s: the distinct durations answered (s, with counts) and how many equal the reference."""
     seen = {}
     for mu_s, expected in reference.items():
-        durations = [r["duration_s"] for r in records if r["kind"] == "valid" and r["value"] == mu_s and r.get("success")]
+        durations = [
+            r["duration_s"] for r in records if r["kind"] == "valid" and r["value"] == mu_s and r.get("success")
+        ]
         values, counts = np.unique(np.round(durations, 6), return_counts=True)
         seen[str(mu_s)] = {
             "answers": len(durations),
@@ -238,13 +251,24 @@ def latency_stats(records: list[dict]) -> dict:
     def summary(values: np.ndarray) -> dict:
         if not len(values):
             return {}
-        return {k: round(float(v), 4) for k, v in (
-            ("median_s", np.median(values)), ("p95_s", np.percentile(values, 95)),
-            ("max_s", values.max()), ("min_s", values.min()), ("mean_s", values.mean()))}
+        return {
+            k: round(float(v), 4)
+            for k, v in (
+                ("median_s", np.median(values)),
+                ("p95_s", np.percentile(values, 95)),
+                ("max_s", values.max()),
+                ("min_s", values.min()),
+                ("mean_s", values.mean()),
+            )
+        }
 
     return {
-        "calls": len(records), "valid": len(valid), "invalid": len(invalid),
-        "latency_all": summary(latency), "latency_valid": summary(valid), "latency_invalid": summary(invalid),
+        "calls": len(records),
+        "valid": len(valid),
+        "invalid": len(invalid),
+        "latency_all": summary(latency),
+        "latency_valid": summary(valid),
+        "latency_invalid": summary(invalid),
         "planning_time_valid": summary(planning),
         "histogram_0.1s_bins": {f"{lo:.1f}-{lo + 0.1:.1f}": int(c) for lo, c in zip(edges[:-1], counts) if c},
     }
@@ -258,8 +282,9 @@ def main() -> int:
     ros = isolated_ros_environment()  # loopback DDS and a domain of our own, inherited by every child
 
     load_at_start = machine_load()
-    git_head = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False,
-                              capture_output=True, text=True).stdout.strip()
+    git_head = subprocess.run(
+        ["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False, capture_output=True, text=True
+    ).stdout.strip()
     print("reference plans (core planner, no ROS) ...", flush=True)
     reference = reference_durations()
     print("reference durations:", reference, flush=True)
@@ -268,7 +293,9 @@ def main() -> int:
     log = log_path.open("w")
     planner = subprocess.Popen(
         [sys.executable, "-m", "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(PLANNER_CONFIG)],
-        stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
     )
     rss_trace: list[tuple[float, float]] = []
     stop_sampling = threading.Event()
@@ -326,13 +353,19 @@ def main() -> int:
         "reference_durations_s": {str(k): v for k, v in reference.items()},
         "duration_tolerance_relative": DURATION_TOLERANCE,
         "sequential": {
-            "calls": sequential_calls, "wall_s": round(sequential_wall, 1), "planner_cpu_s": round(sequential_cpu, 1),
-            **latency_stats(sequential), "wrong_answers": len(problems["sequential"]),
+            "calls": sequential_calls,
+            "wall_s": round(sequential_wall, 1),
+            "planner_cpu_s": round(sequential_cpu, 1),
+            **latency_stats(sequential),
+            "wrong_answers": len(problems["sequential"]),
             "durations": durations_seen(sequential, reference),
         },
         "concurrent": {
-            "clients": clients, "calls_per_client": calls_per_client, "wall_s": round(concurrent_wall, 1),
-            "planner_cpu_s": round(concurrent_cpu, 1), **latency_stats(concurrent),
+            "clients": clients,
+            "calls_per_client": calls_per_client,
+            "wall_s": round(concurrent_wall, 1),
+            "planner_cpu_s": round(concurrent_cpu, 1),
+            **latency_stats(concurrent),
             "wrong_answers": len(problems["concurrent"]),
             "durations": durations_seen(concurrent, reference),
         },

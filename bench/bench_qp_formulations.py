@@ -169,7 +169,7 @@ def full_state_qp(sqp: _FixedStepSQP, u: np.ndarray):
     state_now[n_state] = 0.0
     matrix, low, high, unit = np.vstack(rows), np.concatenate(lows), np.concatenate(highs), np.concatenate(units)
     activity = matrix @ state_now
-    working = (np.minimum(activity - low, high - activity) <= settings.working_band * unit)
+    working = np.minimum(activity - low, high - activity) <= settings.working_band * unit
 
     # Cost: the condensed one, through w = qdd_{1..H-1} / a_max.
     select = np.zeros((sqp.n_u + 1, n_z))
@@ -190,8 +190,21 @@ def null_space(problem, sqp: _FixedStepSQP):
     reduce[:n_u, :-1], reduce[n_u, -1] = basis, 1.0
     shift = np.append(sqp.w_goal, 0.0)
     offset = rows @ shift
-    return (reduce.T @ hessian @ reduce, reduce.T @ (hessian @ shift + gradient), np.zeros((0, reduce.shape[1])),
-            np.zeros(0), rows @ reduce, low - offset, high - offset, None, problem[8]), reduce, shift
+    return (
+        (
+            reduce.T @ hessian @ reduce,
+            reduce.T @ (hessian @ shift + gradient),
+            np.zeros((0, reduce.shape[1])),
+            np.zeros(0),
+            rows @ reduce,
+            low - offset,
+            high - offset,
+            None,
+            problem[8],
+        ),
+        reduce,
+        shift,
+    )
 
 
 def restricted(problem):
@@ -234,7 +247,9 @@ def main() -> dict:
     planner = TransportPlanner(robot)
     q_start = robot.ik_tray_nearest(level_tray_pose((0.75, 0.30, 0.20)), seed=[0.55, -2.75, -1.07, -0.88, -1.57, -2.1])
     q_goal = robot.ik_tray_nearest(level_tray_pose((0.15, 0.80, 0.20)), seed=q_start)
-    problem = TransportProblem(q_start, q_goal, [TransportedObject("cube", (0.0, 0.0, 0.025), 0.21)], FrictionModel.coulomb())
+    problem = TransportProblem(
+        q_start, q_goal, [TransportedObject("cube", (0.0, 0.0, 0.025), 0.21)], FrictionModel.coulomb()
+    )
     plan = planner.plan(problem)
     sqp = _FixedStepSQP(planner, problem, q_start, q_goal, plan.t_step, [])
     u = plan.accelerations[1:-1]
@@ -286,7 +301,9 @@ def main() -> dict:
             "condensed_dense_rows": int(condensed[8].sum()),
             "condensed_dense_median_ms": round(working_dense_time * 1e3, 2),
             "condensed_null_space_dense_median_ms": round(working_reduced_time * 1e3, 2),
-            "condensed_null_space_solution_difference": float(np.abs(reduce @ working_reduced_y + shift - working_dense_x).max()),
+            "condensed_null_space_solution_difference": float(
+                np.abs(reduce @ working_reduced_y + shift - working_dense_x).max()
+            ),
             "full_state_sparse_rows": int(full[8].sum()),
             "full_state_sparse_median_ms": round(working_sparse_time * 1e3, 2),
             "solution_difference": float(np.abs(select @ working_sparse_x - working_dense_x).max()),

@@ -10,5 +10,13 @@ from launch_ros.actions import Node
 def generate_launch_description():
     params = os.path.join(get_package_share_directory("tray_transport"), "config", "planner.yaml")
     return LaunchDescription(
-        [Node(package="tray_transport", executable="planner_node", name="planner", parameters=[params], output="screen")]
+        [
+            Node(
+                package="tray_transport",
+                executable="planner_node",
+                name="planner",
+                parameters=[params],
+                output="screen",
+            )
+        ]
     )

@@ -10,6 +10,13 @@ from launch_ros.actions import Node
 def generate_launch_description():
     params = os.path.join(get_package_share_directory("tray_transport"), "config", "slip_detector.yaml")
     return LaunchDescription(
-        [Node(package="tray_transport", executable="slip_detector_node", name="slip_detector", parameters=[params],
-              output="screen")]
+        [
+            Node(
+                package="tray_transport",
+                executable="slip_detector_node",
+                name="slip_detector",
+                parameters=[params],
+                output="screen",
+            )
+        ]
     )

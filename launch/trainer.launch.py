@@ -10,5 +10,13 @@ from launch_ros.actions import Node
 def generate_launch_description():
     params = os.path.join(get_package_share_directory("tray_transport"), "config", "trainer.yaml")
     return LaunchDescription(
-        [Node(package="tray_transport", executable="trainer_node", name="trainer", parameters=[params], output="screen")]
+        [
+            Node(
+                package="tray_transport",
+                executable="trainer_node",
+                name="trainer",
+                parameters=[params],
+                output="screen",
+            )
+        ]
     )

@@ -21,15 +21,29 @@ def generate_launch_description():
 
     def node(executable, name, params_file, **overrides):
         parameters = [os.path.join(config, params_file)] if params_file else []
-        return Node(package="tray_transport", executable=executable, name=name, output="screen",
-                    parameters=parameters + [{"use_sim_time": fast, **overrides}])
+        return Node(
+            package="tray_transport",
+            executable=executable,
+            name=name,
+            output="screen",
+            parameters=parameters + [{"use_sim_time": fast, **overrides}],
+        )
 
-    return LaunchDescription([
-        DeclareLaunchArgument("fast_mode", default_value="false", description="Simulated time, faster than real time"),
-        Node(package="tray_transport", executable="mock_ur5e_driver_node", name="mock_ur5e_driver", output="screen",
-             parameters=[os.path.join(config, "mock_ur5e_driver.yaml"), {"fast_mode": fast}]),
-        node("mic_capture_node", "mic_capture", "mic_capture.yaml", source="sim"),
-        node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
-        node("trainer_node", "trainer", "trainer.yaml"),
-        node("planner_node", "planner", "planner.yaml"),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "fast_mode", default_value="false", description="Simulated time, faster than real time"
+            ),
+            Node(
+                package="tray_transport",
+                executable="mock_ur5e_driver_node",
+                name="mock_ur5e_driver",
+                output="screen",
+                parameters=[os.path.join(config, "mock_ur5e_driver.yaml"), {"fast_mode": fast}],
+            ),
+            node("mic_capture_node", "mic_capture", "mic_capture.yaml", source="sim"),
+            node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
+            node("trainer_node", "trainer", "trainer.yaml"),
+            node("planner_node", "planner", "planner.yaml"),
+        ]
+    )

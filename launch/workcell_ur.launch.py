@@ -23,24 +23,44 @@ def generate_launch_description():
     config = os.path.join(get_package_share_directory("tray_transport"), "config")
 
     def node(executable, name, params_file, **overrides):
-        return Node(package="tray_transport", executable=executable, name=name, output="screen",
-                    parameters=[os.path.join(config, params_file), overrides])
+        return Node(
+            package="tray_transport",
+            executable=executable,
+            name=name,
+            output="screen",
+            parameters=[os.path.join(config, params_file), overrides],
+        )
 
     ur_control = IncludeLaunchDescription(
         PythonLaunchDescriptionSource(
-            os.path.join(get_package_share_directory("ur_robot_driver"), "launch", "ur_control.launch.py")),
-        launch_arguments={"ur_type": LaunchConfiguration("ur_type"), "robot_ip": LaunchConfiguration("robot_ip")}.items(),
+            os.path.join(get_package_share_directory("ur_robot_driver"), "launch", "ur_control.launch.py")
+        ),
+        launch_arguments={
+            "ur_type": LaunchConfiguration("ur_type"),
+            "robot_ip": LaunchConfiguration("robot_ip"),
+        }.items(),
         condition=IfCondition(LaunchConfiguration("launch_driver")),
     )
-    return LaunchDescription([
-        DeclareLaunchArgument("robot_ip", default_value="192.168.56.101", description="The UR controller's address"),
-        DeclareLaunchArgument("ur_type", default_value="ur5e"),
-        DeclareLaunchArgument("launch_driver", default_value="true", description="Start ur_robot_driver here"),
-        DeclareLaunchArgument("mic_device", default_value="", description="Sound device name or index (empty: default)"),
-        ur_control,
-        node("mic_capture_node", "mic_capture", "mic_capture.yaml", source="device",
-             device=LaunchConfiguration("mic_device")),
-        node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
-        node("trainer_node", "trainer", "trainer.yaml"),
-        node("planner_node", "planner", "planner.yaml"),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "robot_ip", default_value="192.168.56.101", description="The UR controller's address"
+            ),
+            DeclareLaunchArgument("ur_type", default_value="ur5e"),
+            DeclareLaunchArgument("launch_driver", default_value="true", description="Start ur_robot_driver here"),
+            DeclareLaunchArgument(
+                "mic_device", default_value="", description="Sound device name or index (empty: default)"
+            ),
+            ur_control,
+            node(
+                "mic_capture_node",
+                "mic_capture",
+                "mic_capture.yaml",
+                source="device",
+                device=LaunchConfiguration("mic_device"),
+            ),
+            node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
+            node("trainer_node", "trainer", "trainer.yaml"),
+            node("planner_node", "planner", "planner.yaml"),
+        ]
+    )

@@ -105,7 +105,9 @@ def governance_xml(domain_id: int) -> bytes:
     return _serialise(root)
 
 
-def permissions_xml(enclave: ET.Element, domain_id: int, not_before: datetime.datetime, not_after: datetime.datetime) -> bytes:
+def permissions_xml(
+    enclave: ET.Element, domain_id: int, not_before: datetime.datetime, not_after: datetime.datetime
+) -> bytes:
     path = enclave.get("path")
     root = _document("permissions")
     grant = _sub(_sub(root, "permissions"), "grant")
@@ -147,11 +149,7 @@ def _config(directory: Path, common_name: str, ca: bool) -> Path:
     """An openssl request/extension config, so nothing depends on the distribution's openssl.cnf."""
     extensions = "basicConstraints = critical, CA:TRUE, pathlen:1" if ca else "basicConstraints = CA:FALSE"
     config = directory / ("ca.cnf" if ca else "identity.cnf")
-    config.write_text(
-        "[req]\nprompt = no\ndistinguished_name = dn\n"
-        f"[dn]\nCN = {common_name}\n"
-        f"[ext]\n{extensions}\n"
-    )
+    config.write_text(f"[req]\nprompt = no\ndistinguished_name = dn\n[dn]\nCN = {common_name}\n[ext]\n{extensions}\n")
     return config
 
 
@@ -162,8 +160,21 @@ def new_key(path: Path) -> None:
 
 def sign(document: Path, ca_cert: Path, ca_key: Path, signature: Path) -> None:
     """S/MIME detached signature (text mode, SHA-256) of `document`, as sros2 makes them."""
-    openssl("smime", "-sign", "-text", "-md", "sha256", "-in", str(document), "-out", str(signature),
-            "-signer", str(ca_cert), "-inkey", str(ca_key))
+    openssl(
+        "smime",
+        "-sign",
+        "-text",
+        "-md",
+        "sha256",
+        "-in",
+        str(document),
+        "-out",
+        str(signature),
+        "-signer",
+        str(ca_cert),
+        "-inkey",
+        str(ca_key),
+    )
 
 
 def link(target: Path, name: Path) -> None:
@@ -185,9 +196,24 @@ def make_keystore(keystore: Path, policy: Path, domain_id: int, days: int) -> li
     with tempfile.TemporaryDirectory() as scratch_dir:
         scratch = Path(scratch_dir)
         new_key(ca_key)
-        openssl("req", "-x509", "-new", "-key", str(ca_key), "-config", str(_config(scratch, "tray_transport CA", True)),
-                "-extensions", "ext", "-sha256", "-days", str(days), "-set_serial", "0x" + secrets.token_hex(16),
-                "-out", str(ca_cert))
+        openssl(
+            "req",
+            "-x509",
+            "-new",
+            "-key",
+            str(ca_key),
+            "-config",
+            str(_config(scratch, "tray_transport CA", True)),
+            "-extensions",
+            "ext",
+            "-sha256",
+            "-days",
+            str(days),
+            "-set_serial",
+            "0x" + secrets.token_hex(16),
+            "-out",
+            str(ca_cert),
+        )
         for role in ("identity_ca", "permissions_ca"):
             link(ca_cert, public / f"{role}.cert.pem")
             link(ca_key, private / f"{role}.key.pem")
@@ -207,9 +233,27 @@ def make_keystore(keystore: Path, policy: Path, domain_id: int, days: int) -> li
             new_key(key)
             config = _config(scratch, path, False)
             openssl("req", "-new", "-key", str(key), "-config", str(config), "-out", str(request))
-            openssl("x509", "-req", "-in", str(request), "-CA", str(ca_cert), "-CAkey", str(ca_key),
-                    "-set_serial", "0x" + secrets.token_hex(16), "-days", str(days), "-sha256",
-                    "-extfile", str(config), "-extensions", "ext", "-out", str(cert))
+            openssl(
+                "x509",
+                "-req",
+                "-in",
+                str(request),
+                "-CA",
+                str(ca_cert),
+                "-CAkey",
+                str(ca_key),
+                "-set_serial",
+                "0x" + secrets.token_hex(16),
+                "-days",
+                str(days),
+                "-sha256",
+                "-extfile",
+                str(config),
+                "-extensions",
+                "ext",
+                "-out",
+                str(cert),
+            )
             link(public / "identity_ca.cert.pem", folder / "identity_ca.cert.pem")
             link(public / "permissions_ca.cert.pem", folder / "permissions_ca.cert.pem")
             link(enclaves_dir / "governance.p7s", folder / "governance.p7s")
@@ -224,8 +268,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("keystore", type=Path, help="folder to create (must not exist or be empty)")
     parser.add_argument("--policy", type=Path, default=POLICY, help="SROS2 policy XML (default: security/policy.xml)")
-    parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
-                        help="ROS domain the grants are for (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        help="ROS domain the grants are for (default: $ROS_DOMAIN_ID or 0)",
+    )
     parser.add_argument("--days", type=int, default=3650, help="validity of certificates and permissions, days")
     args = parser.parse_args(argv)
     try:

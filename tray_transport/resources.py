@@ -20,6 +20,7 @@ def _config_dir() -> Path:
 
     return Path(get_package_share_directory("tray_transport")) / "config"
 
+
 CONFIG_DIR = _config_dir()
 
 DEFAULT_ROBOT_CONFIG = CONFIG_DIR / "ur5e.yaml"

@@ -54,26 +54,56 @@ def results(protocol):
     for configuration in protocol.configurations:
         for method in METHOD_LABELS:
             load = planning_load(index)
-            machine = {"cpus": CPUS, "loadavg_1_5_15_at_start": [load - 0.1, 1.0, 0.5],
-                       "loadavg_1_5_15_at_end": [load, 1.1, 0.6]}
+            machine = {
+                "cpus": CPUS,
+                "loadavg_1_5_15_at_start": [load - 0.1, 1.0, 0.5],
+                "loadavg_1_5_15_at_end": [load, 1.1, 0.6],
+            }
             for execution in range(protocol.executions):
                 displacement, fell = outcome(configuration.name, method, configuration.count)
-                transports.append({
-                    "configuration": configuration.name, "method": method, "execution": execution,
-                    "duration_s": 0.7 if method == "none" else 1.0 + 0.01 * index,
-                    "planning_time_s": 0.1 + 0.01 * index, "planning_machine": machine, "min_friction_margin": 0.0,
-                    "displacement_mm": displacement, "fell_off": fell,
-                })
+                transports.append(
+                    {
+                        "configuration": configuration.name,
+                        "method": method,
+                        "execution": execution,
+                        "duration_s": 0.7 if method == "none" else 1.0 + 0.01 * index,
+                        "planning_time_s": 0.1 + 0.01 * index,
+                        "planning_machine": machine,
+                        "min_friction_margin": 0.0,
+                        "displacement_mm": displacement,
+                        "fell_off": fell,
+                    }
+                )
             index += 1
-    phases = {name: {"wall_time_s": seconds, "machine": {"cpus": CPUS, "loadavg_1_5_15_at_start": [start, 1.0, 0.5],
-                                                         "loadavg_1_5_15_at_end": [start + 1.0, 1.2, 0.6]}}
-              for name, seconds, start in (("start-up and tilt test", 20.0, 0.5), ("collection", 60.0, 1.5),
-                                           ("training", 5.0, 2.5), ("transports", 40.0, 3.5))}
+    phases = {
+        name: {
+            "wall_time_s": seconds,
+            "machine": {
+                "cpus": CPUS,
+                "loadavg_1_5_15_at_start": [start, 1.0, 0.5],
+                "loadavg_1_5_15_at_end": [start + 1.0, 1.2, 0.6],
+            },
+        }
+        for name, seconds, start in (
+            ("start-up and tilt test", 20.0, 0.5),
+            ("collection", 60.0, 1.5),
+            ("training", 5.0, 2.5),
+            ("transports", 40.0, 3.5),
+        )
+    }
     return {
-        "quick": True, "mu_s": {m: protocol.materials[m] for m in ("PLA", "glass")}, "models": {},
-        "phases": phases, "planning_failures": [], "transports": transports, "wall_time_s": 125.0,
-        "machine": {"cpus": CPUS, "loadavg_1_5_15_at_start": [0.5, 0.25, 0.12],
-                    "loadavg_1_5_15_at_end": [4.5, 2.75, 1.12]},
+        "quick": True,
+        "mu_s": {m: protocol.materials[m] for m in ("PLA", "glass")},
+        "models": {},
+        "phases": phases,
+        "planning_failures": [],
+        "transports": transports,
+        "wall_time_s": 125.0,
+        "machine": {
+            "cpus": CPUS,
+            "loadavg_1_5_15_at_start": [0.5, 0.25, 0.12],
+            "loadavg_1_5_15_at_end": [4.5, 2.75, 1.12],
+        },
     }
 
 
@@ -96,8 +126,11 @@ def test_report_puts_the_load_beside_every_timing(protocol, results, tmp_path):
         assert f"{name} {phase['wall_time_s']:.0f} s (load {start:.1f} → {end:.1f})" in report
     planning = report.split("## Planning time")[1].split("![")[0]
     assert f"On {CPUS} CPUs" in planning
-    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
-            for line in planning.splitlines() if line.startswith("| ") and not line.startswith("| method")}
+    rows = {
+        line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]]
+        for line in planning.splitlines()
+        if line.startswith("| ") and not line.startswith("| method")
+    }
     index = 0
     for c, configuration in enumerate(protocol.configurations):
         for method, label in METHOD_LABELS.items():
@@ -129,9 +162,11 @@ def test_summary_separates_the_objects_left_on_the_tray(results):
 def _colours(figure) -> dict:
     """Method label -> RGBA of its patch in the figure's legend."""
     (legend,) = figure.legends
-    return {text.get_text(): tuple(patch.get_facecolor())
-            for text, patch in zip(legend.get_texts(), legend.get_patches())
-            if text.get_text() in METHOD_LABELS.values()}
+    return {
+        text.get_text(): tuple(patch.get_facecolor())
+        for text, patch in zip(legend.get_texts(), legend.get_patches())
+        if text.get_text() in METHOD_LABELS.values()
+    }
 
 
 def _bars(axis, colour) -> list:
@@ -139,9 +174,12 @@ def _bars(axis, colour) -> list:
 
 
 def _points(axis, colour) -> np.ndarray:
-    points = [collection.get_offsets()[i] for collection in axis.collections
-              for i in range(len(collection.get_offsets()))
-              if len(collection.get_facecolors()) and np.allclose(collection.get_facecolors()[0], colour)]
+    points = [
+        collection.get_offsets()[i]
+        for collection in axis.collections
+        for i in range(len(collection.get_offsets()))
+        if len(collection.get_facecolors()) and np.allclose(collection.get_facecolors()[0], colour)
+    ]
     return np.array(points).reshape(-1, 2)
 
 
@@ -184,8 +222,9 @@ def test_fallen_objects_are_on_the_fell_row_not_drawn_as_displacement(protocol, 
     # Durations: No constraint's bars are its durations, hatched since its objects fell.
     durations = made["durations"].axes[0]
     none_bars = _bars(durations, _colours(made["durations"])["No constraint"])
-    assert [b.get_height() for b in none_bars] == pytest.approx([table[c.name]["none"]["duration_s"]
-                                                                for c in protocol.configurations])
+    assert [b.get_height() for b in none_bars] == pytest.approx(
+        [table[c.name]["none"]["duration_s"] for c in protocol.configurations]
+    )
     assert all(b.get_hatch() for b in none_bars)
     assert not any(b.get_hatch() for b in _bars(durations, _colours(made["durations"])["Learned-Glass"]))
 

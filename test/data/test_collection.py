@@ -48,7 +48,9 @@ def test_grid_from_config_runs_every_setting_and_chains_the_moves():
     runs = grid.executions()
     settings = grid.settings()
     assert len(settings) == len(grid.acceleration_limits) * len(grid.jerk_limits)
-    per_setting = 2 * grid.executions_per_direction * (1 + len(grid.objects)) + 2 * grid.object_free_checks_per_direction
+    per_setting = (
+        2 * grid.executions_per_direction * (1 + len(grid.objects)) + 2 * grid.object_free_checks_per_direction
+    )
     assert len(runs) == len(settings) * per_setting
     assert len({r.id for r in runs}) == len(runs)  # ids name bags and manifest lines
     # Every execution starts where the one before ended: out and back alternate.

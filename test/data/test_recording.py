@@ -60,10 +60,10 @@ def test_bag_round_trip_of_rclpy_messages(tmp_path):
         assert got.first_sample_index == sent.first_sample_index and got.header.frame_id == "tray"
         assert got.header.stamp.sec == sent.header.stamp.sec
         np.testing.assert_array_equal(got.data, np.asarray(sent.data, dtype=np.float32))
-    (_, _, got_state), = [r for r in read if r[0] == "/joint_states"]
+    ((_, _, got_state),) = [r for r in read if r[0] == "/joint_states"]
     assert list(got_state.name) == list(state.name) and list(got_state.position) == [0.5, -1.25]
     assert list(got_state.effort) == []
-    (_, _, got_trajectory), = [r for r in read if r[0] == "/trajectory"]
+    ((_, _, got_trajectory),) = [r for r in read if r[0] == "/trajectory"]
     assert list(got_trajectory.points[0].positions) == [1.0, 2.0]
     assert got_trajectory.points[0].time_from_start.nanosec == 2_000_000
 
@@ -137,7 +137,9 @@ time.sleep(60)
 
 def test_kill_9_loses_only_the_segment_in_flight(tmp_path):
     process = subprocess.Popen(
-        [sys.executable, "-c", CRASHING_RECORDER, str(tmp_path)], stdout=subprocess.PIPE, text=True,
+        [sys.executable, "-c", CRASHING_RECORDER, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        text=True,
         cwd=Path(__file__).parent,
     )
     try:

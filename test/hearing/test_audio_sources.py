@@ -34,7 +34,11 @@ class PulseNullSink:
     def __init__(self, directory: Path):
         self.directory = Path(directory)
         self.socket = self.directory / "native"
-        self.client_env = {"PULSE_SERVER": f"unix:{self.socket}", "PULSE_SINK": self.SINK, "PULSE_SOURCE": self.SINK + ".monitor"}
+        self.client_env = {
+            "PULSE_SERVER": f"unix:{self.socket}",
+            "PULSE_SINK": self.SINK,
+            "PULSE_SOURCE": self.SINK + ".monitor",
+        }
         self.process = None
 
     def __enter__(self) -> Self:
@@ -46,12 +50,29 @@ class PulseNullSink:
             f"load-module module-native-protocol-unix auth-anonymous=1 socket={self.socket}\n"
             f"load-module module-null-sink sink_name={self.SINK} rate={RATE} channels=1\n"
         )
-        env = dict(os.environ, HOME=str(self.directory), XDG_RUNTIME_DIR=str(self.directory),
-                   PULSE_RUNTIME_PATH=str(self.directory / "runtime"))
+        env = dict(
+            os.environ,
+            HOME=str(self.directory),
+            XDG_RUNTIME_DIR=str(self.directory),
+            PULSE_RUNTIME_PATH=str(self.directory / "runtime"),
+        )
         self.process = subprocess.Popen(
-            ["pulseaudio", "-n", "-F", str(config), "--daemonize=no", "--exit-idle-time=-1", "--use-pid-file=no",
-             "--realtime=no", "--high-priority=no", "--log-target=stderr"],
-            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+            [
+                "pulseaudio",
+                "-n",
+                "-F",
+                str(config),
+                "--daemonize=no",
+                "--exit-idle-time=-1",
+                "--use-pid-file=no",
+                "--realtime=no",
+                "--high-priority=no",
+                "--log-target=stderr",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
         )
         deadline = time.monotonic() + 10
         while subprocess.run(["pactl", "info"], check=False, env=self.env(), capture_output=True).returncode != 0:
@@ -65,7 +86,9 @@ class PulseNullSink:
         return dict(os.environ, **self.client_env)
 
     def play(self, path: Path) -> None:
-        subprocess.run(["paplay", f"--device={self.SINK}", "--latency-msec=20", str(path)], env=self.env(), check=True, timeout=20)
+        subprocess.run(
+            ["paplay", f"--device={self.SINK}", "--latency-msec=20", str(path)], env=self.env(), check=True, timeout=20
+        )
 
     def __exit__(self, *exc) -> None:
         if self.process is not None and self.process.poll() is None:
@@ -129,8 +152,9 @@ def test_rechunker_cuts_gapless_chunks_stamped_at_their_first_frame():
     assert [c.first_sample_index for c in chunks] == [1024 * i for i in range(len(chunks))]
     for chunk in chunks:  # the stamp of frame i is T0 + i / rate (to rounding, 1 ns)
         assert abs(chunk.stamp_ns - (T0_NS + frames_to_ns(chunk.first_sample_index, RATE))) <= 1
-    np.testing.assert_array_equal(np.concatenate([c.samples for c in chunks]),
-                                  np.concatenate([b.samples for b in blocks])[: 1024 * len(chunks)])
+    np.testing.assert_array_equal(
+        np.concatenate([c.samples for c in chunks]), np.concatenate([b.samples for b in blocks])[: 1024 * len(chunks)]
+    )
     assert rechunker.dropped_frames == 0 and rechunker.restarts == 0
 
 
@@ -140,7 +164,13 @@ def test_rechunker_counts_a_gap_as_dropped_frames_and_ends_the_chunk_there():
     rechunker = Rechunker(1024)
     chunks = [c for b in first + after_gap for c in rechunker.push(b)]
     assert rechunker.dropped_frames == 777
-    assert [(c.first_sample_index, c.frames) for c in chunks] == [(0, 1024), (1024, 1024), (2048, 500), (3325, 1024), (4349, 1024)]
+    assert [(c.first_sample_index, c.frames) for c in chunks] == [
+        (0, 1024),
+        (1024, 1024),
+        (2048, 500),
+        (3325, 1024),
+        (4349, 1024),
+    ]
     assert chunks[3].stamp_ns == after_gap[0].stamp_ns
     np.testing.assert_array_equal(chunks[2].samples, first[2].samples)
     rechunker.push(stream_blocks([1024])[0])  # index 0 again: the stream restarted
@@ -250,9 +280,11 @@ def test_device_source_captures_the_played_signal_with_adc_stamps(pulse, tmp_pat
     latency = (np.array(arrivals) - [b.stamp_ns + frames_to_ns(b.frames, RATE) for b in blocks]) * 1e-9
     onset_block = next(b for b in blocks if b.first_sample_index + b.frames > start)
     onset_ns = onset_block.stamp_ns + frames_to_ns(start - onset_block.first_sample_index, RATE)
-    print(f"hand-over after the last frame's stamp: min {latency.min() * 1e3:.1f} ms, median "
-          f"{np.median(latency) * 1e3:.1f} ms, max {latency.max() * 1e3:.1f} ms; signal stamped "
-          f"{(onset_ns - played_from) * 1e-6:.1f} ms after paplay started")
+    print(
+        f"hand-over after the last frame's stamp: min {latency.min() * 1e3:.1f} ms, median "
+        f"{np.median(latency) * 1e3:.1f} ms, max {latency.max() * 1e3:.1f} ms; signal stamped "
+        f"{(onset_ns - played_from) * 1e-6:.1f} ms after paplay started"
+    )
     assert latency.min() > -1024 / RATE and np.median(latency) < 1.0
     assert onset_ns < played_until - frames_to_ns(len(signal), RATE) + 50_000_000
     assert source.overruns == 0 and source.dropped_frames == 0

@@ -79,11 +79,14 @@ def test_a_chunk_stamped_in_the_future_stops_the_stream_only_until_restart_after
         plain.check(stamp(1024), FS, 1, 1024, ok)
 
 
-@pytest.mark.parametrize(("rate", "channels", "size", "reason"), [
-    (0, 1, 1500, "sample_rate 0 Hz; expected 44100"),
-    (FS, 65535, 1500, "channels 65535; expected 1"),
-    (FS, 2, 1501, "channels 2; expected 1"),
-])
+@pytest.mark.parametrize(
+    ("rate", "channels", "size", "reason"),
+    [
+        (0, 1, 1500, "sample_rate 0 Hz; expected 44100"),
+        (FS, 65535, 1500, "channels 65535; expected 1"),
+        (FS, 2, 1501, "channels 2; expected 1"),
+    ],
+)
 def test_the_malformed_sim_chunks_of_the_issue_are_refused(rate, channels, size, reason):
     """The chunks that killed mic_capture's sim source, checked as it now checks them (1 channel expected)."""
     with pytest.raises(BadAudio, match=reason):
@@ -136,7 +139,7 @@ def test_recent_audio_of_huge_chunks_is_bounded_in_frames_and_bytes():
     indices = [c.first_sample_index for c in chunks]
     assert indices[0] == 450 * 10**5 - 9 * FS and np.all(np.diff(indices) > 0)
     assert abs(chunks[0].stamp_ns - stamp(indices[0])) <= 1  # the cut oldest chunk: index and stamp moved (to 1 ns)
-    np.testing.assert_array_equal(np.concatenate([c.samples for c in chunks]), np.concatenate(last)[-9 * FS:])
+    np.testing.assert_array_equal(np.concatenate([c.samples for c in chunks]), np.concatenate(last)[-9 * FS :])
 
 
 def test_one_chunk_longer_than_the_bound_is_cut_to_its_newest_frames():
@@ -145,7 +148,7 @@ def test_one_chunk_longer_than_the_bound_is_cut_to_its_newest_frames():
     recent.append(500, stamp(500), samples, gap=7)
     (kept,) = list(recent)
     assert (kept.first_sample_index, kept.stamp_ns, kept.gap) == (500 + 2 * FS, stamp(500 + 2 * FS), 7)
-    np.testing.assert_array_equal(kept.samples, samples[2 * FS:])
+    np.testing.assert_array_equal(kept.samples, samples[2 * FS :])
     assert recent.ending_from(stamp(3 * FS + 500)) == [kept] and recent.ending_from(stamp(3 * FS + 501)) == []
     recent.clear()
     assert recent.frames == 0 and len(recent) == 0
@@ -156,11 +159,14 @@ def joint_speed(q, qd):
     return abs(qd[0])
 
 
-@pytest.mark.parametrize(("times", "reason"), [
-    ([0.0], "lasts 0 ms, less than one 2 ms bin: nothing to hear"),
-    ([0.0, 0.001], "lasts 1 ms, less than one 2 ms bin"),
-    ([0.0, 30.5], "lasts 30.5 s; executions of at most 30 s are listened to"),
-])
+@pytest.mark.parametrize(
+    ("times", "reason"),
+    [
+        ([0.0], "lasts 0 ms, less than one 2 ms bin: nothing to hear"),
+        ([0.0, 0.001], "lasts 1 ms, less than one 2 ms bin"),
+        ([0.0, 30.5], "lasts 30.5 s; executions of at most 30 s are listened to"),
+    ],
+)
 def test_an_execution_with_nothing_to_hear_or_too_long_is_refused(times, reason):
     executed = JointTrajectoryData(JOINTS, np.array(times), np.zeros((len(times), 6)))
     with pytest.raises(TrajectoryRejected, match=reason):
@@ -188,8 +194,9 @@ def root(tmp_path):
     return root
 
 
-@pytest.mark.parametrize("value", ["/", "../../x", "~root/x", "out", "out/deeper", "session/../../elsewhere",
-                                   "out/../session", "/tmp"])
+@pytest.mark.parametrize(
+    "value", ["/", "../../x", "~root/x", "out", "out/deeper", "session/../../elsewhere", "out/../session", "/tmp"]
+)
 def test_a_recording_folder_outside_the_root_is_refused(root, value):
     with pytest.raises(ValueError, match="outside the recordings root"):
         folder_under(root, value)

@@ -1,7 +1,7 @@
 """A peer process for the interface round-trip tests.
 
-  python -m helpers.interface_peer slip-publisher   publishes a known SlipEvent at 10 Hz
-  python -m helpers.interface_peer plan-server      serves /plan_transport, echoing the request
+python -m helpers.interface_peer slip-publisher   publishes a known SlipEvent at 10 Hz
+python -m helpers.interface_peer plan-server      serves /plan_transport, echoing the request
 """
 
 import sys
@@ -15,13 +15,22 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import PlanTransport
 
-UR_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+UR_JOINTS = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+]
 
 
 class SlipPublisher(Node):
     def __init__(self):
         super().__init__("slip_publisher")
-        self.pub = self.create_publisher(SlipEvent, "/slip_events", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub = self.create_publisher(
+            SlipEvent, "/slip_events", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.create_timer(0.1, self.publish)
 
     def publish(self):

@@ -85,7 +85,10 @@ class Topic:
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                pytest.fail(f"timed out after {timeout} s with {len(self.messages)} messages" + (f": {about()}" if about else ""))
+                pytest.fail(
+                    f"timed out after {timeout} s with {len(self.messages)} messages"
+                    + (f": {about()}" if about else "")
+                )
             time.sleep(0.02)
 
     def close(self):
@@ -95,7 +98,12 @@ class Topic:
 def statuses(diagnostics: Topic, name: str, after: int = 0) -> list:
     """The DiagnosticStatus entries named '<name>: ...' in a /diagnostics Topic's reports from
     index `after` on, oldest first."""
-    return [status for report in diagnostics.messages[after:] for status in report.status if status.name.startswith(name + ":")]
+    return [
+        status
+        for report in diagnostics.messages[after:]
+        for status in report.status
+        if status.name.startswith(name + ":")
+    ]
 
 
 def last_status(diagnostics: Topic, name: str):

@@ -14,8 +14,17 @@ from tray_transport.data.jsonl import JsonLinesLog
 
 
 def event(i, score=4.0):
-    return LoggedSlip(stamp_ns=i, onset_ns=i - 1, object_name="cube", material="PLA", mu_s=0.21, speed=0.1 * i,
-                      acceleration=2.0, alpha=0.97, score=score)
+    return LoggedSlip(
+        stamp_ns=i,
+        onset_ns=i - 1,
+        object_name="cube",
+        material="PLA",
+        mu_s=0.21,
+        speed=0.1 * i,
+        acceleration=2.0,
+        alpha=0.97,
+        score=score,
+    )
 
 
 def test_round_trip_with_infinite_scores_and_a_torn_tail(tmp_path):
@@ -41,7 +50,11 @@ def test_an_event_read_back_is_the_same_event_and_another_slip_is_not(tmp_path):
     log.append(event(5, math.inf))
     log.close()
     (read_back,), _ = SlipLog.read(path)
-    assert slip_identity(read_back) == slip_identity(event(5, math.inf)) == slip_identity(dataclasses.replace(event(5), speed=0.9))
+    assert (
+        slip_identity(read_back)
+        == slip_identity(event(5, math.inf))
+        == slip_identity(dataclasses.replace(event(5), speed=0.9))
+    )
     others = [event(6), dataclasses.replace(event(5), onset_ns=3), dataclasses.replace(event(5), object_name="glass")]
     assert len({slip_identity(e) for e in [event(5), *others]}) == 4
 

@@ -112,8 +112,15 @@ def test_files_outside_the_models_directory_are_refused(models_dir, trained, tmp
     outside = trained.save(tmp_path / "net_v1.pt")
     (models_dir / "link.pt").symlink_to(outside)
     (models_dir / "zero.pt").symlink_to("/dev/zero")
-    for path in (str(outside), "/etc/passwd", "/dev/zero", "/dev/urandom", str(models_dir / "link.pt"),
-                 str(models_dir / "zero.pt"), str(models_dir / ".." / "net_v1.pt")):
+    for path in (
+        str(outside),
+        "/etc/passwd",
+        "/dev/zero",
+        "/dev/urandom",
+        str(models_dir / "link.pt"),
+        str(models_dir / "zero.pt"),
+        str(models_dir / ".." / "net_v1.pt"),
+    ):
         with pytest.raises(ModelRefused, match="not a file under the models directory"):
             read_weights(path, models_dir)
 
@@ -198,7 +205,11 @@ def coulomb_duration(robot, endpoints):  # noqa: F811
 
 @pytest.mark.parametrize("name", ["alpha one", "quadratic", "sampled", "trained"])
 def test_a_learned_plan_is_never_faster_than_the_coulomb_plan(
-    robot, endpoints, coulomb_duration, trained, name  # noqa: F811
+    robot,
+    endpoints,
+    coulomb_duration,
+    trained,
+    name,  # noqa: F811
 ):
     alpha = {
         "alpha one": SampledFrictionScale(SPEEDS, np.ones(len(SPEEDS))),

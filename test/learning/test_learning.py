@@ -79,7 +79,9 @@ def test_save_load_round_trip_and_corrupt_files(trained, tmp_path):
     path = trained.save(tmp_path / "pla.pt")
     loaded = load_alpha(path)
     assert loaded.info == trained.info
-    np.testing.assert_array_equal(loaded.exported()(np.linspace(0, 1, 7))[0], trained.exported()(np.linspace(0, 1, 7))[0])
+    np.testing.assert_array_equal(
+        loaded.exported()(np.linspace(0, 1, 7))[0], trained.exported()(np.linspace(0, 1, 7))[0]
+    )
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(path.read_bytes()[:100])
     with pytest.raises(ValueError, match="cannot read"):

@@ -25,7 +25,14 @@ def dh_reference(a, d, alpha, q):
         tz[2, 3] = di
         tx = np.eye(4)
         tx[0, 3] = ai
-        rx = np.array([[1, 0, 0, 0], [0, np.cos(alphai), -np.sin(alphai), 0], [0, np.sin(alphai), np.cos(alphai), 0], [0, 0, 0, 1]])
+        rx = np.array(
+            [
+                [1, 0, 0, 0],
+                [0, np.cos(alphai), -np.sin(alphai), 0],
+                [0, np.sin(alphai), np.cos(alphai), 0],
+                [0, 0, 0, 1],
+            ]
+        )
         pose = pose @ rz @ tz @ tx @ rx
     return pose
 
@@ -36,7 +43,9 @@ def test_tool0_matches_ur_dh_table_on_random_configurations():
     rng = np.random.default_rng(7)
     for _ in range(500):
         q = rng.uniform(robot.lower, robot.upper)
-        np.testing.assert_allclose(robot.tool0_pose(q, "base"), dh_reference(dh.a, dh.d, dh.alpha, q), atol=1e-9, rtol=0)
+        np.testing.assert_allclose(
+            robot.tool0_pose(q, "base"), dh_reference(dh.a, dh.d, dh.alpha, q), atol=1e-9, rtol=0
+        )
 
 
 def test_base_and_base_link_differ_by_pi_about_z():
@@ -63,7 +72,9 @@ def test_committed_urdf_is_generated_from_the_config():
     assert DEFAULT_URDF.read_text() == urdf_xml(RobotConfig.load()), "run `tray-transport urdf` to regenerate"
 
 
-@pytest.mark.skipif(not (EXAMPLE_ROBOT_DATA / "ur_description/urdf/ur5_robot.urdf").exists(), reason="example-robot-data missing")
+@pytest.mark.skipif(
+    not (EXAMPLE_ROBOT_DATA / "ur_description/urdf/ur5_robot.urdf").exists(), reason="example-robot-data missing"
+)
 def test_ur5_of_example_robot_data_agrees_with_this_code_on_ur5_dh():
     reference = pin.buildModelFromUrdf(str(EXAMPLE_ROBOT_DATA / "ur_description/urdf/ur5_robot.urdf"))
     reference_data = reference.createData()
@@ -72,7 +83,10 @@ def test_ur5_of_example_robot_data_agrees_with_this_code_on_ur5_dh():
     for _ in range(200):
         q = rng.uniform(-np.pi, np.pi, 6)
         pin.framesForwardKinematics(reference, reference_data, q)
-        tool0 = reference_data.oMf[reference.getFrameId("base")].inverse() * reference_data.oMf[reference.getFrameId("tool0")]
+        tool0 = (
+            reference_data.oMf[reference.getFrameId("base")].inverse()
+            * reference_data.oMf[reference.getFrameId("tool0")]
+        )
         # example-robot-data writes pi with 13 digits, hence 1e-10 rather than 1e-12.
         np.testing.assert_allclose(ours.tool0_pose(q, "base"), tool0.homogeneous, atol=1e-10)
         np.testing.assert_allclose(ur_ik.forward(ours.config.dh, q), tool0.homogeneous, atol=1e-10)

@@ -66,7 +66,9 @@ def test_the_interpolant_samples_one_time_as_sample_does(order):
     trajectory = random_trajectory(rng, "quintic" if order == "one point" else order, 1 if order == "one point" else 6)
     interpolant = Interpolant(trajectory)
     # Before the first point, on and between the knots, and after the end.
-    times = np.concatenate([[-0.5, 0.0], trajectory.times, rng.uniform(0.0, trajectory.duration, 40), [trajectory.duration + 1.0]])
+    times = np.concatenate(
+        [[-0.5, 0.0], trajectory.times, rng.uniform(0.0, trajectory.duration, 40), [trajectory.duration + 1.0]]
+    )
     q, qd, qdd = sample(trajectory, times)
     for k, t in enumerate(times):
         q_at, qd_at, qdd_at = interpolant.at(float(t))
@@ -121,7 +123,11 @@ def test_joints_may_come_in_any_order():
     good = minimum_jerk(UR_JOINT_NAMES, np.zeros(6), np.arange(6) * 0.1, 1.0, 10)
     order = [5, 3, 1, 0, 2, 4]
     shuffled = JointTrajectoryData(
-        tuple(UR_JOINT_NAMES[i] for i in order), good.times, good.positions[:, order], good.velocities[:, order], good.accelerations[:, order]
+        tuple(UR_JOINT_NAMES[i] for i in order),
+        good.times,
+        good.positions[:, order],
+        good.velocities[:, order],
+        good.accelerations[:, order],
     )
     validate(shuffled, UR_JOINT_NAMES, LOWER, UPPER, VELOCITY)
     np.testing.assert_allclose(shuffled.reordered(UR_JOINT_NAMES).positions, good.positions)
@@ -166,8 +172,9 @@ def test_a_late_takeover_past_the_first_point_runs_on_the_trajectorys_clock_if_t
 
 def test_a_late_takeover_before_the_first_point_leaves_less_time_to_reach_it():
     q0 = np.zeros(6)
-    stop = JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0, 2.0]), np.outer([0.1, 0.2], PAN),
-                               np.outer([0.1, 0.0], PAN))
+    stop = JointTrajectoryData(
+        UR_JOINT_NAMES, np.array([1.0, 2.0]), np.outer([0.1, 0.2], PAN), np.outer([0.1, 0.0], PAN)
+    )
     executed = executed_motion(stop, 0.3, q0, 0.05 * PAN)
     np.testing.assert_allclose(executed.times, [0.0, 0.7, 1.7])
     np.testing.assert_array_equal(executed.velocities[0], 0.05 * PAN)
@@ -192,7 +199,9 @@ def test_the_acceleration_limit_holds_along_the_motion_closed_form():
     for duration, refused in ((0.20, True), (0.25, False)):  # 0.3 rad: peaks of 43.3 and 27.7 rad/s^2
         move = executed_motion(minimum_jerk(UR_JOINT_NAMES, q0, 0.3 * PAN, duration, 50), 0.0, q0)
         if refused:
-            with pytest.raises(TrajectoryRejected, match=r"acceleration limit exceeded on shoulder_pan_joint: 43\.3\d* rad"):
+            with pytest.raises(
+                TrajectoryRejected, match=r"acceleration limit exceeded on shoulder_pan_joint: 43\.3\d* rad"
+            ):
                 check_motion(move, LOWER, UPPER, VELOCITY, limit)
         else:
             check_motion(move, LOWER, UPPER, VELOCITY, limit)

@@ -89,7 +89,10 @@ def test_turning_about_base_z_slips_at_omega_squared_r_equal_mu_g(robot, q_level
     # Off-centre objects feel more: the one further from the axis has the smaller margin.
     inner, outer = np.array([[0.0, 0.0, 0.02]]), centroid
     omega = 0.9 * omega_limit
-    assert margin_of(robot, q_level, omega * pan, np.zeros(6), outer)[0] < margin_of(robot, q_level, omega * pan, np.zeros(6), inner)[0]
+    assert (
+        margin_of(robot, q_level, omega * pan, np.zeros(6), outer)[0]
+        < margin_of(robot, q_level, omega * pan, np.zeros(6), inner)[0]
+    )
 
 
 def test_euler_term_appears_under_angular_acceleration(robot, q_level):
@@ -171,7 +174,10 @@ def test_every_derivative_agrees_with_central_differences(robot, model):
             checks = [
                 ((kp.acceleration - km.acceleration) / (2 * step), getattr(kin, "da_" + name)[..., joint]),
                 ((cp.cone - cm.cone) / (2 * step), getattr(cons, "cone_" + name)[..., joint]),
-                ((cp.normal_acceleration - cm.normal_acceleration) / (2 * step), getattr(cons, "normal_" + name)[..., joint]),
+                (
+                    (cp.normal_acceleration - cm.normal_acceleration) / (2 * step),
+                    getattr(cons, "normal_" + name)[..., joint],
+                ),
             ]
             if name != "dqdd":
                 checks.append(((kp.velocity - km.velocity) / (2 * step), getattr(kin, "dv_" + name)[..., joint]))
@@ -233,7 +239,9 @@ def test_inertial_acceleration_matches_second_difference_of_the_centroid_positio
 
 @pytest.mark.parametrize("mu_s", [0.17, 0.18, 0.21, 0.25, 0.30])
 def test_tilt_measurement_returns_tan_of_the_first_sliding_step(robot, q_level, mu_s):
-    measured = measure_static_friction(cone_tilt_slides(robot, q_level, TransportedObject("cube", (0.0, 0.0, 0.03), mu_s)))
+    measured = measure_static_friction(
+        cone_tilt_slides(robot, q_level, TransportedObject("cube", (0.0, 0.0, 0.03), mu_s))
+    )
     theta_min = 0.01 * math.ceil(math.atan(mu_s) / 0.01)
     assert measured == pytest.approx(math.tan(theta_min), rel=1e-12)
     assert 0.0 < measured - mu_s <= math.tan(math.atan(mu_s) + 0.01) - mu_s

@@ -107,7 +107,9 @@ def test_four_objects_with_the_papers_friction_coefficients(robot, planner, endp
     plan = planner.plan(TransportProblem(*endpoints, objects, FrictionModel.coulomb()))
     assert plan.success, plan.message
     check_executed_motion(robot, plan, endpoints[0], objects, FrictionModel.coulomb())
-    single = planner.plan(TransportProblem(*endpoints, [TransportedObject("glass", (0.0, 0.0, 0.02), 0.17)], FrictionModel.coulomb()))
+    single = planner.plan(
+        TransportProblem(*endpoints, [TransportedObject("glass", (0.0, 0.0, 0.02), 0.17)], FrictionModel.coulomb())
+    )
     assert plan.duration >= single.duration - 2e-3  # more constraints cannot make it faster
 
 
@@ -144,7 +146,10 @@ def test_batched_check_kinematics_match_the_per_point_loop(robot):
     q, qd, qdd = rng.normal(size=(3, 200, 6)) * np.array([[1.0], [3.0], [10.0]])[:, :, None]
     centroids = np.array([[0.0, 0.0, 0.025], [0.08, 0.0, 0.025], [0.0, -0.08, 0.025]])
     batched = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
-    looped = [inertial_kinematics(robot, q[i : i + 1], qd[i : i + 1], qdd[i : i + 1], centroids, derivatives=False) for i in range(len(q))]
+    looped = [
+        inertial_kinematics(robot, q[i : i + 1], qd[i : i + 1], qdd[i : i + 1], centroids, derivatives=False)
+        for i in range(len(q))
+    ]
     np.testing.assert_allclose(batched.acceleration, np.concatenate([k.acceleration for k in looped]), atol=1e-10)
     np.testing.assert_allclose(batched.velocity, np.concatenate([k.velocity for k in looped]), atol=1e-10)
     np.testing.assert_allclose(batched.normal, np.concatenate([k.normal for k in looped]), atol=1e-12)

@@ -138,9 +138,11 @@ def test_when_time_runs_out_the_best_verified_trajectory_is_returned_within_one_
         plan = planner.plan(TransportProblem(*endpoints, FOUR, FrictionModel.coulomb()))
         overrun = plan.planning_time - limit
         overruns.append((overrun, qps.longest))
-        print(f"\nlimit {limit:.3f} s: planned {plan.planning_time:.3f} s, overrun {1e3 * overrun:.1f} ms, longest "
-              f"of {len(qps.spans)} QPs {1e3 * qps.longest:.1f} ms; {plan.duration:.4f} s in "
-              f"[{plan.duration_infeasible_below:.4f}, {plan.duration:.4f}], optimum {unlimited.duration:.4f} s")
+        print(
+            f"\nlimit {limit:.3f} s: planned {plan.planning_time:.3f} s, overrun {1e3 * overrun:.1f} ms, longest "
+            f"of {len(qps.spans)} QPs {1e3 * qps.longest:.1f} ms; {plan.duration:.4f} s in "
+            f"[{plan.duration_infeasible_below:.4f}, {plan.duration:.4f}], optimum {unlimited.duration:.4f} s"
+        )
         assert plan.success, plan.message
         assert not plan.time_optimal and "not proven time-optimal" in plan.message
         # Feasible as executed, and an honest bracket around the optimum the full search finds.
@@ -205,9 +207,17 @@ def virtual_clock(monkeypatch):
         return wrapper
 
     monkeypatch.setattr(planner_module, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
-    monkeypatch.setattr(planner_module, "proxsuite", types.SimpleNamespace(proxqp=types.SimpleNamespace(
-        dense=types.SimpleNamespace(QP=QP), InitialGuess=proxsuite.proxqp.InitialGuess,
-        QPSolverOutput=proxsuite.proxqp.QPSolverOutput)))
+    monkeypatch.setattr(
+        planner_module,
+        "proxsuite",
+        types.SimpleNamespace(
+            proxqp=types.SimpleNamespace(
+                dense=types.SimpleNamespace(QP=QP),
+                InitialGuess=proxsuite.proxqp.InitialGuess,
+                QPSolverOutput=proxsuite.proxqp.QPSolverOutput,
+            )
+        ),
+    )
     linearisation = charged("linearisation", planner_module.friction_constraints)
     monkeypatch.setattr(planner_module, "friction_constraints", linearisation)
     monkeypatch.setattr(planner_module, "friction_margin", charged("check", planner_module.friction_margin))

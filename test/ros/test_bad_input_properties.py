@@ -30,8 +30,10 @@ floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-2.
 positions = st.tuples(floats, floats, floats)
 reachable = st.tuples(st.floats(0.0, 0.6), st.floats(0.4, 0.9), st.floats(0.0, 0.4))
 raw_quaternions = st.tuples(floats, floats, floats, floats)
-unit_quaternions = st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1).map(
-    lambda q: tuple(np.asarray(q) / np.linalg.norm(q))
+unit_quaternions = (
+    st.tuples(*[st.floats(-1.0, 1.0)] * 4)
+    .filter(lambda q: np.linalg.norm(q) > 0.1)
+    .map(lambda q: tuple(np.asarray(q) / np.linalg.norm(q)))
 )
 level = st.just((0.0, 0.0, 0.0, 1.0))
 objects = st.builds(

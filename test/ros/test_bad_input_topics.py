@@ -120,14 +120,34 @@ def test_an_earlier_stamp_after_a_silence_is_a_restarted_publisher():
 
 
 def slip(**changes):
-    fields = {"stamp_ns": 1, "onset_ns": 1, "object_name": "cube", "material": "PLA", "mu_s": 0.21, "speed": 0.5,
-              "acceleration": 1.5, "alpha": 0.7, "score": math.inf}
+    fields = {
+        "stamp_ns": 1,
+        "onset_ns": 1,
+        "object_name": "cube",
+        "material": "PLA",
+        "mu_s": 0.21,
+        "speed": 0.5,
+        "acceleration": 1.5,
+        "alpha": 0.7,
+        "score": math.inf,
+    }
     return LoggedSlip(**{**fields, **changes})
 
 
-@pytest.mark.parametrize("field, value", [("speed", math.nan), ("speed", -0.1), ("acceleration", math.inf),
-                                          ("acceleration", 0.0), ("alpha", 0.0), ("alpha", -1.0), ("mu_s", 0.0),
-                                          ("mu_s", math.nan), ("score", math.nan)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("speed", math.nan),
+        ("speed", -0.1),
+        ("acceleration", math.inf),
+        ("acceleration", 0.0),
+        ("alpha", 0.0),
+        ("alpha", -1.0),
+        ("mu_s", 0.0),
+        ("mu_s", math.nan),
+        ("score", math.nan),
+    ],
+)
 def test_an_untrainable_slip_event_names_its_field(field, value):
     check_slip(slip())
     with pytest.raises(ValueError, match=field):
@@ -139,14 +159,33 @@ def test_an_untrainable_slip_event_names_its_field(field, value):
 def nodes(tmp_path_factory):
     data = tmp_path_factory.mktemp("bad_input")
     procs = {
-        "detector": NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/test/mic",
-                                       "-p", f"data_dir:={data / 'noise'}", "-p", "report_period:=0.3"),
-        "trainer": NodeProcess.module("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}",
-                                      "-p", "epochs:=200"),
-        "planner": NodeProcess.module("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
-                                      "-p", f"models_dir:={data}"),  # where the test saves its weights
+        "detector": NodeProcess.module(
+            "tray_transport.ros.slip_detector_node",
+            "--ros-args",
+            "-p",
+            "audio_topic:=/test/mic",
+            "-p",
+            f"data_dir:={data / 'noise'}",
+            "-p",
+            "report_period:=0.3",
+        ),
+        "trainer": NodeProcess.module(
+            "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data / 'trainer'}", "-p", "epochs:=200"
+        ),
+        "planner": NodeProcess.module(
+            "tray_transport.ros.planner_node",
+            "--ros-args",
+            "--params-file",
+            str(CONFIG_DIR / "planner.yaml"),
+            "-p",
+            f"models_dir:={data}",
+        ),  # where the test saves its weights
     }
-    for name, ready in (("detector", "slip detector up"), ("trainer", "trainer up"), ("planner", "serving /plan_transport")):
+    for name, ready in (
+        ("detector", "slip detector up"),
+        ("trainer", "trainer up"),
+        ("planner", "serving /plan_transport"),
+    ):
         procs[name].wait_for_line(ready, timeout=60)
     procs["data"] = data
     yield procs
@@ -173,7 +212,9 @@ def publisher(node, kind, topic, qos=None):
 
 
 def chunk(stamp_ns, index, data, rate=FS, channels=1):
-    msg = AudioChunk(sample_rate=rate, channels=channels, first_sample_index=index, data=np.asarray(data, dtype=np.float32))
+    msg = AudioChunk(
+        sample_rate=rate, channels=channels, first_sample_index=index, data=np.asarray(data, dtype=np.float32)
+    )
     msg.header.stamp = nanoseconds_to_time(stamp_ns)
     return msg
 
@@ -195,8 +236,14 @@ def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, no
     ok, t0 = np.zeros(1024), 10**12
     time.sleep(0.5)  # best effort: matched both ways before anything is sent
     pub.publish(chunk(t0, 0, ok))
-    for bad in (chunk(t0 + 1, 1024, ok, rate=8000), chunk(t0 + 2, 1024, ok, channels=0), chunk(t0 + 3, 1024, ok[:1023], channels=2),
-                chunk(t0 + 4, 1024, []), chunk(t0 + 5, 1024, np.full(1024, np.nan)), chunk(t0 - 10**6, 1024, ok)):
+    for bad in (
+        chunk(t0 + 1, 1024, ok, rate=8000),
+        chunk(t0 + 2, 1024, ok, channels=0),
+        chunk(t0 + 3, 1024, ok[:1023], channels=2),
+        chunk(t0 + 4, 1024, []),
+        chunk(t0 + 5, 1024, np.full(1024, np.nan)),
+        chunk(t0 - 10**6, 1024, ok),
+    ):
         time.sleep(0.01)
         pub.publish(bad)
     detector.wait_for_line("dropping an AudioChunk")  # one warning per 2 s: the first reason only
@@ -209,11 +256,18 @@ def test_bad_audio_is_dropped_with_a_warning_and_the_stream_goes_on(ros_node, no
     def counted():
         counters = last_counters(diagnostics, "slip_detector")
         return all(int(counters[k]) == v for k, v in expected.items())
-    diagnostics.wait_for(counted, about=lambda: f"expected {expected}, reported {last_counters(diagnostics, 'slip_detector')}")
-    assert any(s.level == DiagnosticStatus.WARN and s.message == "2048 audio frames missing"
-               for s in statuses(diagnostics, "slip_detector"))
+
+    diagnostics.wait_for(
+        counted, about=lambda: f"expected {expected}, reported {last_counters(diagnostics, 'slip_detector')}"
+    )
+    assert any(
+        s.level == DiagnosticStatus.WARN and s.message == "2048 audio frames missing"
+        for s in statuses(diagnostics, "slip_detector")
+    )
     # No audio for 2 s: the microphone is reported unheard.
-    diagnostics.wait_for(lambda: last_status(diagnostics, "slip_detector").message.startswith("no audio for"), timeout=10)
+    diagnostics.wait_for(
+        lambda: last_status(diagnostics, "slip_detector").message.startswith("no audio for"), timeout=10
+    )
     assert last_status(diagnostics, "slip_detector").level == DiagnosticStatus.WARN
 
 
@@ -265,14 +319,19 @@ def test_bad_joint_states_and_models_leave_the_planner_serving(ros_node, nodes):
     models = publisher(ros_node, FrictionModelMsg, "/friction_model", latched)
     good = FrictionModelMsg(name="pla", speeds=[0.0, 1.0], alphas=[1.0, 0.7])
     speeds = np.linspace(0.1, 0.9, 12)
-    weights = train_alpha(speeds, 1.0 - 0.3 * speeds, name="net", material="PLA", mu_s=0.21, version=1,
-                          provenance="test", epochs=50).save(nodes["data"] / "net_v1.pt")
+    weights = train_alpha(
+        speeds, 1.0 - 0.3 * speeds, name="net", material="PLA", mu_s=0.21, version=1, provenance="test", epochs=50
+    ).save(nodes["data"] / "net_v1.pt")
     models.publish(good)
     planner.wait_for_line("friction model 'pla' v0")
     before = call_service(ros_node, PlanTransport, "/plan_transport", paper_request("pla", duration=1.5))
     seen = len(planner.lines)
-    for bad in (FrictionModelMsg(name="pla", speeds=[], alphas=[]), FrictionModelMsg(name="pla", speeds=[0.0, 1.0], alphas=[math.nan, 1.0]),
-                FrictionModelMsg(name="pla", weights_path=str(nodes["data"])), FrictionModelMsg(name="coulomb", speeds=[0.0, 1.0], alphas=[1.0, 1.0])):
+    for bad in (
+        FrictionModelMsg(name="pla", speeds=[], alphas=[]),
+        FrictionModelMsg(name="pla", speeds=[0.0, 1.0], alphas=[math.nan, 1.0]),
+        FrictionModelMsg(name="pla", weights_path=str(nodes["data"])),
+        FrictionModelMsg(name="coulomb", speeds=[0.0, 1.0], alphas=[1.0, 1.0]),
+    ):
         models.publish(bad)
     models.publish(FrictionModelMsg(name="net", weights_path=str(weights)))  # weights without a sampled curve
     planner.wait_for_line("friction model 'net' v0", after=seen)
@@ -313,8 +372,12 @@ def test_a_bad_model_name_is_refused(ros_node, nodes, name):
 
 
 @settings(max_examples=12, deadline=None, derandomize=True)
-@given(mu_s=st.one_of(st.floats(allow_nan=True, allow_infinity=True).filter(lambda m: not 0.0 < m <= 2.0),
-                      st.sampled_from([0.0, -0.0, 2.0000001, math.nan])))
+@given(
+    mu_s=st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True).filter(lambda m: not 0.0 < m <= 2.0),
+        st.sampled_from([0.0, -0.0, 2.0000001, math.nan]),
+    )
+)
 def test_any_bad_mu_s_is_refused(ros_node, nodes, mu_s):
     response = train(ros_node, mu_s=mu_s)
     assert not response.success and "mu_s must be in (0, 2]" in response.message

@@ -27,8 +27,9 @@ MAX_STAMP_GAP = 0.25  # s between consecutive /joint_states stamps while a big m
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
-                                 "-p", "simulate_workcell:=false")
+    process = NodeProcess.module(
+        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "simulate_workcell:=false"
+    )
     process.wait_for_line("mock ur5e driver up", timeout=60)
     yield process
     assert process.stop() == 0, "the driver did not exit cleanly on SIGINT"
@@ -76,18 +77,26 @@ def bypasses(q0, now):
     spike = points(q0, (0.5011, 0 * PAN), (0.5014, 0.01 * PAN), (0.5017, 0 * PAN))  # between two 500 Hz samples
     return {
         "6 rad in 1 s, the segment from the current state": (
-            points(q0, (1.0, -6.0 * PAN)), r"velocity limit exceeded on shoulder_pan_joint: 6\.0"),
+            points(q0, (1.0, -6.0 * PAN)),
+            r"velocity limit exceeded on shoulder_pan_joint: 6\.0",
+        ),
         "6 rad at time_from_start 0": (
-            points(q0, (0.0, -6.0 * PAN)), r"position jump of 6 rad on shoulder_pan_joint .* time_from_start 0"),
+            points(q0, (0.0, -6.0 * PAN)),
+            r"position jump of 6 rad on shoulder_pan_joint .* time_from_start 0",
+        ),
         "1 rad in 0.01 s": (points(q0, (0.01, PAN)), r"velocity limit exceeded on shoulder_pan_joint: 100\.0"),
         "1 rad at time_from_start 0": (
-            points(q0, (0.0, PAN)), r"position jump of 1 rad on shoulder_pan_joint .* time_from_start 0"),
+            points(q0, (0.0, PAN)),
+            r"position jump of 1 rad on shoulder_pan_joint .* time_from_start 0",
+        ),
         "stamped 0.5 s in the past": (
             trajectory_to_msg(past, nanoseconds_to_time(now - int(0.5e9))),
-            r"position jump of 0\.\d+ rad on shoulder_pan_joint .* takes over 0\.\d+ s after its start"),
+            r"position jump of 0\.\d+ rad on shoulder_pan_joint .* takes over 0\.\d+ s after its start",
+        ),
         "a velocity step of 0.5 rad/s from rest": (
             points(q0, (1.0, 0.5 * PAN)),
-            r"acceleration limit exceeded on shoulder_pan_joint: a velocity step of 0\.5 "),
+            r"acceleration limit exceeded on shoulder_pan_joint: a velocity step of 0\.5 ",
+        ),
         "a 33 rad/s spike between two samples": (spike, r"velocity limit exceeded on shoulder_pan_joint: 33\.3"),
     }
 
@@ -110,8 +119,9 @@ def test_a_way_past_the_old_checks_is_refused_and_never_executed(driver, client,
 def test_a_late_trajectory_runs_from_the_arms_state_then_at_its_own_times(driver, client):
     q0 = client.record.latest()[1]
     # Cubic, first point 2 s after the stamp: arriving ~0.3 s late, the controller still has time to get there.
-    late = JointTrajectoryData(UR_JOINT_NAMES, np.array([2.0, 3.0]), q0 + np.outer([0.1, 0.2], PAN),
-                               np.outer([0.1, 0.0], PAN))
+    late = JointTrajectoryData(
+        UR_JOINT_NAMES, np.array([2.0, 3.0]), q0 + np.outer([0.1, 0.2], PAN), np.outer([0.1, 0.0], PAN)
+    )
     sent_ns = now_ns(client)
     stamp_ns = sent_ns - int(0.3e9)
     seen = len(driver.lines)
@@ -148,8 +158,9 @@ def test_a_replacement_stamped_at_the_running_motions_start_is_refused_and_the_m
     assert_no_jump_and_no_overspeed(stamps, positions, velocities)
     expected, _, _ = sample(running.with_start_state(q0), (stamps - start_ns) * 1e-9)
     np.testing.assert_allclose(positions, expected, atol=1e-6)
-    assert driver.wait_for_line(r"position jump of 0\.\d+ rad on shoulder_pan_joint .* takes over 1\.\d+ s after",
-                                timeout=30, after=seen)
+    assert driver.wait_for_line(
+        r"position jump of 0\.\d+ rad on shoulder_pan_joint .* takes over 1\.\d+ s after", timeout=30, after=seen
+    )
 
 
 def test_a_replacement_in_the_future_takes_over_from_the_running_motions_state(driver, client):
@@ -158,8 +169,9 @@ def test_a_replacement_in_the_future_takes_over_from_the_running_motions_state(d
     start_ns = run_and_wait_into(client, running, 1.0, 0.2)
     takeover_ns = start_ns + int(1.0e9)  # 0.8 s after it is sent
     state = [x[0] for x in sample(running.with_start_state(q0), [1.0])]  # the running motion's (q, qd, qdd) then
-    stop = JointTrajectoryData(UR_JOINT_NAMES, np.array([0.6]), (state[0] + 0.3 * state[1])[None], np.zeros((1, 6)),
-                               np.zeros((1, 6)))
+    stop = JointTrajectoryData(
+        UR_JOINT_NAMES, np.array([0.6]), (state[0] + 0.3 * state[1])[None], np.zeros((1, 6)), np.zeros((1, 6))
+    )
     seen = len(driver.lines)
     client.publish(trajectory_to_msg(stop, nanoseconds_to_time(takeover_ns)))
     assert "starting in +0." in driver.wait_for_line("executing a trajectory", timeout=30, after=seen)

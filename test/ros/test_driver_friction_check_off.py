@@ -22,8 +22,9 @@ ROBOT = TrayRobot()
 
 @pytest.fixture(scope="module")
 def driver():
-    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
-                                 "-p", "reject_friction_violations:=false")
+    process = NodeProcess.module(
+        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "reject_friction_violations:=false"
+    )
     process.wait_for_line("mock ur5e driver up", timeout=60)
     yield process
     assert process.stop() == 0
@@ -41,8 +42,9 @@ def test_the_driver_warns_at_start_up_and_refuses_a_run_time_change(driver, ros_
 
 def test_a_motion_that_slides_the_cube_is_executed(driver, ros_node):
     onsets = []
-    ros_node.create_subscription(SlipEvent, "/mock/slip_onsets", onsets.append,
-                                 QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE))
+    ros_node.create_subscription(
+        SlipEvent, "/mock/slip_onsets", onsets.append, QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    )
     client = DriverClient(ros_node)
     q0 = client.wait_for_joint_state(timeout=30)
     sliding = plan_to(q0, (0.15, 0.80, 0.20), None)  # no friction constraint: the cube slides

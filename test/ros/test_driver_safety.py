@@ -51,7 +51,9 @@ def client(driver, ros_node):
 @pytest.fixture(scope="module")
 def onsets(ros_node):
     heard = []
-    ros_node.create_subscription(SlipEvent, "/mock/slip_onsets", heard.append, QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE))
+    ros_node.create_subscription(
+        SlipEvent, "/mock/slip_onsets", heard.append, QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    )
     return heard
 
 
@@ -127,7 +129,9 @@ def test_an_absurd_duration_is_refused(driver, client):
 def test_any_trajectory_message_leaves_the_driver_running(driver, client, joint_names, points):
     msg = JointTrajectory(joint_names=joint_names)
     for positions, velocities, t in points:
-        msg.points.append(JointTrajectoryPoint(positions=positions, velocities=velocities, time_from_start=seconds_to_duration(t)))
+        msg.points.append(
+            JointTrajectoryPoint(positions=positions, velocities=velocities, time_from_start=seconds_to_duration(t))
+        )
     client.publish(msg)
     assert driver.alive
 

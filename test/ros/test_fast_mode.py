@@ -87,8 +87,10 @@ def test_the_clock_advances_in_whole_ticks_with_one_state_per_controller_period(
     sim_before, wall_before = sim_now(client), time.monotonic()
     wait_for(lambda: sim_now(client) >= sim_before + int(1e9), "1 s of simulated time")
     sim_after, wall_after = sim_now(client), time.monotonic()
-    print(f"simulated time at {(sim_after - sim_before) * 1e-9 / (wall_after - wall_before):.2f}x the wall clock "
-          "(measured, not asserted: bench/bench_driver_rates.py)")
+    print(
+        f"simulated time at {(sim_after - sim_before) * 1e-9 / (wall_after - wall_before):.2f}x the wall clock "
+        "(measured, not asserted: bench/bench_driver_rates.py)"
+    )
     wait_until_recorded(client, sim_after)
 
     for now in (sim_before, sim_after):  # the node's clock: the last /clock, the end of a tick

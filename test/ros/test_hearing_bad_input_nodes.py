@@ -38,13 +38,34 @@ def nodes(tmp_path_factory):
     (root / "session").mkdir(parents=True)
     (data / "elsewhere").mkdir()
     (root / "out").symlink_to(data / "elsewhere")
-    detector = NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args",
-                                  "-p", "audio_topic:=/hear/mic", "-p", f"data_dir:={data / 'noise'}",
-                                  "-p", "report_period:=0.3")
-    mic = NodeProcess.module("tray_transport.ros.mic_capture_node", "--ros-args", "-r", f"__node:={MIC}",
-                             "-r", f"/audio/contact_mic:=/{MIC}/audio", "-p", "reliable:=true",
-                             "-p", "report_period:=0.3", "-p", "source:=sim", "-p", f"sim_topic:=/{MIC}/fake",
-                             "-p", f"record_dir:={root}")
+    detector = NodeProcess.module(
+        "tray_transport.ros.slip_detector_node",
+        "--ros-args",
+        "-p",
+        "audio_topic:=/hear/mic",
+        "-p",
+        f"data_dir:={data / 'noise'}",
+        "-p",
+        "report_period:=0.3",
+    )
+    mic = NodeProcess.module(
+        "tray_transport.ros.mic_capture_node",
+        "--ros-args",
+        "-r",
+        f"__node:={MIC}",
+        "-r",
+        f"/audio/contact_mic:=/{MIC}/audio",
+        "-p",
+        "reliable:=true",
+        "-p",
+        "report_period:=0.3",
+        "-p",
+        "source:=sim",
+        "-p",
+        f"sim_topic:=/{MIC}/fake",
+        "-p",
+        f"record_dir:={root}",
+    )
     detector.wait_for_line("slip detector up", timeout=60)
     mic.wait_for_line("mic capture up", timeout=60)
     yield {"detector": detector, "mic": mic, "root": root, "elsewhere": data / "elsewhere"}
@@ -55,8 +76,11 @@ def nodes(tmp_path_factory):
 @pytest.fixture(scope="module")
 def diagnostics(ros_node, nodes):
     topic = Topic(ros_node, DiagnosticArray, "/diagnostics", 50)
-    topic.wait_for(lambda: last_counters(topic, "slip_detector") and last_counters(topic, MIC),
-                   timeout=60, about=lambda: "no report of the detector or the microphone")
+    topic.wait_for(
+        lambda: last_counters(topic, "slip_detector") and last_counters(topic, MIC),
+        timeout=60,
+        about=lambda: "no report of the detector or the microphone",
+    )
     yield topic
     topic.close()
 
@@ -86,8 +110,12 @@ STAMPS = Stamps()
 
 
 def chunk(index, data, rate=FS, channels=1, stamp_ns=None):
-    msg = AudioChunk(sample_rate=rate, channels=channels, first_sample_index=index,
-                     data=array.array("f", np.asarray(data, dtype=np.float32).tobytes()))
+    msg = AudioChunk(
+        sample_rate=rate,
+        channels=channels,
+        first_sample_index=index,
+        data=array.array("f", np.asarray(data, dtype=np.float32).tobytes()),
+    )
     msg.header.stamp = nanoseconds_to_time(STAMPS.next() if stamp_ns is None else stamp_ns)
     return msg
 
@@ -96,8 +124,10 @@ def wait_for_counts(diagnostics, name, expected: dict, timeout=60):
     def counted():
         counters = last_counters(diagnostics, name)
         return all(int(float(counters.get(k, -1))) == v for k, v in expected.items())
-    diagnostics.wait_for(counted, timeout=timeout,
-                         about=lambda: f"expected {expected}, reported {last_counters(diagnostics, name)}")
+
+    diagnostics.wait_for(
+        counted, timeout=timeout, about=lambda: f"expected {expected}, reported {last_counters(diagnostics, name)}"
+    )
 
 
 def deltas(before: dict, added: dict) -> dict:
@@ -143,8 +173,9 @@ def test_any_trajectory_leaves_the_detector_listening(ros_node, nodes, diagnosti
     assert "0 ms, less than one 2 ms bin: nothing to hear" in line
     trajectories.publish(good_move())
     trajectories.publish(good_move(velocities=False))
-    wait_for_counts(diagnostics, "slip_detector",
-                    deltas(before, {"trajectories_ignored": len(DEGENERATE), "trajectories": 2}))
+    wait_for_counts(
+        diagnostics, "slip_detector", deltas(before, {"trajectories_ignored": len(DEGENERATE), "trajectories": 2})
+    )
     assert detector.alive
     # One warning per reason and 2 s at most: 19 bad trajectories in 0.4 s are not 19 lines.
     assert sum("ignoring a trajectory" in line for line in detector.lines[seen:]) < len(DEGENERATE)
@@ -159,14 +190,19 @@ def test_a_forged_first_sample_index_is_refused_or_a_restart_not_missing_frames(
     wait_for_counts(diagnostics, "slip_detector", deltas(start, {"audio_chunks": 1}))
     before = last_counters(diagnostics, "slip_detector")
     seen = len(detector.lines)
-    for msg in (chunk(2**64 - 1, ok),  # the issue's index: 1.8e19 frames "missing"
-                chunk(6024 + 10**15, ok),  # a jump of 10^15 frames: 720 years at 44.1 kHz
-                chunk(6024 + 10**15 + 1024, ok),  # contiguous with it
-                chunk(3000, ok)):  # back: a restart
+    for msg in (
+        chunk(2**64 - 1, ok),  # the issue's index: 1.8e19 frames "missing"
+        chunk(6024 + 10**15, ok),  # a jump of 10^15 frames: 720 years at 44.1 kHz
+        chunk(6024 + 10**15 + 1024, ok),  # contiguous with it
+        chunk(3000, ok),
+    ):  # back: a restart
         time.sleep(0.02)
         pub.publish(msg)
-    wait_for_counts(diagnostics, "slip_detector", deltas(before, {
-        "audio_chunks": 3, "audio_chunks_refused": 1, "audio_restarts": 2, "audio_frames_missing": 0}))
+    wait_for_counts(
+        diagnostics,
+        "slip_detector",
+        deltas(before, {"audio_chunks": 3, "audio_chunks_refused": 1, "audio_restarts": 2, "audio_frames_missing": 0}),
+    )
     assert "frames ahead" in detector.wait_for_line("audio capture restarted", after=seen)
     pub.publish(chunk(3000 + 1024 + 100, ok))  # an ordinary dropout is still told in frames
     wait_for_counts(diagnostics, "slip_detector", deltas(before, {"audio_chunks": 4, "audio_frames_missing": 100}))
@@ -196,14 +232,18 @@ def test_huge_audio_chunks_keep_at_most_recent_audio_s(ros_node, nodes, diagnost
 
     def taken() -> int:
         return int(last_counters(diagnostics, "slip_detector")["audio_chunks"]) - int(before["audio_chunks"])
-    diagnostics.wait_for(lambda: taken() >= 300, timeout=60,
-                         about=lambda: str(last_counters(diagnostics, "slip_detector")))
+
+    diagnostics.wait_for(
+        lambda: taken() >= 300, timeout=60, about=lambda: str(last_counters(diagnostics, "slip_detector"))
+    )
     time.sleep(2.0)  # the last reports: all that arrived is taken
     after = last_counters(diagnostics, "slip_detector")
     grown = resident_mib(detector) - resident
     restarts = int(after["audio_restarts"]) - int(before["audio_restarts"])
-    print(f"huge chunks: {taken()} of 451 taken, {restarts} restarts, {after.get('audio_kept_s')} s kept, "
-          f"resident memory {grown:+.0f} MiB")
+    print(
+        f"huge chunks: {taken()} of 451 taken, {restarts} restarts, {after.get('audio_kept_s')} s kept, "
+        f"resident memory {grown:+.0f} MiB"
+    )
     assert grown < 150, f"the detector grew by {grown:.0f} MiB"  # the chunks taken weigh 170 MB as float32
     assert float(after["audio_kept_s"]) <= 9.0
     if restarts <= 1:  # the first may restart after the other tests' audio; more: 27 chunks lost in a row
@@ -277,8 +317,11 @@ def test_malformed_sim_chunks_are_dropped_and_counted_and_the_stream_goes_on(ros
         for msg in sent:
             fake.publish(msg)
             time.sleep(0.02)
-        wait_for_counts(diagnostics, MIC,
-                        deltas(before, {"refused_chunks": len(bad), "restarts": 1, "dropped_frames": 0, "chunks": 5}))
+        wait_for_counts(
+            diagnostics,
+            MIC,
+            deltas(before, {"refused_chunks": len(bad), "restarts": 1, "dropped_frames": 0, "chunks": 5}),
+        )
         audio.wait_for(lambda: len(audio.messages) >= 5)
     finally:
         audio.close()
@@ -291,8 +334,11 @@ def test_malformed_sim_chunks_are_dropped_and_counted_and_the_stream_goes_on(ros
 
 
 def set_record_dir(node, value: str):
-    request = SetParameters.Request(parameters=[Parameter(
-        name="record_dir", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))])
+    request = SetParameters.Request(
+        parameters=[
+            Parameter(name="record_dir", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value))
+        ]
+    )
     (result,) = call(node, SetParameters, f"/{MIC}/set_parameters", request).results
     return result
 
@@ -338,8 +384,9 @@ def test_a_record_dir_under_the_root_is_taken_and_checked_again_when_recording(r
 
 @pytest.mark.parametrize("value", ["0.5", "61.0", "5"])
 def test_a_recent_audio_s_out_of_range_stops_the_detector_with_the_reason(value):
-    process = NodeProcess.module("tray_transport.ros.slip_detector_node", "--ros-args",
-                                 "-p", f"recent_audio_s:={value}")
+    process = NodeProcess.module(
+        "tray_transport.ros.slip_detector_node", "--ros-args", "-p", f"recent_audio_s:={value}"
+    )
     process.wait_for_line(r"bad parameters: recent_audio_s must be a float in \[1, 60\]", timeout=60)
     process.process.wait(timeout=20)
     assert process.process.returncode == 2

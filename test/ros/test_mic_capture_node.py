@@ -24,8 +24,18 @@ RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def mic_node(name, *params, reliable=True):
-    args = ["--ros-args", "-r", f"__node:={name}", "-r", f"/audio/contact_mic:=/{name}/audio", "-p", f"reliable:={str(reliable).lower()}",
-            "-p", "report_period:=0.3", *[a for p in params for a in ("-p", p)]]
+    args = [
+        "--ros-args",
+        "-r",
+        f"__node:={name}",
+        "-r",
+        f"/audio/contact_mic:=/{name}/audio",
+        "-p",
+        f"reliable:={str(reliable).lower()}",
+        "-p",
+        "report_period:=0.3",
+        *[a for p in params for a in ("-p", p)],
+    ]
     process = NodeProcess.module(NODE, *args)
     process.wait_for_line("mic capture up", timeout=30)
     return process
@@ -40,7 +50,9 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
     soundfile.write(tmp_path / "mic.wav", recorded, RATE, subtype="PCM_16")
     audio = Topic(ros_node, AudioChunk, "/mic_file/audio", RELIABLE)
     # looped: the replay starts with the node, before the test's subscription has matched
-    node = mic_node("mic_file", "source:=file", f"file_path:={tmp_path / 'mic.wav'}", "chunk_frames:=1024", "loop:=true")
+    node = mic_node(
+        "mic_file", "source:=file", f"file_path:={tmp_path / 'mic.wav'}", "chunk_frames:=1024", "loop:=true"
+    )
     try:
         audio.wait_for(lambda: len(audio.messages) >= 40)  # 0.93 s: through the end of the file and on
     finally:
@@ -57,16 +69,22 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
     assert np.abs(stamps - start_ns - [frames_to_ns(c.first_sample_index, RATE) for c in chunks]).max() <= 1
     # real speed: each chunk arrives once its last frame's time has passed, and not much later
     delay = (np.array(audio.arrivals) - stamps - frames_to_ns(1024, RATE)) * 1e-9
-    print(f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, max {delay.max() * 1e3:.1f} ms")
+    print(
+        f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, max {delay.max() * 1e3:.1f} ms"
+    )
     span = (audio.arrivals[-1] - audio.arrivals[0]) * 1e-9
-    measured = (f"delays min {delay.min() * 1e3:.1f} / median {np.median(delay) * 1e3:.1f} / max {delay.max() * 1e3:.1f} ms, "
-                f"{len(chunks)} chunks in {span:.3f} s")
+    measured = (
+        f"delays min {delay.min() * 1e3:.1f} / median {np.median(delay) * 1e3:.1f} / max {delay.max() * 1e3:.1f} ms, "
+        f"{len(chunks)} chunks in {span:.3f} s"
+    )
     assert delay.min() > -0.002 and np.median(delay) < 0.05, measured
     assert span == pytest.approx((len(chunks) - 1) * 1024 / RATE, abs=0.1), measured
 
 
 def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
-    mock = Topic(ros_node, AudioChunk, "/mic_sim/mock", QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
+    mock = Topic(
+        ros_node, AudioChunk, "/mic_sim/mock", QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     audio = Topic(ros_node, AudioChunk, "/mic_sim/audio", RELIABLE)
     diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
     # The node first, the simulator after: the node publishes only what the simulator sends, and
@@ -83,16 +101,22 @@ def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
         while not (ros_node.count_publishers("/mic_sim/audio") and ros_node.count_subscribers("/mic_sim/mock")):
             assert time.monotonic() < deadline, "mic_sim's topics not discovered"
             time.sleep(0.05)
-        driver = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock")
+        driver = NodeProcess.module(
+            "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-r", "/mock/contact_mic:=/mic_sim/mock"
+        )
         driver.wait_for_line("simulated workcell on", timeout=60)
         # Deadlines: 60 chunks are 2.8 s of audio, a report comes every 0.3 s; 60 s leave room
         # for the start-up and a machine busy with other work without hiding a count that never
         # matches (the wait fails then, showing both counts).
         audio.wait_for(lambda: len(audio.messages) >= 60, timeout=60)
         driver.stop()  # no more audio: the node's last report then counts every chunk the test received
-        diagnostics.wait_for(lambda: last_counters(diagnostics, "mic_sim").get("chunks") == str(len(audio.messages)),
-                             timeout=30, about=lambda: f"node counters {last_counters(diagnostics, 'mic_sim')}, "
-                                                       f"{len(audio.messages)} chunks received")
+        diagnostics.wait_for(
+            lambda: last_counters(diagnostics, "mic_sim").get("chunks") == str(len(audio.messages)),
+            timeout=30,
+            about=lambda: (
+                f"node counters {last_counters(diagnostics, 'mic_sim')}, {len(audio.messages)} chunks received"
+            ),
+        )
     finally:
         node.stop()
         if driver is not None:
@@ -121,17 +145,28 @@ def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
         np.testing.assert_array_equal(np.asarray(chunk.data), np.concatenate([p.data for p in pieces]))
         assert chunk.header.stamp == pieces[0].header.stamp
         compared += 1
-    print(f"sim source: {len(chunks)} chunks, {compared} of {len(comparable)} compared with the simulator's, "
-          f"{sum(gaps)} frames lost")
+    print(
+        f"sim source: {len(chunks)} chunks, {compared} of {len(comparable)} compared with the simulator's, "
+        f"{sum(gaps)} frames lost"
+    )
     assert compared >= 0.8 * len(comparable)
 
 
 def test_a_forced_gap_counts_as_dropped_frames_and_a_recording_holds_what_was_published(ros_node, tmp_path):
     fake = ros_node.create_publisher(AudioChunk, "/mic_gap/fake", RELIABLE)
-    audio = Topic(ros_node, AudioChunk, "/mic_gap/audio", QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
+    audio = Topic(
+        ros_node, AudioChunk, "/mic_gap/audio", QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+    )
     diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
-    node = mic_node("mic_gap", "source:=sim", "sim_topic:=/mic_gap/fake", "chunk_frames:=1024",
-                    f"record_dir:={tmp_path}", "record_segment_s:=0.1", reliable=False)  # sensor-data QoS, the default
+    node = mic_node(
+        "mic_gap",
+        "source:=sim",
+        "sim_topic:=/mic_gap/fake",
+        "chunk_frames:=1024",
+        f"record_dir:={tmp_path}",
+        "record_segment_s:=0.1",
+        reliable=False,
+    )  # sensor-data QoS, the default
     rng = np.random.default_rng(11)
     t0_ns = 2_000_000_000_000
     try:
@@ -162,7 +197,9 @@ def test_a_forced_gap_counts_as_dropped_frames_and_a_recording_holds_what_was_pu
             topic.close()
         ros_node.destroy_publisher(fake)
     chunks = audio.messages
-    assert [c.first_sample_index for c in chunks] == [1024 * i for i in range(6)] + [1024 * i + 777 for i in range(6, 12)]
+    assert [c.first_sample_index for c in chunks] == [1024 * i for i in range(6)] + [
+        1024 * i + 777 for i in range(6, 12)
+    ]
     assert last_counters(diagnostics, "mic_gap")["dropped_frames"] == "777"
 
     recording = started.message
@@ -178,7 +215,9 @@ def test_a_forced_gap_counts_as_dropped_frames_and_a_recording_holds_what_was_pu
 
 def test_device_source_publishes_what_the_sound_device_heard(ros_node, pulse, tmp_path):  # noqa: F811
     signal = known_signal()
-    soundfile.write(tmp_path / "known.wav", np.concatenate([np.zeros(LEAD_IN, np.int16), signal]), RATE, subtype="PCM_16")
+    soundfile.write(
+        tmp_path / "known.wav", np.concatenate([np.zeros(LEAD_IN, np.int16), signal]), RATE, subtype="PCM_16"
+    )
     audio = Topic(ros_node, AudioChunk, "/mic_device/audio", RELIABLE)
     diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", 10)
     # the pulse fixture put PULSE_SERVER, PULSE_SOURCE in os.environ: the node process inherits them
@@ -207,10 +246,13 @@ def test_device_source_publishes_what_the_sound_device_heard(ros_node, pulse, tm
     assert abs(int(counters["clock_offset_ns"])) < 1_000_000  # stream.time and the ROS clock: both system time
 
 
-@pytest.mark.parametrize(("params", "message"), [
-    (["source:=bogus"], "source must be one of device, file, sim"),
-    (["chunk_frames:=4096"], r"chunk_frames must be in \[512, 2048\]"),
-])
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        (["source:=bogus"], "source must be one of device, file, sim"),
+        (["chunk_frames:=4096"], r"chunk_frames must be in \[512, 2048\]"),
+    ],
+)
 def test_bad_parameters_stop_the_node_with_the_reason(params, message):
     process = NodeProcess.module(NODE, "--ros-args", *[a for p in params for a in ("-p", p)])
     process.wait_for_line(message, timeout=30)

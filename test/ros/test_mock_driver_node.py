@@ -137,7 +137,9 @@ def invalid_trajectories(q0):
         m.points[1].velocities = [0.0] * 5
 
     return {
-        "joint count mismatch": trajectory_to_msg(JointTrajectoryData(UR_JOINT_NAMES[:5], plan.times, plan.positions[:, :5])),
+        "joint count mismatch": trajectory_to_msg(
+            JointTrajectoryData(UR_JOINT_NAMES[:5], plan.times, plan.positions[:, :5])
+        ),
         "unknown joints": variant(unknown),
         "empty trajectory": JointTrajectory(joint_names=list(UR_JOINT_NAMES)),
         "not strictly increasing": variant(stalled),

@@ -22,7 +22,9 @@ FS = 44100
 @pytest.fixture(scope="module")
 def driver():
     # These motions slide the cube on purpose: the driver's friction check is off.
-    process = NodeProcess.module("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "reject_friction_violations:=false")
+    process = NodeProcess.module(
+        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "reject_friction_violations:=false"
+    )
     process.wait_for_line("simulated workcell on", timeout=30)
     yield process
     assert process.stop() == 0
@@ -72,7 +74,9 @@ def test_fast_motion_slides_the_cube_with_ground_truth_and_gapless_audio(ros_nod
     q_start = client.wait_for_joint_state()
     np.testing.assert_allclose(q_start, PAPER_START_POSITIONS, atol=1e-9)
     q_goal = robot.ik_tray_nearest(level_tray_pose((0.15, 0.80, 0.20)), seed=q_start)
-    plan = TransportPlanner(robot).plan(TransportProblem(q_start, q_goal, [TransportedObject("cube", (0, 0, 0.025), 0.21)], None))
+    plan = TransportPlanner(robot).plan(
+        TransportProblem(q_start, q_goal, [TransportedObject("cube", (0, 0, 0.025), 0.21)], None)
+    )
     record["audio"].clear()
     start_ns = client.send(plan.trajectory(robot.joint_names), start_in=0.3)
     wait_until(ros_node, start_ns + int((plan.duration + 0.5) * 1e9))

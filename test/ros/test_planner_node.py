@@ -138,7 +138,11 @@ def test_learned_model_takes_effect_without_restart_and_while_planning(node, cli
     four = paper_request("coulomb")
     four.objects = [TransportObject(name=f"o{i}", mass=0.05, mu_s=0.17) for i in range(4)]
     for i, item in enumerate(four.objects):
-        item.centroid.x, item.centroid.y, item.centroid.z = 0.08 * math.cos(i * math.pi / 2), 0.08 * math.sin(i * math.pi / 2), 0.025
+        item.centroid.x, item.centroid.y, item.centroid.z = (
+            0.08 * math.cos(i * math.pi / 2),
+            0.08 * math.sin(i * math.pi / 2),
+            0.025,
+        )
     seen = len(planner_process.lines)
     future = client.call_async(four)
     time.sleep(0.05)

@@ -32,8 +32,12 @@ def models_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def planner(models_dir):
     process = NodeProcess.module(
-        "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
-        "-p", f"models_dir:={models_dir}",
+        "tray_transport.ros.planner_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "planner.yaml"),
+        "-p",
+        f"models_dir:={models_dir}",
     )
     process.wait_for_line("serving /plan_transport", timeout=60)
     yield process
@@ -59,8 +63,14 @@ def models(planner, ros_node):
 
 def curve(name, version, alphas, speeds=None):
     speeds = np.linspace(0.0, 1.5, len(alphas)) if speeds is None else speeds
-    return FrictionModelMsg(name=name, version=version, material="PLA", mu_s=0.21,
-                            speeds=list(map(float, speeds)), alphas=list(map(float, alphas)))
+    return FrictionModelMsg(
+        name=name,
+        version=version,
+        material="PLA",
+        mu_s=0.21,
+        speeds=list(map(float, speeds)),
+        alphas=list(map(float, alphas)),
+    )
 
 
 def answer_line(planner, name, version, after, timeout=30.0) -> str:
@@ -114,8 +124,15 @@ def test_weights_outside_the_models_directory_are_refused_unread(planner, models
     outside = tmp_path / "model.pt"
     outside.write_bytes(b"not read")
     (models_dir / "escape.pt").symlink_to(outside)
-    paths = ["/etc/passwd", "/dev/zero", "/dev/urandom", str(outside), str(models_dir / ".." / "model.pt"),
-             str(models_dir / "escape.pt"), "relative/model.pt"]
+    paths = [
+        "/etc/passwd",
+        "/dev/zero",
+        "/dev/urandom",
+        str(outside),
+        str(models_dir / ".." / "model.pt"),
+        str(models_dir / "escape.pt"),
+        "relative/model.pt",
+    ]
     for version, path in enumerate(paths, 1):
         line = send(planner, models, FrictionModelMsg(name="outside", version=version, weights_path=path))
         assert "ignoring" in line, line

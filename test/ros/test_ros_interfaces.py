@@ -18,7 +18,9 @@ def node(ros_node):
 def test_slip_event_published_in_one_process_arrives_in_another(node):
     peer = NodeProcess.module("helpers.interface_peer", "slip-publisher")
     received = []
-    node.create_subscription(SlipEvent, "/slip_events", received.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(
+        SlipEvent, "/slip_events", received.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    )
     try:
         deadline = time.monotonic() + 30
         while not received and time.monotonic() < deadline:
@@ -45,8 +47,10 @@ def test_plan_transport_call_is_served_by_another_process(node):
         request.goal.header.frame_id = "base"
         request.goal.pose.position.x, request.goal.pose.position.y, request.goal.pose.position.z = 0.15, 0.8, 0.2
         request.goal.pose.orientation.w = 1.0
-        request.objects = [TransportObject(name="cube", material="PLA", mass=0.05, mu_s=0.21),
-                           TransportObject(name="coin", material="cupronickel", mass=0.007, mu_s=0.21)]
+        request.objects = [
+            TransportObject(name="cube", material="PLA", mass=0.05, mu_s=0.21),
+            TransportObject(name="coin", material="cupronickel", mass=0.007, mu_s=0.21),
+        ]
         request.friction_model = "coulomb"
         request.duration = 1.25
         future = client.call_async(request)

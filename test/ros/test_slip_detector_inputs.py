@@ -55,8 +55,11 @@ CLOCK = Clock()
 
 def point(seconds: float, positions, velocities=()) -> JointTrajectoryPoint:
     sec = math.floor(seconds)
-    return JointTrajectoryPoint(positions=[float(p) for p in positions], velocities=[float(v) for v in velocities],
-                                time_from_start=Duration(sec=sec, nanosec=int(round((seconds - sec) * 1e9))))
+    return JointTrajectoryPoint(
+        positions=[float(p) for p in positions],
+        velocities=[float(v) for v in velocities],
+        time_from_start=Duration(sec=sec, nanosec=int(round((seconds - sec) * 1e9))),
+    )
 
 
 def trajectory(*points, names=UR_JOINT_NAMES) -> JointTrajectory:
@@ -123,8 +126,16 @@ VELOCITIES = st.sampled_from(["none", "zeros", "some", "nan", "short"])
 
 @st.composite
 def any_trajectory(draw) -> JointTrajectory:
-    names = draw(st.sampled_from([list(UR_JOINT_NAMES), list(reversed(UR_JOINT_NAMES)), list(UR_JOINT_NAMES[:5]),
-                                  list(UR_JOINT_NAMES[:5]) + [UR_JOINT_NAMES[0]]]))
+    names = draw(
+        st.sampled_from(
+            [
+                list(UR_JOINT_NAMES),
+                list(reversed(UR_JOINT_NAMES)),
+                list(UR_JOINT_NAMES[:5]),
+                list(UR_JOINT_NAMES[:5]) + [UR_JOINT_NAMES[0]],
+            ]
+        )
+    )
     points = []
     for _ in range(draw(st.integers(0, 4))):
         positions = [p + draw(OFFSETS) for p in START[: len(names)]]

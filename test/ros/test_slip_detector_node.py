@@ -22,13 +22,26 @@ def nodes(tmp_path_factory):
     robot = TrayRobot()
     start = robot.ik_tray_nearest(level_tray_pose(LINE[0]), seed=[1.46, -2.49, -1.75, -0.48, -1.57, -3.03])
     driver = NodeProcess.module(
-        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", f"initial_positions:={[float(x) for x in start]}",
-        "-p", "reject_friction_violations:=false",  # the cube is made to slide
+        "tray_transport.ros.mock_ur5e_driver_node",
+        "--ros-args",
+        "-p",
+        f"initial_positions:={[float(x) for x in start]}",
+        "-p",
+        "reject_friction_violations:=false",  # the cube is made to slide
     )
     detector = NodeProcess.module(
-        "tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/mock/contact_mic",
-        "-p", "object_name:=cube", "-p", "material:=PLA", "-p", "mu_s:=0.21",
-        "-p", f"data_dir:={tmp_path_factory.mktemp('noise')}",
+        "tray_transport.ros.slip_detector_node",
+        "--ros-args",
+        "-p",
+        "audio_topic:=/mock/contact_mic",
+        "-p",
+        "object_name:=cube",
+        "-p",
+        "material:=PLA",
+        "-p",
+        "mu_s:=0.21",
+        "-p",
+        f"data_dir:={tmp_path_factory.mktemp('noise')}",
     )
     driver.wait_for_line("simulated workcell on", timeout=30)
     detector.wait_for_line("slip detector up", timeout=30)

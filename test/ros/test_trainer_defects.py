@@ -26,8 +26,16 @@ LOG = "slip_events.jsonl"
 
 def start_trainer(data_dir):
     process = NodeProcess.module(
-        "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=200",
-        "-p", "retry_period:=0.5", "-p", "report_period:=0.5",
+        "tray_transport.ros.trainer_node",
+        "--ros-args",
+        "-p",
+        f"data_dir:={data_dir}",
+        "-p",
+        "epochs:=200",
+        "-p",
+        "retry_period:=0.5",
+        "-p",
+        "report_period:=0.5",
     )
     process.wait_for_line("trainer up", timeout=60)
     return process
@@ -42,8 +50,9 @@ def wait_until(condition, within, what):
 
 @pytest.fixture(scope="module")
 def diagnostics(ros_node):
-    topic = Topic(ros_node, DiagnosticArray, "/diagnostics",
-                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    topic = Topic(
+        ros_node, DiagnosticArray, "/diagnostics", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    )
     yield topic
     topic.close()
 
@@ -70,7 +79,8 @@ def wait_for_status(diagnostics, after, condition, what, within=60):
             return found[0]
         last = statuses(diagnostics, "trainer", after)[-1:]
         assert time.monotonic() < deadline, f"{what}; last status: " + (
-            f"{last[0].level!r} {last[0].message} {counters(last[0])}" if last else "none")
+            f"{last[0].level!r} {last[0].message} {counters(last[0])}" if last else "none"
+        )
         time.sleep(0.05)
 
 
@@ -94,17 +104,25 @@ def train(node, **fields):
 
 
 def is_error_holding(count, reason):
-    return lambda s: (s.level == DiagnosticStatus.ERROR and int(counters(s)["events_waiting"]) >= count
-                      and reason in counters(s)["last_write_error"])
+    return lambda s: (
+        s.level == DiagnosticStatus.ERROR
+        and int(counters(s)["events_waiting"]) >= count
+        and reason in counters(s)["last_write_error"]
+    )
 
 
 def is_ok_with(logged):
-    return lambda s: (s.level == DiagnosticStatus.OK and counters(s)["events_waiting"] == "0"
-                      and counters(s)["events_in_log"] == str(logged) and counters(s)["last_write_error"] == "")
+    return lambda s: (
+        s.level == DiagnosticStatus.OK
+        and counters(s)["events_waiting"] == "0"
+        and counters(s)["events_in_log"] == str(logged)
+        and counters(s)["last_write_error"] == ""
+    )
 
 
 def test_a_full_disk_keeps_the_trainer_up_and_the_events_land_in_order_once_space_returns(
-        ros_node, diagnostics, publisher, tmp_path):
+    ros_node, diagnostics, publisher, tmp_path
+):
     with small_tmpfs(tmp_path / "data", "64k") as disk:
         trainer = start_trainer(disk)
         try:
@@ -144,14 +162,17 @@ def test_a_full_disk_keeps_the_trainer_up_and_the_events_land_in_order_once_spac
             trained = train(ros_node)
             assert trained.success and trained.model.version == 1, trained.message
             assert trained.model.num_training_samples == 50
-            print(f"\nfull disk: {len(logged) - 10} events fitted the log's last page, {held} held (ERROR), all 50 "
-                  f"logged in order once space returned, {values['failed_writes']} failed writes retried")
+            print(
+                f"\nfull disk: {len(logged) - 10} events fitted the log's last page, {held} held (ERROR), all 50 "
+                f"logged in order once space returned, {values['failed_writes']} failed writes retried"
+            )
         finally:
             trainer.stop()
 
 
 def test_a_read_only_disk_at_start_and_later_keeps_the_trainer_up_and_loses_no_event(
-        ros_node, diagnostics, publisher, tmp_path):
+    ros_node, diagnostics, publisher, tmp_path
+):
     with small_tmpfs(tmp_path / "data", "256k") as disk:
         remount(disk, read_only=True)  # before the trainer starts: no log, no models folder, none can be made
         seen = len(diagnostics.messages)
@@ -216,8 +237,9 @@ def test_a_model_that_does_not_validate_is_never_published(ros_node, publisher, 
         models.wait_for(lambda: any(m.version == 1 for m in models.messages), timeout=30)
 
         speeds, alphas = samples(20)
-        unfit = train_alpha(speeds, alphas * 0.21 / 1e-300, name="pla", material="PLA", mu_s=1e-300, version=2,
-                            epochs=50)
+        unfit = train_alpha(
+            speeds, alphas * 0.21 / 1e-300, name="pla", material="PLA", mu_s=1e-300, version=2, epochs=50
+        )
         unfit.save(data / "models" / "pla_v2.pt")
         trainer.stop()
         trainer = start_trainer(data)
@@ -225,8 +247,9 @@ def test_a_model_that_does_not_validate_is_never_published(ros_node, publisher, 
         assert "pla_v2.pt" in trainer.wait_for_line("skipping saved model")
         time.sleep(2.0)  # the republished model (transient local) has had time to arrive
         assert models.messages and all(m.version == 1 for m in models.messages)
-        assert all(math.isfinite(m.validation_error) and m.validation_error <= MAX_VALIDATION_RMSE
-                   for m in models.messages)
+        assert all(
+            math.isfinite(m.validation_error) and m.validation_error <= MAX_VALIDATION_RMSE for m in models.messages
+        )
     finally:
         trainer.stop()
         models.close()

@@ -19,7 +19,9 @@ N_EVENTS = 30
 
 
 def start_trainer(data_dir):
-    process = NodeProcess.module("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=800")
+    process = NodeProcess.module(
+        "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={data_dir}", "-p", "epochs:=800"
+    )
     process.wait_for_line("trainer up", timeout=30)
     return process
 
@@ -28,8 +30,14 @@ def start_trainer(data_dir):
 def processes(tmp_path_factory):
     data_dir = tmp_path_factory.mktemp("trainer")
     # The planner reads weights only from the trainer's models directory.
-    planner = NodeProcess.module("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
-                                 "-p", f"models_dir:={data_dir / 'models'}")
+    planner = NodeProcess.module(
+        "tray_transport.ros.planner_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "planner.yaml"),
+        "-p",
+        f"models_dir:={data_dir / 'models'}",
+    )
     planner.wait_for_line("serving /plan_transport", timeout=30)
     trainer = start_trainer(data_dir)
     state = {"planner": planner, "trainer": trainer, "data_dir": data_dir}

@@ -44,7 +44,9 @@ def test_streaming_in_blocks_equals_one_render():
     blocks, start = [], 0
     for size in rng.integers(300, 2049, 40):
         stop = min(n, start + int(size))
-        part = MicDrive(*(getattr(full_drive, f)[start:stop] for f in ("tray_speed", "tray_jerk", "joint_speed", "friction_drive")))
+        part = MicDrive(
+            *(getattr(full_drive, f)[start:stop] for f in ("tray_speed", "tray_jerk", "joint_speed", "friction_drive"))
+        )
         blocks.append(stream_mic.render(part))
         start = stop
         if start == n:

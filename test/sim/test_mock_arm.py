@@ -58,8 +58,9 @@ def test_a_late_trajectory_takes_over_now_from_the_arms_state():
     start = np.zeros(6)
     arm = MockArm(UR_JOINT_NAMES, start, *LIMITS)
     arm.report(2.0)
-    late = JointTrajectoryData(UR_JOINT_NAMES, np.array([1.0, 2.0]), np.outer([0.1, 0.2], PAN),
-                               np.outer([0.1, 0.0], PAN))
+    late = JointTrajectoryData(
+        UR_JOINT_NAMES, np.array([1.0, 2.0]), np.outer([0.1, 0.2], PAN), np.outer([0.1, 0.0], PAN)
+    )
     takeover = arm.submit(late, start_time=1.7, now=2.0)  # stamped 0.3 s ago
     assert takeover.takeover_time == 2.0
     np.testing.assert_array_equal(arm.report(2.0)[0], start)  # no step at the takeover

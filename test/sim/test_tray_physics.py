@@ -21,9 +21,7 @@ def translating(acceleration, duration, velocity0=(0.0, 0.0, 0.0)):
     """A level tray under constant horizontal acceleration: samples and times."""
     times = np.arange(0.0, duration + 0.5 / RATE, 1.0 / RATE)
     a = np.asarray(acceleration, dtype=float)
-    samples = [
-        TrayMotionSample(np.eye(3), np.asarray(velocity0) + a * t, a, np.zeros(3), np.zeros(3)) for t in times
-    ]
+    samples = [TrayMotionSample(np.eye(3), np.asarray(velocity0) + a * t, a, np.zeros(3), np.zeros(3)) for t in times]
     return samples, times
 
 
@@ -54,7 +52,7 @@ def test_sliding_object_stops_and_sticks_when_the_tray_stops_accelerating():
     truth = simulate(physics, samples + coast, np.concatenate([times, coast_times]))[0]
     relative_speed = (a - ratio * mu_s * G) * 0.2
     stop_after = relative_speed / (ratio * mu_s * G)  # kinetic friction alone decelerates it
-    (start, end), = truth.sliding_intervals
+    ((start, end),) = truth.sliding_intervals
     assert end - times[-1] == pytest.approx(stop_after, abs=2.0 / RATE)
     assert np.ptp(truth.positions[-100:, 0]) == 0.0
 
@@ -69,8 +67,10 @@ def test_turning_tray_throws_off_centre_objects_first_and_outward():
         radial = rotation[:, 0]
         tangent = rotation[:, 1]
         velocity = omega * radius0 * tangent
-        acceleration = -omega**2 * radius0 * radial + ramp * radius0 * tangent
-        samples.append(TrayMotionSample(rotation, velocity, acceleration, np.array([0, 0, omega]), np.array([0, 0, ramp])))
+        acceleration = -(omega**2) * radius0 * radial + ramp * radius0 * tangent
+        samples.append(
+            TrayMotionSample(rotation, velocity, acceleration, np.array([0, 0, omega]), np.array([0, 0, ramp]))
+        )
     objects = [TransportedObject("outer", (0.1, 0.0, 0.02), mu_s), TransportedObject("inner", (-0.1, 0.0, 0.02), mu_s)]
     outer, inner = simulate(TrayPhysics(objects, RADIUS, rate=RATE), samples, times)
     assert outer.slip_onsets and inner.slip_onsets
@@ -117,7 +117,9 @@ def test_alpha_true_is_recovered_from_slow_ramps_at_constant_speed(speed):
     ramp = 0.1 * mu_s * G  # m/s^3: 10 % of the static limit per second, 0.2 % per vibration period
     times = np.arange(0.0, 12.0, 1.0 / RATE)
     samples = (
-        TrayMotionSample(np.eye(3), np.array([speed, 0.0, 0.0]), np.array([ramp * t, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+        TrayMotionSample(
+            np.eye(3), np.array([speed, 0.0, 0.0]), np.array([ramp * t, 0.0, 0.0]), np.zeros(3), np.zeros(3)
+        )
         for t in times
     )
     physics = TrayPhysics([TransportedObject("cube", (0.0, 0.0, 0.02), mu_s)], RADIUS, vibration=vibration, rate=RATE)

@@ -20,7 +20,17 @@ TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 
 
 def collect_command(out, grid_path):
-    return [sys.executable, "-m", "tray_transport.apps.cli", "collect", "--start-mock", "--out", str(out), "--grid", str(grid_path)]
+    return [
+        sys.executable,
+        "-m",
+        "tray_transport.apps.cli",
+        "collect",
+        "--start-mock",
+        "--out",
+        str(out),
+        "--grid",
+        str(grid_path),
+    ]
 
 
 def manifest(out):
@@ -32,8 +42,9 @@ def kill_9_when_recorded(out, grid_path, records: int, then: float = 0.0) -> tup
     """Runs the collector until the manifest holds `records` executions, waits `then` s, kills it
     and the nodes it started (kill -9 of the process group); returns the ids recorded and the
     partial bags left."""
-    process = subprocess.Popen(collect_command(out, grid_path), start_new_session=True,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    process = subprocess.Popen(
+        collect_command(out, grid_path), start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT
+    )
     deadline = time.monotonic() + 240
     while len(manifest(out)) < records and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -55,8 +66,10 @@ def collection(tmp_path_factory):
     grid_path = root / "grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
     out = root / "out"
-    kills = [kill_9_when_recorded(out, grid_path, 3, then=0.3),  # into the next execution, its bag half written
-             kill_9_when_recorded(out, grid_path, 6)]
+    kills = [
+        kill_9_when_recorded(out, grid_path, 3, then=0.3),  # into the next execution, its bag half written
+        kill_9_when_recorded(out, grid_path, 6),
+    ]
     resumed = subprocess.run(collect_command(out, grid_path), capture_output=True, text=True, timeout=300)
     return CollectionGrid.load(grid_path), out, kills, resumed
 
@@ -108,8 +121,10 @@ def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
     assert all(r["truth_onsets_s"] for r in cube)
     heard = [r for r in cube if r["heard"]]
     detector_log = (out / "logs" / "slip_detector.log").read_text()[-3000:]
-    assert len(heard) >= len(cube) - 1, (f"{len(heard)} of {len(cube)} heard; the resumed collection said:\n"
-                                         f"{resumed.stdout[-3000:]}\nand its detector:\n{detector_log}")
+    assert len(heard) >= len(cube) - 1, (
+        f"{len(heard)} of {len(cube)} heard; the resumed collection said:\n"
+        f"{resumed.stdout[-3000:]}\nand its detector:\n{detector_log}"
+    )
     errors = [abs(r["heard"][0]["onset_s"] - r["truth_onsets_s"][0]) for r in heard]
     assert np.median(errors) <= 0.005
 
@@ -128,7 +143,10 @@ def test_kill_stops_the_nodes_it_started_and_keeps_what_was_recorded(tmp_path):
     assert len(children) >= 3  # driver, mic capture, detector
     command.send_signal(signal.SIGTERM)
     assert command.wait(timeout=60) == 130
-    alive = [pid for pid in children if os.path.exists(f"/proc/{pid}") and
-             "zombie" not in open(f"/proc/{pid}/status").read().lower()]
+    alive = [
+        pid
+        for pid in children
+        if os.path.exists(f"/proc/{pid}") and "zombie" not in open(f"/proc/{pid}/status").read().lower()
+    ]
     assert not alive, f"nodes left running: {alive}"
     assert manifest(out) and all((out / r["bag"]).is_dir() for r in manifest(out))

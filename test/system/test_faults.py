@@ -42,9 +42,17 @@ from tray_transport.data.recording import bag_paths, read_bag
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 DRIVER = ("tray_transport.ros.mock_ur5e_driver_node",)
+
+
 def planner_args(data_dir):  # weights only from the trainer's models directory
-    return ("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"),
-            "-p", f"models_dir:={data_dir / 'trainer' / 'models'}")
+    return (
+        "tray_transport.ros.planner_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "planner.yaml"),
+        "-p",
+        f"models_dir:={data_dir / 'trainer' / 'models'}",
+    )
 
 
 def trainer_args(data_dir):
@@ -52,18 +60,43 @@ def trainer_args(data_dir):
 
 
 def detector_args(data_dir):
-    return ("tray_transport.ros.slip_detector_node", "--ros-args", "-p", "audio_topic:=/audio/contact_mic",
-            "-p", f"data_dir:={data_dir}", "-p", "report_period:=0.5")
+    return (
+        "tray_transport.ros.slip_detector_node",
+        "--ros-args",
+        "-p",
+        "audio_topic:=/audio/contact_mic",
+        "-p",
+        f"data_dir:={data_dir}",
+        "-p",
+        "report_period:=0.5",
+    )
 
 
 def mic_args(record_dir):
     """The simulator's microphone re-chunked onto /audio/contact_mic (sensor-data QoS), as in the mock launch."""
-    return ("tray_transport.ros.mic_capture_node", "--ros-args", "-p", "source:=sim", "-p", "sim_topic:=/mock/contact_mic",
-            "-p", f"record_dir:={record_dir}", "-p", "record_segment_s:=0.5", "-p", "report_period:=1.0")
+    return (
+        "tray_transport.ros.mic_capture_node",
+        "--ros-args",
+        "-p",
+        "source:=sim",
+        "-p",
+        "sim_topic:=/mock/contact_mic",
+        "-p",
+        f"record_dir:={record_dir}",
+        "-p",
+        "record_segment_s:=0.5",
+        "-p",
+        "report_period:=1.0",
+    )
 
 
-READY = {"mock_ur5e_driver": "mock ur5e driver up", "planner_node": "serving /plan_transport",
-         "trainer_node": "trainer up", "slip_detector_node": "slip detector up", "mic_capture_node": "mic capture up"}
+READY = {
+    "mock_ur5e_driver": "mock ur5e driver up",
+    "planner_node": "serving /plan_transport",
+    "trainer_node": "trainer up",
+    "slip_detector_node": "slip detector up",
+    "mic_capture_node": "mic capture up",
+}
 RATE = 44100  # Hz, the simulated contact microphone
 
 
@@ -83,13 +116,17 @@ def cell(tmp_path_factory):
     data = tmp_path_factory.mktemp("faults")
     # A saved model v1 and a corrupt v2 beside it: the trainer must republish v1.
     speeds = np.linspace(0.1, 0.9, 12)
-    model = train_alpha(speeds, 1.0 - 0.3 * speeds, name="pla", material="PLA", mu_s=0.21, version=1,
-                        provenance="test", epochs=100)
+    model = train_alpha(
+        speeds, 1.0 - 0.3 * speeds, name="pla", material="PLA", mu_s=0.21, version=1, provenance="test", epochs=100
+    )
     model.save(data / "trainer" / "models" / "pla_v1.pt")
     (data / "trainer" / "models" / "pla_v2.pt").write_bytes(b"not a model")
     procs = {
-        "driver": start(DRIVER), "planner": start(planner_args(data)), "mic": start(mic_args(data / "recordings")),
-        "trainer": start(trainer_args(data / "trainer")), "detector": start(detector_args(data / "noise")),
+        "driver": start(DRIVER),
+        "planner": start(planner_args(data)),
+        "mic": start(mic_args(data / "recordings")),
+        "trainer": start(trainer_args(data / "trainer")),
+        "detector": start(detector_args(data / "noise")),
     }
     for process in procs.values():
         process.wait_for_line(process.ready_line, timeout=60)
@@ -153,6 +190,7 @@ def qos_of(infos, node_name):
 def test_slip_events_qos_lets_a_restarted_trainer_catch_up(ros_node, cell):
     """The detector keeps its events for late joiners and the trainer asks for them; the
     simulator's ground truth (/mock/slip_onsets) stays volatile, as its subscribers expect."""
+
     def endpoints():
         pubs = ros_node.get_publishers_info_by_topic(SLIP_EVENTS_TOPIC)
         subs = ros_node.get_subscriptions_info_by_topic(SLIP_EVENTS_TOPIC)
@@ -161,8 +199,10 @@ def test_slip_events_qos_lets_a_restarted_trainer_catch_up(ros_node, cell):
 
     def named():  # an endpoint may be seen before its node's name (_NODE_NAME_UNKNOWN_ until then)
         pubs, subs, truth = endpoints()
-        return all(any(i.node_name == name for i in infos)
-                   for infos, name in ((pubs, "slip_detector"), (subs, "trainer"), (truth, "mock_ur5e_driver")))
+        return all(
+            any(i.node_name == name for i in infos)
+            for infos, name in ((pubs, "slip_detector"), (subs, "trainer"), (truth, "mock_ur5e_driver"))
+        )
 
     wait_until(named, 30, "the detector, the trainer or the driver not discovered")
     pubs, subs, truth = endpoints()
@@ -184,7 +224,9 @@ def test_a_corrupt_model_file_leaves_the_previous_model_in_force(ros_node, cell)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     publisher = ros_node.create_publisher(FrictionModelMsg, "/friction_model", latched)
     seen = len(cell["planner"].lines)
-    publisher.publish(FrictionModelMsg(name="pla", version=3, weights_path=str(cell["data"] / "trainer" / "models" / "pla_v2.pt")))
+    publisher.publish(
+        FrictionModelMsg(name="pla", version=3, weights_path=str(cell["data"] / "trainer" / "models" / "pla_v2.pt"))
+    )
     assert "the previous one stays" in cell["planner"].wait_for_line("ignoring friction model 'pla'", after=seen)
     after = plan(ros_node, request("learned"))
     assert after.success and after.min_friction_margin == pytest.approx(before.min_friction_margin, abs=1e-9)
@@ -220,8 +262,10 @@ def test_kill_9_of_the_driver_stalls_joint_states_and_the_planner_recovers(ros_n
     while not (again := plan(ros_node, current)).success:  # until the planner has matched the new driver
         assert "s old" in again.message and time.monotonic() - restarted_at < 30, again.message
         time.sleep(0.05)
-    print(f"\ndriver kill -9: node up {started:.2f} s, /joint_states again {streaming:.2f} s, "
-          f"planning from the current state again {time.monotonic() - restarted_at:.2f} s after the restart")
+    print(
+        f"\ndriver kill -9: node up {started:.2f} s, /joint_states again {streaming:.2f} s, "
+        f"planning from the current state again {time.monotonic() - restarted_at:.2f} s after the restart"
+    )
     np.testing.assert_allclose(client.record.latest()[1], PAPER_START_POSITIONS, atol=1e-9)
 
 
@@ -289,9 +333,11 @@ def test_kill_9_of_the_trainer_mid_write_loses_no_event_and_logs_none_twice(ros_
     assert stamps == [int((1000 + i) * 1e9) for i in range(400)], "an event was lost or logged out of order"
     assert torn_after == torn
     assert "already in the log not logged again" in cell["trainer"].wait_for_line("already in the log", timeout=10)
-    print(f"\ntrainer kill -9 mid-write: {len(logged)} of 200 events logged before the kill, all kept ({torn} torn line "
-          f"skipped); the {300 - len(logged)} missed (100 published while down) logged once {caught_up:.2f} s after the "
-          f"restart (node up {up:.2f} s), none twice")
+    print(
+        f"\ntrainer kill -9 mid-write: {len(logged)} of 200 events logged before the kill, all kept ({torn} torn line "
+        f"skipped); the {300 - len(logged)} missed (100 published while down) logged once {caught_up:.2f} s after the "
+        f"restart (node up {up:.2f} s), none twice"
+    )
     ros_node.destroy_publisher(publisher)
 
 
@@ -305,9 +351,14 @@ def test_kill_9_of_the_detector_and_it_comes_back(cell, reports):
     cell["detector"].wait_for_line("slip detector up", timeout=60)
     up = time.monotonic() - restarted_at
     # It hears the microphone again: its reports count new chunks (its counters start at 0).
-    reports.wait_for(lambda: any(int(c["audio_chunks"]) > 0 for c in detector_heard(reports, seen)), timeout=30,
-                     about=lambda: f"the restarted detector reported {detector_heard(reports, seen)}")
-    print(f"\ndetector kill -9: up again {up:.2f} s, hearing audio {time.monotonic() - restarted_at:.2f} s after the restart")
+    reports.wait_for(
+        lambda: any(int(c["audio_chunks"]) > 0 for c in detector_heard(reports, seen)),
+        timeout=30,
+        about=lambda: f"the restarted detector reported {detector_heard(reports, seen)}",
+    )
+    print(
+        f"\ndetector kill -9: up again {up:.2f} s, hearing audio {time.monotonic() - restarted_at:.2f} s after the restart"
+    )
     assert cell["detector"].alive
     assert not any("dropping an AudioChunk" in line for line in cell["detector"].lines)
 
@@ -318,17 +369,26 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     restart audio flows again and the detector processes it (it reports the gap the kill left)."""
     arrivals = []  # (time.monotonic(), first_sample_index) of the chunks on /audio/contact_mic
     audio = ros_node.create_subscription(
-        AudioChunk, "/audio/contact_mic", lambda m: arrivals.append((time.monotonic(), m.first_sample_index)),
+        AudioChunk,
+        "/audio/contact_mic",
+        lambda m: arrivals.append((time.monotonic(), m.first_sample_index)),
         QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT),  # as the microphone publishes
     )
     wait_until(lambda: len(arrivals) >= 20, 30, "no audio from mic_capture_node")
     # The detector hears the microphone (its last report counts chunks, the latest under 1 s old).
-    reports.wait_for(lambda: (heard := detector_heard(reports)) and int(heard[-1]["audio_chunks"]) > 0
-                     and float(heard[-1]["audio_age_s"]) < 1.0, timeout=30,
-                     about=lambda: f"the detector reported {detector_heard(reports)[-1:]}")
+    reports.wait_for(
+        lambda: (
+            (heard := detector_heard(reports))
+            and int(heard[-1]["audio_chunks"]) > 0
+            and float(heard[-1]["audio_age_s"]) < 1.0
+        ),
+        timeout=30,
+        about=lambda: f"the detector reported {detector_heard(reports)[-1:]}",
+    )
     started = call_service(ros_node, SetBool, "/mic_capture/record", SetBool.Request(data=True))
     assert started.success, started.message
     folder = Path(started.message)
+
     def closed_segments():
         return [p for p in folder.glob("segment_*") if p.is_dir() and not p.name.endswith(".partial")]
 
@@ -353,7 +413,9 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     # dropout warning, so the gap after the restart is reported even if a chunk was lost before.
     time.sleep(2.0)
     assert all_alive(cell, "driver", "planner", "trainer", "detector")
-    answer = call_service(ros_node, GetParameters, "/slip_detector/get_parameters", GetParameters.Request(names=["object_name"]))
+    answer = call_service(
+        ros_node, GetParameters, "/slip_detector/get_parameters", GetParameters.Request(names=["object_name"])
+    )
     assert answer.values[0].string_value == "object"
     assert plan(ros_node, request()).success
 
@@ -366,8 +428,11 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     flowing = time.monotonic() - restarted_at
     # The detector heard the restarted stream: its first chunk comes after the frames the kill cost,
     # counted on /diagnostics and warned about in its log.
-    reports.wait_for(lambda: int(last_counters(reports, "slip_detector")["audio_frames_missing"]) >= missing_before + RATE,
-                     timeout=30, about=lambda: f"the detector reported {last_counters(reports, 'slip_detector')}")
+    reports.wait_for(
+        lambda: int(last_counters(reports, "slip_detector")["audio_frames_missing"]) >= missing_before + RATE,
+        timeout=30,
+        about=lambda: f"the detector reported {last_counters(reports, 'slip_detector')}",
+    )
     line = cell["detector"].wait_for_line(r"audio dropout: \d+ frames", timeout=30, after=seen)
     heard = time.monotonic() - restarted_at
     missing = int(re.search(r"audio dropout: (\d+) frames", line)[1])
@@ -375,9 +440,11 @@ def test_kill_9_of_the_microphone_mid_recording_and_it_comes_back(ros_node, cell
     # Down for over 2 s of wall time: at least 1 s of the simulator's audio, even if it lags on a loaded machine.
     assert first_after > last_index and missing >= RATE
     assert all_alive(cell, "driver", "planner", "trainer", "detector")
-    print(f"\nmic_capture kill -9: {len(segments)} closed segments ({len(recorded)} chunks) readable; "
-          f"node up {up:.2f} s, audio again {flowing:.2f} s, the detector on it {heard:.2f} s after the restart "
-          f"({missing / RATE:.2f} s of audio missed, {time.monotonic() - killed_at:.2f} s since the kill)")
+    print(
+        f"\nmic_capture kill -9: {len(segments)} closed segments ({len(recorded)} chunks) readable; "
+        f"node up {up:.2f} s, audio again {flowing:.2f} s, the detector on it {heard:.2f} s after the restart "
+        f"({missing / RATE:.2f} s of audio missed, {time.monotonic() - killed_at:.2f} s since the kill)"
+    )
     ros_node.destroy_subscription(audio)
 
 

@@ -26,8 +26,11 @@ class Recorded:
 
 def console_scripts() -> set[str]:
     tree = ast.parse((REPO / "setup.py").read_text())
-    scripts = next(n for n in ast.walk(tree) if isinstance(n, ast.Dict) and any(
-        isinstance(k, ast.Constant) and k.value == "console_scripts" for k in n.keys))
+    scripts = next(
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Dict) and any(isinstance(k, ast.Constant) and k.value == "console_scripts" for k in n.keys)
+    )
     entries = ast.literal_eval(scripts.values[0])
     return {entry.split("=")[0].strip() for entry in entries}
 
@@ -35,9 +38,18 @@ def console_scripts() -> set[str]:
 @pytest.fixture
 def stand_ins(monkeypatch):
     modules = {}
-    for name in ("launch", "launch.actions", "launch.conditions", "launch.launch_description_sources",
-                 "launch.substitutions", "launch_ros", "launch_ros.actions", "launch_ros.parameter_descriptions",
-                 "ament_index_python", "ament_index_python.packages"):
+    for name in (
+        "launch",
+        "launch.actions",
+        "launch.conditions",
+        "launch.launch_description_sources",
+        "launch.substitutions",
+        "launch_ros",
+        "launch_ros.actions",
+        "launch_ros.parameter_descriptions",
+        "ament_index_python",
+        "ament_index_python.packages",
+    ):
         modules[name] = types.ModuleType(name)
         monkeypatch.setitem(sys.modules, name, modules[name])
     modules["launch"].LaunchDescription = lambda actions: list(actions)
@@ -86,7 +98,9 @@ def test_the_ur_workcell_includes_ur_robot_driver_for_a_ur5e(stand_ins):
     actions = actions_of(REPO / "launch" / "workcell_ur.launch.py")
     (include,) = [a for a in actions if type(a).__name__ == "IncludeLaunchDescription"]
     assert include.args[0].args[0].endswith("ur_robot_driver/launch/ur_control.launch.py")
-    arguments = {a.args[0]: a.kwargs.get("default_value") for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
+    arguments = {
+        a.args[0]: a.kwargs.get("default_value") for a in actions if type(a).__name__ == "DeclareLaunchArgument"
+    }
     assert arguments["ur_type"] == "ur5e" and "robot_ip" in arguments
     executables = {a.kwargs["executable"] for a in actions if type(a).__name__ == "Node"}
     assert executables == {"mic_capture_node", "slip_detector_node", "trainer_node", "planner_node"}

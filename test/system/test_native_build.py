@@ -25,11 +25,28 @@ def colcon_install(tmp_path_factory):
     if not colcon.exists():
         pytest.skip("colcon is not installed in this environment")
     workspace = tmp_path_factory.mktemp("colcon_ws")
-    env = dict(os.environ, AMENT_PREFIX_PATH=str(VENV), CMAKE_PREFIX_PATH=str(VENV), PATH=f"{VENV / 'bin'}:{os.environ['PATH']}")
+    env = dict(
+        os.environ,
+        AMENT_PREFIX_PATH=str(VENV),
+        CMAKE_PREFIX_PATH=str(VENV),
+        PATH=f"{VENV / 'bin'}:{os.environ['PATH']}",
+    )
     result = subprocess.run(
-        [str(colcon), "build", "--paths", str(REPO), str(REPO / "msg_defs"),
-         "--cmake-args", f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"],
-        cwd=workspace, env=env, capture_output=True, text=True, timeout=600,
+        [
+            str(colcon),
+            "build",
+            "--paths",
+            str(REPO),
+            str(REPO / "msg_defs"),
+            "--cmake-args",
+            f"-DPython3_EXECUTABLE={sys.executable}",
+            "-DBUILD_TESTING=OFF",
+        ],
+        cwd=workspace,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     yield workspace / "install"
@@ -42,18 +59,31 @@ def test_colcon_installs_the_node_executables_under_lib_tray_transport(colcon_in
     share = colcon_install / "tray_transport" / "share"
     assert (share / "ament_index" / "resource_index" / "packages" / "tray_transport").exists()
     assert (share / "tray_transport" / "config" / "ur5e.yaml").exists()
-    assert (colcon_install / "tray_transport_interfaces" / "share" / "tray_transport_interfaces" / "package.xml").exists()
+    assert (
+        colcon_install / "tray_transport_interfaces" / "share" / "tray_transport_interfaces" / "package.xml"
+    ).exists()
 
 
 def test_installed_node_runs_from_the_install_space(colcon_install, monkeypatch):
     site = "lib/python{}.{}/site-packages".format(*sys.version_info[:2])
     paths = [colcon_install / "tray_transport" / site, colcon_install / "tray_transport_interfaces" / site]
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(str(p) for p in paths))
-    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([str(colcon_install / "tray_transport"), str(colcon_install / "tray_transport_interfaces"), str(VENV)]))
+    monkeypatch.setenv(
+        "AMENT_PREFIX_PATH",
+        os.pathsep.join(
+            [str(colcon_install / "tray_transport"), str(colcon_install / "tray_transport_interfaces"), str(VENV)]
+        ),
+    )
     monkeypatch.chdir(colcon_install.parent)  # not the repo: the config must come from share/
     probe = subprocess.run(
-        [sys.executable, "-c", "import tray_transport, tray_transport_interfaces; from tray_transport.resources import CONFIG_DIR; print(tray_transport.__file__); print(CONFIG_DIR)"],
-        capture_output=True, text=True, check=True,
+        [
+            sys.executable,
+            "-c",
+            "import tray_transport, tray_transport_interfaces; from tray_transport.resources import CONFIG_DIR; print(tray_transport.__file__); print(CONFIG_DIR)",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
     )
     module_file, config_dir = probe.stdout.split()
     assert module_file.startswith(str(colcon_install))

@@ -55,7 +55,9 @@ def probe(wait_s: float, goals: set[str]) -> dict:
     node = rclpy.create_node("isolation_probe")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    publisher = node.create_publisher(JointTrajectory, TRAJECTORY_TOPIC, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    publisher = node.create_publisher(
+        JointTrajectory, TRAJECTORY_TOPIC, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    )
     client = node.create_client(PlanTransport, "/plan_transport")
     move = JointTrajectory(joint_names=list(UR_JOINT_NAMES))
     target = list(PAPER_START_POSITIONS)
@@ -82,13 +84,22 @@ def probe(wait_s: float, goals: set[str]) -> dict:
             future = client.call_async(request)
             executor.spin_until_future_complete(future, timeout_sec=60.0)
             response = future.result()
-            seen["plan"] = {"answered": False} if response is None else {
-                "answered": True, "success": response.success, "duration": response.duration,
-                "points": len(response.trajectory.points), "min_friction_margin": response.min_friction_margin,
-                "message": response.message,
-            }
+            seen["plan"] = (
+                {"answered": False}
+                if response is None
+                else {
+                    "answered": True,
+                    "success": response.success,
+                    "duration": response.duration,
+                    "points": len(response.trajectory.points),
+                    "min_friction_margin": response.min_friction_margin,
+                    "message": response.message,
+                }
+            )
         reached = {f"node:{name}" for name in seen["nodes"]}
-        reached |= {goal for goal, done in (("published", seen["published"]), ("planned", seen["plan"] is not None)) if done}
+        reached |= {
+            goal for goal, done in (("published", seen["published"]), ("planned", seen["plan"] is not None)) if done
+        }
         if goals and goals <= reached:
             break
         executor.spin_once(timeout_sec=0.1)
@@ -119,8 +130,20 @@ class Host:
         """`argv` run inside this host with `env` changed (a value of None unsets the variable)."""
         settings = [f"{k}={v}" for k, v in env.items() if v is not None]
         unset = [arg for k, v in env.items() if v is None for arg in ("-u", k)]
-        return ["ip", "netns", "exec", self.namespace, "sh", "-c", 'mount --bind "$0" /dev/shm && exec "$@"',
-                self.shm_dir, "env", *unset, *settings, *argv]
+        return [
+            "ip",
+            "netns",
+            "exec",
+            self.namespace,
+            "sh",
+            "-c",
+            'mount --bind "$0" /dev/shm && exec "$@"',
+            self.shm_dir,
+            "env",
+            *unset,
+            *settings,
+            *argv,
+        ]
 
     def node(self, module: str, *args: str, **env) -> NodeProcess:
         return NodeProcess(self.command([sys.executable, "-m", module, *args], env))
@@ -130,12 +153,16 @@ class Host:
         script = os.path.abspath(__file__)
         run = subprocess.run(
             self.command([sys.executable, script, str(wait_s), ",".join(goals)], env),
-            capture_output=True, text=True, timeout=wait_s + 90, cwd=REPO, check=False,
+            capture_output=True,
+            text=True,
+            timeout=wait_s + 90,
+            cwd=REPO,
+            check=False,
             env=dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [TEST_DIR, os.environ.get("PYTHONPATH")]))),
         )
         lines = [line for line in run.stdout.splitlines() if line.startswith("PROBE ")]
         assert run.returncode == 0 and lines, f"probe failed ({run.returncode}):\n{run.stdout}\n{run.stderr}"
-        return json.loads(lines[-1][len("PROBE "):])
+        return json.loads(lines[-1][len("PROBE ") :])
 
 
 @pytest.fixture(scope="module")
@@ -156,13 +183,19 @@ def hosts(request):
         shutil.rmtree(shm_root, ignore_errors=True)
 
     request.addfinalizer(remove)
-    steps = [("netns", "add", names["A"]), ("netns", "add", names["B"]),
-             ("link", "add", f"{tag}va", "type", "veth", "peer", "name", f"{tag}vb"),
-             ("link", "set", f"{tag}va", "netns", names["A"]), ("link", "set", f"{tag}vb", "netns", names["B"])]
+    steps = [
+        ("netns", "add", names["A"]),
+        ("netns", "add", names["B"]),
+        ("link", "add", f"{tag}va", "type", "veth", "peer", "name", f"{tag}vb"),
+        ("link", "set", f"{tag}va", "netns", names["A"]),
+        ("link", "set", f"{tag}vb", "netns", names["B"]),
+    ]
     for host, end, last in (("A", "va", "1"), ("B", "vb", "2")):
-        steps += [("-n", names[host], "addr", "add", f"{subnet}.{last}/24", "dev", f"{tag}{end}"),
-                  ("-n", names[host], "link", "set", "lo", "up"),
-                  ("-n", names[host], "link", "set", f"{tag}{end}", "up")]
+        steps += [
+            ("-n", names[host], "addr", "add", f"{subnet}.{last}/24", "dev", f"{tag}{end}"),
+            ("-n", names[host], "link", "set", "lo", "up"),
+            ("-n", names[host], "link", "set", f"{tag}{end}", "up"),
+        ]
     for step in steps:
         result = _ip(*step)
         if result.returncode != 0:
@@ -172,8 +205,16 @@ def hosts(request):
         shm = os.path.join(shm_root, host)
         os.mkdir(shm)
         made[host] = Host(names[host], f"{subnet}.{last}", shm)
-    ping = subprocess.run(["ip", "netns", "exec", names["B"], "ping", "-c", "1", "-W", "2", made["A"].address],
-                          capture_output=True, timeout=10, check=False) if shutil.which("ping") else None
+    ping = (
+        subprocess.run(
+            ["ip", "netns", "exec", names["B"], "ping", "-c", "1", "-W", "2", made["A"].address],
+            capture_output=True,
+            timeout=10,
+            check=False,
+        )
+        if shutil.which("ping")
+        else None
+    )
     assert ping is None or ping.returncode == 0, "the veth pair does not carry traffic"
     return made
 
@@ -187,9 +228,17 @@ def received(driver: NodeProcess) -> int:
 def host_a_default(hosts):
     """Host A with the project's settings (inherited: LOCALHOST, this test's ROS_DOMAIN_ID)."""
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    driver = hosts["A"].node("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "--params-file",
-                             str(CONFIG_DIR / "mock_ur5e_driver.yaml"), "-p", "simulate_workcell:=false")
-    planner = hosts["A"].node("tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml"))
+    driver = hosts["A"].node(
+        "tray_transport.ros.mock_ur5e_driver_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "mock_ur5e_driver.yaml"),
+        "-p",
+        "simulate_workcell:=false",
+    )
+    planner = hosts["A"].node(
+        "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(CONFIG_DIR / "planner.yaml")
+    )
     try:
         driver.wait_for_line("driver up", timeout=60)
         planner.wait_for_line("serving /plan_transport", timeout=60)
@@ -226,8 +275,12 @@ def test_project_settings_keep_out_a_host_that_names_host_a_as_static_peer(hosts
     assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LOOPBACK_PROFILE)  # inherited by A's nodes
     driver, _ = host_a_default
     before = received(driver)
-    remote = hosts["B"].probe(WINDOW, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=hosts["A"].address,
-                              FASTRTPS_DEFAULT_PROFILES_FILE=None)
+    remote = hosts["B"].probe(
+        WINDOW,
+        ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+        ROS_STATIC_PEERS=hosts["A"].address,
+        FASTRTPS_DEFAULT_PROFILES_FILE=None,
+    )
     time.sleep(1.0)
     assert received(driver) == before, f"the driver on A received {received(driver) - before} trajectories from B"
     assert_unreachable(remote, {"planner", "mock_ur5e_driver"})
@@ -235,13 +288,26 @@ def test_project_settings_keep_out_a_host_that_names_host_a_as_static_peer(hosts
 
 def test_without_the_loopback_profile_a_static_peer_gets_in(hosts):
     """The control for the test above: LOCALHOST alone is no boundary (why ros.environment sets the profile)."""
-    driver = hosts["A"].node("tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "--params-file",
-                             str(CONFIG_DIR / "mock_ur5e_driver.yaml"), "-p", "simulate_workcell:=false",
-                             "-r", "__node:=unguarded_driver", FASTRTPS_DEFAULT_PROFILES_FILE=None)
+    driver = hosts["A"].node(
+        "tray_transport.ros.mock_ur5e_driver_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "mock_ur5e_driver.yaml"),
+        "-p",
+        "simulate_workcell:=false",
+        "-r",
+        "__node:=unguarded_driver",
+        FASTRTPS_DEFAULT_PROFILES_FILE=None,
+    )
     try:
         driver.wait_for_line("driver up", timeout=60)
-        remote = hosts["B"].probe(30.0, goals=("node:unguarded_driver",), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
-                                  ROS_STATIC_PEERS=hosts["A"].address, FASTRTPS_DEFAULT_PROFILES_FILE=None)
+        remote = hosts["B"].probe(
+            30.0,
+            goals=("node:unguarded_driver",),
+            ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
+            ROS_STATIC_PEERS=hosts["A"].address,
+            FASTRTPS_DEFAULT_PROFILES_FILE=None,
+        )
     finally:
         assert driver.stop() == 0
     assert "unguarded_driver" in remote["nodes"], remote
@@ -249,17 +315,30 @@ def test_without_the_loopback_profile_a_static_peer_gets_in(hosts):
 
 @pytest.mark.parametrize(
     "opt_in",
-    [{"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "<peer>"}],
+    [
+        {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"},
+        {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "<peer>"},
+    ],
     ids=["subnet", "static_peers"],
 )
 def test_multi_host_opt_in_serves_plans_across_hosts(hosts, host_a_default, opt_in):
     def settings(peer: Host) -> dict[str, str | None]:
         # The opt-in: the variables set, and the loopback profile (which ros.environment sets) left out.
-        return {**{k: (peer.address if v == "<peer>" else v) for k, v in opt_in.items()}, "FASTRTPS_DEFAULT_PROFILES_FILE": None}
+        return {
+            **{k: (peer.address if v == "<peer>" else v) for k, v in opt_in.items()},
+            "FASTRTPS_DEFAULT_PROFILES_FILE": None,
+        }
 
     _, default_planner = host_a_default
-    planner = hosts["A"].node("tray_transport.ros.planner_node", "--ros-args", "--params-file",
-                              str(CONFIG_DIR / "planner.yaml"), "-r", "__node:=remote_planner", **settings(hosts["B"]))
+    planner = hosts["A"].node(
+        "tray_transport.ros.planner_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "planner.yaml"),
+        "-r",
+        "__node:=remote_planner",
+        **settings(hosts["B"]),
+    )
     try:
         planner.wait_for_line("serving /plan_transport", timeout=60)
         served_before = len(default_planner.lines)

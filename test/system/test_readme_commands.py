@@ -52,8 +52,11 @@ def clean_environment() -> dict[str, str]:
     LD_LIBRARY_PATH and the ROS wheels' bootstrap flag stay: the layered venv's ROS libraries
     are this venv's, found through them.
     """
-    return {k: v for k, v in os.environ.items()
-            if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "TRAY_TRANSPORT_VENV")}
+    return {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "TRAY_TRANSPORT_VENV")
+    }
 
 
 def git(*args, cwd=REPO) -> str:
@@ -76,8 +79,9 @@ def clone(tmp_path_factory):
     venv = root / ".venv"
     subprocess.run([Path(sys.base_prefix) / "bin" / "python3", "-m", "venv", "--without-pip", venv], check=True)
     where = "import sysconfig; print(sysconfig.get_path('purelib'))"
-    site_packages = subprocess.run([venv / "bin" / "python", "-c", where], check=True, capture_output=True,
-                                   text=True).stdout.strip()
+    site_packages = subprocess.run(
+        [venv / "bin" / "python", "-c", where], check=True, capture_output=True, text=True
+    ).stdout.strip()
     layer = f"import site; site.addsitedir({sysconfig.get_path('purelib')!r})\n"
     Path(site_packages, "tray_transport_test_layer.pth").write_text(layer)  # after the clone's easy-install.pth
     (venv / ".tray_transport_stamps").mkdir()
@@ -89,7 +93,8 @@ def clone(tmp_path_factory):
     print(f"{shlex.join(commands[0])} in {root}:\n{output}")
     for other_step in ("installing requirements.txt", "building tray_transport_interfaces"):
         assert f"[setup] {other_step}" not in output, (
-            f"{sys.prefix} was set up for other inputs than this tree's: run scripts/setup.sh\n{output}")
+            f"{sys.prefix} was set up for other inputs than this tree's: run scripts/setup.sh\n{output}"
+        )
     assert setup.returncode == 0, output
     assert "installing tray_transport (editable)" in output, output
     return root, commands[1:]
@@ -101,8 +106,9 @@ def test_the_readmes_executables_run_as_written_on_a_fresh_clone(clone):
     for command in commands:
         for words in ([], command[1:]):  # `.venv/bin/tray-transport --help`, `.venv/bin/tray-transport demo --help`
             args = [command[0], *words, "--help"]
-            result = subprocess.run(args, cwd=root, env=clean_environment(), capture_output=True, text=True,
-                                    timeout=120)
+            result = subprocess.run(
+                args, cwd=root, env=clean_environment(), capture_output=True, text=True, timeout=120
+            )
             assert result.returncode == 0, f"{shlex.join(args)}: {result.stderr}"
             assert "Traceback" not in result.stderr, result.stderr
             if Path(command[0]).name == "tray-transport":
@@ -115,8 +121,14 @@ def test_the_executables_run_the_clones_code_from_its_own_venv(clone):
     executable = venv / "bin" / "tray-transport"
     assert executable.resolve() == (venv / "lib" / "tray_transport" / "tray-transport").resolve()
     assert executable.read_text().splitlines()[0] == f"#!{venv / 'bin' / 'python'}"
-    where = subprocess.run([venv / "bin" / "python", "-c", "import tray_transport; print(tray_transport.__file__)"],
-                           cwd="/", env=clean_environment(), check=True, capture_output=True, text=True).stdout.strip()
+    where = subprocess.run(
+        [venv / "bin" / "python", "-c", "import tray_transport; print(tray_transport.__file__)"],
+        cwd="/",
+        env=clean_environment(),
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     assert Path(where) == root / "tray_transport" / "__init__.py"
 
 

@@ -28,8 +28,15 @@ NODE_ENCLAVES = {
     "mic_capture_node.py": ("/tray_transport/mic_capture_node", None),
 }
 ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/operator"]
-PARAMETER_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
-                      "list_parameters", "set_parameters", "set_parameters_atomically")
+PARAMETER_SERVICES = (
+    "describe_parameters",
+    "get_parameter_types",
+    "get_parameters",
+    "get_type_description",
+    "list_parameters",
+    "set_parameters",
+    "set_parameters_atomically",
+)
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +44,10 @@ def keystore(tmp_path_factory):
     path = tmp_path_factory.mktemp("sros2") / "keystore"
     result = subprocess.run(
         [sys.executable, str(REPO / "security" / "make_keystore.py"), str(path), "--domain-id", "42"],
-        capture_output=True, text=True, timeout=60, check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
     )
     assert result.returncode == 0, result.stderr
     return path
@@ -66,12 +76,24 @@ def openssl(*args: str) -> subprocess.CompletedProcess:
 def xmllint(schema: Path, document: Path) -> subprocess.CompletedProcess:
     if shutil.which("xmllint") is None:
         pytest.fail("xmllint is missing: scripts/setup.sh installs libxml2-utils")
-    return subprocess.run(["xmllint", "--noout", "--schema", str(schema), str(document)],
-                          capture_output=True, text=True, timeout=30, check=False)
+    return subprocess.run(
+        ["xmllint", "--noout", "--schema", str(schema), str(document)],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=False,
+    )
 
 
 def test_keystore_has_the_sros2_layout(keystore):
-    needed = ("cert.pem", "key.pem", "identity_ca.cert.pem", "permissions_ca.cert.pem", "governance.p7s", "permissions.p7s")
+    needed = (
+        "cert.pem",
+        "key.pem",
+        "identity_ca.cert.pem",
+        "permissions_ca.cert.pem",
+        "governance.p7s",
+        "permissions.p7s",
+    )
     for enclave in ENCLAVES:
         folder = enclave_dir(keystore, enclave)
         assert all((folder / name).is_file() for name in needed), enclave
@@ -86,8 +108,11 @@ def test_documents_validate_against_the_dds_security_schemas(keystore, tmp_path)
         assert checked.returncode == 0, checked.stderr
     # The schema does reject a malformed grant.
     broken = tmp_path / "broken.xml"
-    broken.write_text((enclave_dir(keystore, ENCLAVES[0]) / "permissions.xml").read_text().replace(
-        "<default>DENY</default>", "<default>MAYBE</default>"))
+    broken.write_text(
+        (enclave_dir(keystore, ENCLAVES[0]) / "permissions.xml")
+        .read_text()
+        .replace("<default>DENY</default>", "<default>MAYBE</default>")
+    )
     assert xmllint(SCHEMAS / "omg_shared_ca_permissions.xsd", broken).returncode != 0
 
 
@@ -105,15 +130,28 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
     allowed = grants(keystore)
     assert {e for e, g in allowed.items() if TRAJECTORY in g["publish"]} == {"/tray_transport/planner_node"}
     assert {e for e, g in allowed.items() if TRAJECTORY in g["subscribe"]} == {
-        "/tray_transport/mock_ur5e_driver_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"}
+        "/tray_transport/mock_ur5e_driver_node",
+        "/tray_transport/slip_detector_node",
+        "/tray_transport/operator",
+    }
     assert not any("*" in topic for g in allowed.values() for topics in g.values() for topic in topics)
 
 
-@pytest.mark.parametrize("topic, publisher, subscribers", [
-    ("rt/joint_states", "/tray_transport/mock_ur5e_driver_node",
-     {"/tray_transport/planner_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"}),
-    ("rt/friction_model", "/tray_transport/trainer_node", {"/tray_transport/planner_node", "/tray_transport/operator"}),
-])
+@pytest.mark.parametrize(
+    "topic, publisher, subscribers",
+    [
+        (
+            "rt/joint_states",
+            "/tray_transport/mock_ur5e_driver_node",
+            {"/tray_transport/planner_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"},
+        ),
+        (
+            "rt/friction_model",
+            "/tray_transport/trainer_node",
+            {"/tray_transport/planner_node", "/tray_transport/operator"},
+        ),
+    ],
+)
 def test_the_state_and_the_models_the_planner_trusts_have_one_publisher(keystore, topic, publisher, subscribers):
     """The planner starts from /joint_states and plans with /friction_model: without DDS security any local
     participant may publish them; with it, only the driver may publish the joint states and only the trainer
@@ -150,11 +188,20 @@ def _imported_names(tree: ast.Module, package_dir: Path) -> dict[str, str]:
             source = package_dir.joinpath(*statement.module.split(".")[1:]).with_suffix(".py")
             constants = {
                 target.id: assign.value.value
-                for assign in ast.parse(source.read_text()).body if isinstance(assign, ast.Assign)
+                for assign in ast.parse(source.read_text()).body
+                if isinstance(assign, ast.Assign)
                 for target in assign.targets
-                if isinstance(target, ast.Name) and isinstance(assign.value, ast.Constant) and isinstance(assign.value.value, str)
+                if isinstance(target, ast.Name)
+                and isinstance(assign.value, ast.Constant)
+                and isinstance(assign.value.value, str)
             }
-            names.update({alias.asname or alias.name: constants[alias.name] for alias in statement.names if alias.name in constants})
+            names.update(
+                {
+                    alias.asname or alias.name: constants[alias.name]
+                    for alias in statement.names
+                    if alias.name in constants
+                }
+            )
     return names
 
 
@@ -166,7 +213,11 @@ def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
     used = {"publish": set(), "subscribe": set()}
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     for call in calls:  # parameter defaults: declare_parameter / param helpers with a string default
-        if len(call.args) >= 2 and all(isinstance(a, ast.Constant) for a in call.args[:2]) and isinstance(call.args[1].value, str):
+        if (
+            len(call.args) >= 2
+            and all(isinstance(a, ast.Constant) for a in call.args[:2])
+            and isinstance(call.args[1].value, str)
+        ):
             defaults[call.args[0].value] = call.args[1].value
         if getattr(call.func, "attr", "") == "__init__" and call.args and isinstance(call.args[0], ast.Constant):
             node_name = call.args[0].value
@@ -240,11 +291,22 @@ def _crlf_to_lf(data: bytes) -> bytes:
 
 def test_signatures_and_certificates_verify_against_the_ca(keystore, tmp_path):
     ca = keystore / "public" / "ca.cert.pem"
-    signed = [keystore / "enclaves" / "governance.xml"] + [enclave_dir(keystore, e) / "permissions.xml" for e in ENCLAVES]
+    signed = [keystore / "enclaves" / "governance.xml"] + [
+        enclave_dir(keystore, e) / "permissions.xml" for e in ENCLAVES
+    ]
     for document in signed:
         content = tmp_path / "content.xml"
-        check = openssl("smime", "-verify", "-text", "-in", str(document.with_suffix(".p7s")), "-CAfile", str(ca),
-                        "-out", str(content))
+        check = openssl(
+            "smime",
+            "-verify",
+            "-text",
+            "-in",
+            str(document.with_suffix(".p7s")),
+            "-CAfile",
+            str(ca),
+            "-out",
+            str(content),
+        )
         assert check.returncode == 0, check.stderr
         assert _crlf_to_lf(content.read_bytes()) == document.read_bytes(), f"{document}: signed content differs"
     for enclave in ENCLAVES:
@@ -260,12 +322,31 @@ def test_signatures_and_certificates_verify_against_the_ca(keystore, tmp_path):
     tampered = tmp_path / "tampered.p7s"
     tampered.write_bytes(planner.read_bytes().replace(b"<topic>rt/rosout</topic>", b"<topic>rt/rosoux</topic>"))
     assert tampered.read_bytes() != planner.read_bytes()
-    assert openssl("smime", "-verify", "-text", "-in", str(tampered), "-CAfile", str(ca), "-out", os.devnull).returncode != 0
+    assert (
+        openssl("smime", "-verify", "-text", "-in", str(tampered), "-CAfile", str(ca), "-out", os.devnull).returncode
+        != 0
+    )
     other = tmp_path / "other"
-    subprocess.run([sys.executable, str(REPO / "security" / "make_keystore.py"), str(other)], check=True,
-                   capture_output=True, timeout=60)
-    assert openssl("smime", "-verify", "-text", "-in", str(planner), "-CAfile", str(other / "public" / "ca.cert.pem"),
-                   "-out", os.devnull).returncode != 0
+    subprocess.run(
+        [sys.executable, str(REPO / "security" / "make_keystore.py"), str(other)],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
+    assert (
+        openssl(
+            "smime",
+            "-verify",
+            "-text",
+            "-in",
+            str(planner),
+            "-CAfile",
+            str(other / "public" / "ca.cert.pem"),
+            "-out",
+            os.devnull,
+        ).returncode
+        != 0
+    )
 
 
 PROBE = """
@@ -281,8 +362,12 @@ except Exception as error:
 
 def test_wheel_path_refuses_security_instead_of_ignoring_it(keystore):
     """With ROS_SECURITY_ENABLE=true rcl finds the enclave; the wheels' Fast DDS then refuses the node."""
-    env = dict(os.environ, ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce", ROS_SECURITY_KEYSTORE=str(keystore))
-    run = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=60, check=False)
+    env = dict(
+        os.environ, ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce", ROS_SECURITY_KEYSTORE=str(keystore)
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=60, check=False
+    )
     output = run.stdout + run.stderr
     assert f"Found security directory: {enclave_dir(keystore, '/tray_transport/planner_node')}" in output, output
     if "NODE CREATED" not in output:  # the wheel path (a native Fast DDS with security creates the node)

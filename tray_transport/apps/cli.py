@@ -57,8 +57,12 @@ def _cmd_plan(args) -> int:
         c = args.alpha_quadratic
         learned["quadratic"] = FrictionModel.learned("quadratic", lambda v: (1.0 - c * v**2, -2.0 * c * v))
     request = TransportRequest(
-        goal_pose=level_tray_pose(args.goal), goal_frame="base", objects=objects,
-        friction_model=args.friction_model, duration=args.duration, start_pose=level_tray_pose(args.start),
+        goal_pose=level_tray_pose(args.goal),
+        goal_frame="base",
+        objects=objects,
+        friction_model=args.friction_model,
+        duration=args.duration,
+        start_pose=level_tray_pose(args.start),
     )
     try:
         problem = build_problem(request, robot, None, np.array(PAPER_START_POSITIONS), learned, None)
@@ -101,8 +105,14 @@ def _cmd_sample_run(args) -> int:
 def _cmd_collect(args) -> int:
     from tray_transport.apps.collect import collect
 
-    summary = collect(args.out, args.grid, start_mock=args.start_mock, fast=not args.real_time,
-                      detector=None if args.no_detector else args.detector, audio_topic=args.audio_topic)
+    summary = collect(
+        args.out,
+        args.grid,
+        start_mock=args.start_mock,
+        fast=not args.real_time,
+        detector=None if args.no_detector else args.detector,
+        audio_topic=args.audio_topic,
+    )
     return 0 if summary["ran"] + summary["already_recorded"] == summary["executions"] else 1
 
 
@@ -258,43 +268,74 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--goal", **point, default=[0.15, 0.80, 0.20], help="level tray goal, m in base")
     plan.add_argument("--mu-s", type=_finite_float, nargs="+", default=[0.21], help="one object per value")
     plan.add_argument("--centroid", **point, default=[0.0, 0.0, 0.025], help="tray frame, m")
-    plan.add_argument("--friction-model", default="coulomb", choices=("none", "coulomb", "quadratic"),
-                      help="quadratic: the test model of --alpha-quadratic")
-    plan.add_argument("--alpha-quadratic", type=_finite_float, metavar="C",
-                      help="c of the test model alpha = 1 - c v^2 (m/s)^-2, with --friction-model quadratic")
+    plan.add_argument(
+        "--friction-model",
+        default="coulomb",
+        choices=("none", "coulomb", "quadratic"),
+        help="quadratic: the test model of --alpha-quadratic",
+    )
+    plan.add_argument(
+        "--alpha-quadratic",
+        type=_finite_float,
+        metavar="C",
+        help="c of the test model alpha = 1 - c v^2 (m/s)^-2, with --friction-model quadratic",
+    )
     plan.add_argument("--duration", type=_non_negative_float, default=0.0, help="s; 0: time-optimal")
-    plan.add_argument("--max-planning-time", type=_positive_float, default=PlannerSettings.max_planning_time,
-                      help="s the planner may take before it gives up")
+    plan.add_argument(
+        "--max-planning-time",
+        type=_positive_float,
+        default=PlannerSettings.max_planning_time,
+        help="s the planner may take before it gives up",
+    )
     plan.add_argument("--output", type=_output_file, help="write the trajectory as JSON here")
     plan.add_argument("--config", **robot_config)
 
-    sample_run = command("sample-run", _cmd_sample_run,
-                         "start the mock driver and check it executing a sample trajectory")
+    sample_run = command(
+        "sample-run", _cmd_sample_run, "start the mock driver and check it executing a sample trajectory"
+    )
     sample_run.add_argument("--duration", type=_positive_float, default=2.0, help="move duration, s")
 
-    collect = command("collect", _cmd_collect,
-                      "run the data-collection grid through the driver, recording every execution")
-    collect.add_argument("--out", required=True, type=_output_folder,
-                         help="output folder (bags, manifest.jsonl); reused to resume")
+    collect = command(
+        "collect", _cmd_collect, "run the data-collection grid through the driver, recording every execution"
+    )
+    collect.add_argument(
+        "--out", required=True, type=_output_folder, help="output folder (bags, manifest.jsonl); reused to resume"
+    )
     grid = collect.add_mutually_exclusive_group()
-    grid.add_argument("--grid", type=_collection_grid, default=str(DEFAULT_COLLECTION_GRID),
-                      help="grid YAML (config/collection.yaml)")
-    grid.add_argument("--quick", dest="grid", action="store_const", const=str(CONFIG_DIR / "collection_quick.yaml"),
-                      help="the small grid of config/collection_quick.yaml")
-    collect.add_argument("--start-mock", action="store_true",
-                         help="start the mock driver and a slip detector here (otherwise use the running driver)")
+    grid.add_argument(
+        "--grid", type=_collection_grid, default=str(DEFAULT_COLLECTION_GRID), help="grid YAML (config/collection.yaml)"
+    )
+    grid.add_argument(
+        "--quick",
+        dest="grid",
+        action="store_const",
+        const=str(CONFIG_DIR / "collection_quick.yaml"),
+        help="the small grid of config/collection_quick.yaml",
+    )
+    collect.add_argument(
+        "--start-mock",
+        action="store_true",
+        help="start the mock driver and a slip detector here (otherwise use the running driver)",
+    )
     collect.add_argument("--real-time", action="store_true", help="with --start-mock: real time instead of fast mode")
     detector = collect.add_mutually_exclusive_group()
-    detector.add_argument("--detector", type=_ros_node_name, default="slip_detector",
-                          help="name of the slip detector node to calibrate")
+    detector.add_argument(
+        "--detector", type=_ros_node_name, default="slip_detector", help="name of the slip detector node to calibrate"
+    )
     detector.add_argument("--no-detector", action="store_true", help="no slip detector: record only")
-    collect.add_argument("--audio-topic", type=_ros_topic_name, default="/audio/contact_mic",
-                         help="microphone topic to record (with --start-mock: the simulated microphone's)")
+    collect.add_argument(
+        "--audio-topic",
+        type=_ros_topic_name,
+        default="/audio/contact_mic",
+        help="microphone topic to record (with --start-mock: the simulated microphone's)",
+    )
 
-    demo = command("demo", _cmd_demo,
-                   "the whole workcell loop and the paper's evaluation on the simulated workcell, with a report")
-    demo.add_argument("--out", type=_output_folder, default="demo_output",
-                      help="folder for logs, data, results.json and report.md")
+    demo = command(
+        "demo", _cmd_demo, "the whole workcell loop and the paper's evaluation on the simulated workcell, with a report"
+    )
+    demo.add_argument(
+        "--out", type=_output_folder, default="demo_output", help="folder for logs, data, results.json and report.md"
+    )
     demo.add_argument("--quick", action="store_true", help="the small variant (CI): fewer configurations and runs")
     return parser
 

@@ -71,10 +71,20 @@ class GridCollector:
     joint states are received once.
     """
 
-    def __init__(self, node: Node, grid: CollectionGrid, out_dir, robot: TrayRobot | None = None,
-                 audio_topic: str = "/audio/contact_mic", mock: bool = True, detector: str | None = "slip_detector",
-                 driver: str = "mock_ur5e_driver", progress: Callable[[str], None] = print,
-                 ask: Callable[[str], object] = input, client: DriverClient | None = None):
+    def __init__(
+        self,
+        node: Node,
+        grid: CollectionGrid,
+        out_dir,
+        robot: TrayRobot | None = None,
+        audio_topic: str = "/audio/contact_mic",
+        mock: bool = True,
+        detector: str | None = "slip_detector",
+        driver: str = "mock_ur5e_driver",
+        progress: Callable[[str], None] = print,
+        ask: Callable[[str], object] = input,
+        client: DriverClient | None = None,
+    ):
         self.node, self.grid, self.robot = node, grid, robot or TrayRobot()
         self.out_dir = Path(out_dir)
         self.mock, self.detector, self.driver_name = mock, detector, driver
@@ -111,6 +121,7 @@ class GridCollector:
             with self._lock:
                 if self._recorder is not None:
                     self._recorder.write(topic, self.node.get_clock().now().nanoseconds, cdr)
+
         return write
 
     def _during(self, sink: list):
@@ -118,6 +129,7 @@ class GridCollector:
             with self._lock:
                 if self._hearing:
                     sink.append(msg)
+
         return keep
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -137,8 +149,10 @@ class GridCollector:
         self._check_same_grid()
         if self.mock and get_node_parameter(self.node, self.driver_name, "reject_friction_violations"):
             # Collection makes objects slide on purpose; the mock driver's friction check is read-only.
-            raise RuntimeError(f"{self.driver_name} refuses motions that slide objects: start it with "
-                               "reject_friction_violations:=false to collect slip data")
+            raise RuntimeError(
+                f"{self.driver_name} refuses motions that slide objects: start it with "
+                "reject_friction_violations:=false to collect slip data"
+            )
         manifest_path = self.out_dir / "manifest.jsonl"
         done = {record["id"] for record in JsonLinesLog.read(manifest_path)[0]}
         (self.out_dir / "bags").mkdir(exist_ok=True)
@@ -150,7 +164,9 @@ class GridCollector:
         self.progress(f"{len(executions)} executions in the grid, {len(done)} already recorded, {len(pending)} to run")
         self.client.wait_for_joint_state(timeout=30.0)
         if not self._audio_arrived.wait(timeout=30.0):
-            raise TimeoutError(f"no audio on {self.audio_topic} within 30 s: is the microphone (mic_capture_node) running?")
+            raise TimeoutError(
+                f"no audio on {self.audio_topic} within 30 s: is the microphone (mic_capture_node) running?"
+            )
         if self.detector:
             self._wait_for_detector()
         started, ran = time.monotonic(), 0
@@ -194,8 +210,10 @@ class GridCollector:
         deadline = time.monotonic() + timeout
         while not (self.node.count_subscribers(TRAJECTORY_TOPIC) >= 2 and self._detector_hears()):
             if time.monotonic() > deadline:
-                raise TimeoutError(f"the slip detector '{self.detector}' does not subscribe to the trajectories, or reports "
-                                   f"no joint states or no audio: {self._detector_heard or 'no report on /diagnostics'}")
+                raise TimeoutError(
+                    f"the slip detector '{self.detector}' does not subscribe to the trajectories, or reports "
+                    f"no joint states or no audio: {self._detector_heard or 'no report on /diagnostics'}"
+                )
             time.sleep(0.05)
 
     def _detector_hears(self) -> bool:
@@ -223,15 +241,18 @@ class GridCollector:
         if not self.detector:
             return
         if obj is not None:
-            set_node_parameters(self.node, self.detector, {"object_name": obj.name, "material": obj.material,
-                                                           "mu_s": float(obj.mu_s)})
+            set_node_parameters(
+                self.node, self.detector, {"object_name": obj.name, "material": obj.material, "mu_s": float(obj.mu_s)}
+            )
         if first.purpose == "calibration":
             call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=True))
 
     def _trajectory(self, execution: GridExecution, q_now: np.ndarray) -> JointTrajectoryData:
         key = (execution.acceleration_limit, execution.jerk_limit, execution.direction)
         if key not in self._trajectories:  # the same points every time: the detector knows it by them
-            self._trajectories[key] = line_joint_trajectory(self.robot, self.grid.profile(execution), q_now, self.grid.yaw)
+            self._trajectories[key] = line_joint_trajectory(
+                self.robot, self.grid.profile(execution), q_now, self.grid.yaw
+            )
         return self._trajectories[key]
 
     def _move_to(self, q_target: np.ndarray) -> None:
@@ -241,8 +262,9 @@ class GridCollector:
     def _line_start(self, execution: GridExecution) -> np.ndarray:
         """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""
         start_position = self.grid.endpoints(execution.direction)[0]
-        return self.robot.ik_tray_nearest(level_tray_pose(start_position, self.grid.yaw),
-                                          seed=self.client.wait_for_joint_state())
+        return self.robot.ik_tray_nearest(
+            level_tray_pose(start_position, self.grid.yaw), seed=self.client.wait_for_joint_state()
+        )
 
     def _execute(self, execution: GridExecution) -> dict:
         wall_start = time.monotonic()
@@ -291,17 +313,25 @@ class GridCollector:
             "start_ns": start_ns,
             "duration_s": trajectory.duration,
             "bag": str(bag_path.relative_to(self.out_dir)),
-            "heard": [{"onset_s": since_start(e.onset_time), "speed": e.speed, "acceleration": e.acceleration,
-                       "alpha": e.alpha, "score": e.score} for e in heard],
+            "heard": [
+                {
+                    "onset_s": since_start(e.onset_time),
+                    "speed": e.speed,
+                    "acceleration": e.acceleration,
+                    "alpha": e.alpha,
+                    "score": e.score,
+                }
+                for e in heard
+            ],
             "truth_onsets_s": [since_start(e.onset_time) for e in onsets] if self.mock else None,
             "displacement_mm": list(truth.displacement_mm) if (self.mock and truth is not None) else None,
             "fell_off": [bool(f) for f in truth.fell_off] if (self.mock and truth is not None) else None,
             "wall_s": time.monotonic() - wall_start,
         }
         self._last_summary = (f"heard at {record['heard'][0]['onset_s']:.3f} s" if heard else "nothing heard") + (
-            "" if not self.mock else f", slid at {record['truth_onsets_s'][0]:.3f} s" if onsets else ", no slip")
+            "" if not self.mock else f", slid at {record['truth_onsets_s'][0]:.3f} s" if onsets else ", no slip"
+        )
         return record
-
 
     def _events_heard(self, start_ns: int, end_ns: int, wait: bool) -> list[SlipEvent]:
         """The detector's events with onsets in [start_ns, end_ns] (ROS time).
@@ -327,16 +357,31 @@ def _blocks(executions: list[GridExecution]) -> list[list[GridExecution]]:
     blocks: list[list[GridExecution]] = []
     for execution in executions:
         key = (execution.acceleration_limit, execution.jerk_limit, execution.purpose, execution.object)
-        if blocks and (blocks[-1][0].acceleration_limit, blocks[-1][0].jerk_limit, blocks[-1][0].purpose,
-                       blocks[-1][0].object) == key:
+        if (
+            blocks
+            and (
+                blocks[-1][0].acceleration_limit,
+                blocks[-1][0].jerk_limit,
+                blocks[-1][0].purpose,
+                blocks[-1][0].object,
+            )
+            == key
+        ):
             blocks[-1].append(execution)
         else:
             blocks.append([execution])
     return blocks
 
 
-def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, detector: str | None = "slip_detector",
-            audio_topic: str = "/audio/contact_mic", progress: Callable[[str], None] = print) -> dict:
+def collect(
+    out_dir,
+    grid_path,
+    start_mock: bool = False,
+    fast: bool = True,
+    detector: str | None = "slip_detector",
+    audio_topic: str = "/audio/contact_mic",
+    progress: Callable[[str], None] = print,
+) -> dict:
     """`tray-transport collect`: the grid through the running driver, or a mock started here."""
     import rclpy
     from rclpy.parameter import Parameter
@@ -353,14 +398,22 @@ def collect(out_dir, grid_path, start_mock: bool = False, fast: bool = True, det
     if start_mock:
         env = isolated_ros_environment()
         progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
-        audio_topic = start_simulated_workcell(processes, out_dir, fast, detector=bool(detector),
-                                               driver_parameters={"reject_friction_violations": False})
+        audio_topic = start_simulated_workcell(
+            processes, out_dir, fast, detector=bool(detector), driver_parameters={"reject_friction_violations": False}
+        )
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_collect", parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
     executor, _ = spin_in_background(node)
     try:
-        collector = GridCollector(node, grid, out_dir, audio_topic=audio_topic, mock=start_mock or _mock_running(node),
-                                  detector=detector, progress=progress)
+        collector = GridCollector(
+            node,
+            grid,
+            out_dir,
+            audio_topic=audio_topic,
+            mock=start_mock or _mock_running(node),
+            detector=detector,
+            progress=progress,
+        )
         summary = collector.run()
         summary["already_recorded"] = summary["executions"] - summary["ran"]
         progress(f"collected {summary['ran']} executions in {summary['wall_time_s']:.0f} s into {out_dir}")

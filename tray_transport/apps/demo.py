@@ -77,8 +77,12 @@ class DemoSession:
         self.client = DriverClient(node, keep_history=False)
         self._lock = threading.Lock()
         self._truth: ObjectTruth | None = None
-        node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(
+            ObjectTruth,
+            "/mock/object_truth",
+            self._on_truth,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+        )
 
     def _on_truth(self, msg: ObjectTruth) -> None:
         with self._lock:
@@ -108,8 +112,12 @@ class DemoSession:
         return self.truth_after(t_ns)
 
     def set_objects(self, objects: list[TransportedObject]) -> None:
-        answer = call_service(self.node, SetObjects, "/mock/set_objects",
-                              SetObjects.Request(objects=[transport_object_to_msg(o) for o in objects]))
+        answer = call_service(
+            self.node,
+            SetObjects,
+            "/mock/set_objects",
+            SetObjects.Request(objects=[transport_object_to_msg(o) for o in objects]),
+        )
         if not answer.success:
             raise RuntimeError(f"the mock refused the objects: {answer.message}")
 
@@ -179,8 +187,9 @@ def pose_msg(position) -> PoseStamped:
     return pose
 
 
-def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, progress: Callable[[str], None],
-                   failures: list[dict]) -> list[dict]:
+def run_transports(
+    session: DemoSession, protocol: DemoProtocol, mu_s: dict, progress: Callable[[str], None], failures: list[dict]
+) -> list[dict]:
     """Every configuration and method: plan once from the arm at the start, execute `executions` times.
 
     A plan that fails is appended to `failures` and not executed.
@@ -194,13 +203,20 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
         for method in [CAPPED_AT] + [m for m in METHODS if m != CAPPED_AT]:
             model, is_capped = METHODS[method]
             if is_capped and capped is None:
-                failures.append({"configuration": configuration.name, "method": method,
-                                 "message": f"no {CAPPED_AT} plan to take the duration from"})
+                failures.append(
+                    {
+                        "configuration": configuration.name,
+                        "method": method,
+                        "message": f"no {CAPPED_AT} plan to take the duration from",
+                    }
+                )
                 continue
             session.move_to(q_start)
             request = PlanTransport.Request(
-                start_from_current_state=True, goal=pose_msg(protocol.goal),
-                objects=[transport_object_to_msg(o) for o in believed], friction_model=model,
+                start_from_current_state=True,
+                goal=pose_msg(protocol.goal),
+                objects=[transport_object_to_msg(o) for o in believed],
+                friction_model=model,
                 duration=capped if is_capped else 0.0,
             )
             plan, planning_machine = session.plan(request)
@@ -215,24 +231,33 @@ def run_transports(session: DemoSession, protocol: DemoProtocol, mu_s: dict, pro
                 session.move_to(q_start)
                 session.reset_objects()
                 plan.trajectory.header.stamp = nanoseconds_to_time(
-                    session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9))
+                    session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9)
+                )
                 session.client.publish(plan.trajectory)
                 end_ns = time_to_nanoseconds(plan.trajectory.header.stamp) + int((plan.duration + SETTLE) * 1e9)
                 wait_until(session.node, end_ns)
                 truth = session.truth_at_rest(end_ns)
-                transports.append({
-                    "configuration": configuration.name, "method": method, "execution": execution,
-                    "duration_s": plan.duration, "planning_time_s": plan.planning_time,
-                    "planning_machine": planning_machine,
-                    "min_friction_margin": plan.min_friction_margin,
-                    "displacement_mm": list(truth.displacement_mm), "fell_off": [bool(f) for f in truth.fell_off],
-                })
-            last = transports[-protocol.executions:]
+                transports.append(
+                    {
+                        "configuration": configuration.name,
+                        "method": method,
+                        "execution": execution,
+                        "duration_s": plan.duration,
+                        "planning_time_s": plan.planning_time,
+                        "planning_machine": planning_machine,
+                        "min_friction_margin": plan.min_friction_margin,
+                        "displacement_mm": list(truth.displacement_mm),
+                        "fell_off": [bool(f) for f in truth.fell_off],
+                    }
+                )
+            last = transports[-protocol.executions :]
             load = planning_machine["loadavg_1_5_15_at_end"][0]
-            progress(f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in "
-                     f"{plan.planning_time:.2f} s at load {load:.1f} on {planning_machine['cpus']} CPUs): "
-                     f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
-                     f"{sum(sum(t['fell_off']) for t in last)} fell")
+            progress(
+                f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in "
+                f"{plan.planning_time:.2f} s at load {load:.1f} on {planning_machine['cpus']} CPUs): "
+                f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
+                f"{sum(sum(t['fell_off']) for t in last)} fell"
+            )
             session.set_objects([])
     return transports
 
@@ -255,13 +280,21 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     env = isolated_ros_environment()
     processes = NodeProcesses(out_dir / "logs")
     progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
-    progress("starting the suite: mock driver (fast mode), mic capture, slip detector, trainer (the planner joins for the transports)")
-    audio_topic = start_simulated_workcell(processes, out_dir, fast=True,
-                                           driver_parameters={"reject_friction_violations": False})
+    progress(
+        "starting the suite: mock driver (fast mode), mic capture, slip detector, trainer (the planner joins for the transports)"
+    )
+    audio_topic = start_simulated_workcell(
+        processes, out_dir, fast=True, driver_parameters={"reject_friction_violations": False}
+    )
     # The trainer reads no clock that matters here (stamps come with the messages): on wall
     # time it skips /clock. The planner starts before the transports (see below).
-    processes.start("trainer", "tray_transport.ros.trainer_node", "trainer up", "trainer.yaml",
-                    {"data_dir": str(out_dir / "trainer")})
+    processes.start(
+        "trainer",
+        "tray_transport.ros.trainer_node",
+        "trainer up",
+        "trainer.yaml",
+        {"data_dir": str(out_dir / "trainer")},
+    )
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C: KeyboardInterrupt, then clean up
     node = rclpy.create_node("tray_transport_demo", parameter_overrides=[Parameter("use_sim_time", value=True)])
     executor, _ = spin_in_background(node)
@@ -275,20 +308,34 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
 
         def phase_done(name: str) -> None:
             now = time.monotonic()
-            results["phases"][name] = {"wall_time_s": round(now - phase_start[0], 1),
-                                       "machine": machine_context(phase_start[1])}
+            results["phases"][name] = {
+                "wall_time_s": round(now - phase_start[0], 1),
+                "machine": machine_context(phase_start[1]),
+            }
             phase_start[:] = [now, load_average()]
 
         progress("1. measuring mu_s by tilting the tray")
         for material in sorted({c.material for c in protocol.configurations} | set(protocol.training.values())):
-            probe = TransportedObject(f"{material}_probe", (0.0, 0.0, 0.01), protocol.materials[material], 0.05, material)
+            probe = TransportedObject(
+                f"{material}_probe", (0.0, 0.0, 0.01), protocol.materials[material], 0.05, material
+            )
             results["mu_s"][material] = measure_mu_s(session, probe, protocol.start, protocol.tilt_step)
-            progress(f"  {material}: mu_s = {results['mu_s'][material]:.3f} (simulator: {protocol.materials[material]})")
+            progress(
+                f"  {material}: mu_s = {results['mu_s'][material]:.3f} (simulator: {protocol.materials[material]})"
+            )
 
         phase_done("start-up and tilt test")
         progress(f"2. collecting slip data on the grid of {grid_path.name}")
-        collector = GridCollector(node, CollectionGrid.load(grid_path), out_dir / "collection", robot,
-                                  audio_topic=audio_topic, mock=True, progress=progress, client=session.client)
+        collector = GridCollector(
+            node,
+            CollectionGrid.load(grid_path),
+            out_dir / "collection",
+            robot,
+            audio_topic=audio_topic,
+            mock=True,
+            progress=progress,
+            client=session.client,
+        )
         collection_load = load_average()
         results["collection"] = collector.run()
         results["collection"]["machine"] = machine_context(collection_load)
@@ -296,15 +343,26 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         phase_done("collection")
         progress("3. training the friction models")
         for name, material in protocol.training.items():
-            answer = call_service(node, TrainFrictionModel, "/train_friction_model", TrainFrictionModel.Request(
-                name=name, material=material, mu_s=results["mu_s"][material]), timeout=300.0)
+            answer = call_service(
+                node,
+                TrainFrictionModel,
+                "/train_friction_model",
+                TrainFrictionModel.Request(name=name, material=material, mu_s=results["mu_s"][material]),
+                timeout=300.0,
+            )
             if not answer.success:
                 raise RuntimeError(f"training {name} failed: {answer.message}")
             model = answer.model
             results["models"][name] = {
-                "material": material, "samples": model.num_training_samples, "validation_rmse": model.validation_error,
-                "alpha_min": min(model.alphas), "alpha_max": max(model.alphas), "weights_path": model.weights_path,
-                **alpha_against_truth(model.weights_path, protocol.materials[material], CONFIG_DIR / "mock_ur5e_driver.yaml"),
+                "material": material,
+                "samples": model.num_training_samples,
+                "validation_rmse": model.validation_error,
+                "alpha_min": min(model.alphas),
+                "alpha_max": max(model.alphas),
+                "weights_path": model.weights_path,
+                **alpha_against_truth(
+                    model.weights_path, protocol.materials[material], CONFIG_DIR / "mock_ur5e_driver.yaml"
+                ),
             }
             progress(f"  {answer.message}")
         # The planner starts only now: its executor wakes for every /joint_states message, and
@@ -314,10 +372,17 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         # for them).
         phase_done("training")
         progress("4. transports: starting planner_node")
-        processes.start("planner", "tray_transport.ros.planner_node", "serving /plan_transport", "planner.yaml",
-                        {"models_dir": str(out_dir / "trainer" / "models")})
+        processes.start(
+            "planner",
+            "tray_transport.ros.planner_node",
+            "serving /plan_transport",
+            "planner.yaml",
+            {"models_dir": str(out_dir / "trainer" / "models")},
+        )
         results["planning_failures"] = []
-        results["transports"] = run_transports(session, protocol, results["mu_s"], progress, results["planning_failures"])
+        results["transports"] = run_transports(
+            session, protocol, results["mu_s"], progress, results["planning_failures"]
+        )
         phase_done("transports")
         results["wall_time_s"] = time.monotonic() - started
         results["machine"] = machine_context(load_at_start)

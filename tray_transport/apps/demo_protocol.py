@@ -31,8 +31,12 @@ METHODS = {
     "as_coulomb": ("coulomb", True),
 }
 METHOD_LABELS = {
-    "none": "No constraint", "coulomb": "Coulomb", "learned_pla": "Learned-PLA", "learned_glass": "Learned-Glass",
-    "as_none": "AS-No Constraints", "as_coulomb": "AS-Coulomb",
+    "none": "No constraint",
+    "coulomb": "Coulomb",
+    "learned_pla": "Learned-PLA",
+    "learned_glass": "Learned-Glass",
+    "as_none": "AS-No Constraints",
+    "as_coulomb": "AS-Coulomb",
 }
 CAPPED_AT = "learned_glass"  # the ablations run at this method's duration
 
@@ -60,8 +64,9 @@ def describe_machine(context: dict | None) -> str:
     if not context:
         return "a machine whose CPU count and load were not recorded"
     loads = [context[k] for k in ("loadavg_1_5_15_at_start", "loadavg_1_5_15_at_end") if k in context]
-    return f"{context['cpus']} CPUs, load average 1/5/15 min " + " → ".join("/".join(f"{x:.1f}" for x in load)
-                                                                          for load in loads)
+    return f"{context['cpus']} CPUs, load average 1/5/15 min " + " → ".join(
+        "/".join(f"{x:.1f}" for x in load) for load in loads
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +89,9 @@ class Configuration:
         else:
             angles = [2.0 * math.pi * k / self.count for k in range(self.count)]
             centroids = [(around_radius * math.cos(a), around_radius * math.sin(a), self.height) for a in angles]
-        return [TransportedObject(f"{self.name}_{k}", c, mu_s, self.mass, self.material) for k, c in enumerate(centroids)]
+        return [
+            TransportedObject(f"{self.name}_{k}", c, mu_s, self.mass, self.material) for k, c in enumerate(centroids)
+        ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,8 +120,16 @@ class DemoProtocol:
         unknown = {c.material for c in configurations} - set(raw["materials"])
         if unknown:
             raise ValueError(f"configurations name materials without a mu_s: {sorted(unknown)}")
-        return cls(tuple(raw["start"]), tuple(raw["goal"]), executions, float(raw["around_radius"]),
-                   float(raw["tilt_step"]), dict(raw["training"]), dict(raw["materials"]), configurations)
+        return cls(
+            tuple(raw["start"]),
+            tuple(raw["goal"]),
+            executions,
+            float(raw["around_radius"]),
+            float(raw["tilt_step"]),
+            dict(raw["training"]),
+            dict(raw["materials"]),
+            configurations,
+        )
 
 
 def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
@@ -130,9 +145,11 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
 
     with open(driver_config, encoding="utf-8") as stream:
         parameters = yaml.safe_load(stream)["mock_ur5e_driver"]["ros__parameters"]
-    vibration = VibrationModel(normal_gain=parameters["vibration_normal_gain"],
-                               tangential_gain=parameters["vibration_tangential_gain"],
-                               exponent=parameters["vibration_exponent"])
+    vibration = VibrationModel(
+        normal_gain=parameters["vibration_normal_gain"],
+        tangential_gain=parameters["vibration_tangential_gain"],
+        exponent=parameters["vibration_exponent"],
+    )
     trained = load_alpha(weights_path)
     low, high = trained.info.speed_range
     speeds = np.linspace(low, high, 100)
@@ -151,10 +168,19 @@ def summarise(transports: list[dict]) -> dict:
     """
     table: dict = {}
     for t in transports:
-        cell = table.setdefault(t["configuration"], {}).setdefault(t["method"], {
-            "displacements": [], "on_tray": [], "falls": 0, "objects": 0, "executions": 0,
-            "duration_s": t["duration_s"], "planning_time_s": t["planning_time_s"],
-            "planning_machine": t.get("planning_machine")})
+        cell = table.setdefault(t["configuration"], {}).setdefault(
+            t["method"],
+            {
+                "displacements": [],
+                "on_tray": [],
+                "falls": 0,
+                "objects": 0,
+                "executions": 0,
+                "duration_s": t["duration_s"],
+                "planning_time_s": t["planning_time_s"],
+                "planning_machine": t.get("planning_machine"),
+            },
+        )
         cell["displacements"] += list(t["displacement_mm"])
         cell["on_tray"] += [d for d, fell in zip(t["displacement_mm"], t["fell_off"]) if not fell]
         cell["falls"] += int(sum(t["fell_off"]))
@@ -176,9 +202,14 @@ def reductions(table: dict) -> dict:
         if not pairs:
             continue
         out[method] = {
-            "displacement_change_pct": float(np.mean([100.0 * (a["mean_displacement_mm"] / max(c["mean_displacement_mm"], 1e-9) - 1.0)
-                                                     for a, c in pairs])),
-            "duration_change_pct": float(np.mean([100.0 * (a["duration_s"] / c["duration_s"] - 1.0) for a, c in pairs])),
+            "displacement_change_pct": float(
+                np.mean(
+                    [100.0 * (a["mean_displacement_mm"] / max(c["mean_displacement_mm"], 1e-9) - 1.0) for a, c in pairs]
+                )
+            ),
+            "duration_change_pct": float(
+                np.mean([100.0 * (a["duration_s"] / c["duration_s"] - 1.0) for a, c in pairs])
+            ),
         }
     return out
 
@@ -225,59 +256,109 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
     changes = reductions(table)
     configurations = [c for c in protocol.configurations if c.name in table]
     lines = [
-        "# tray_transport demo: the paper's evaluation on the simulated workcell", "",
+        "# tray_transport demo: the paper's evaluation on the simulated workcell",
+        "",
         f"Protocol: config/demo.yaml; {protocol.executions} executions per configuration and method; "
         f"tray level from {protocol.start} to {protocol.goal} m in `base`. "
         f"Wall time {results['wall_time_s']:.0f} s on {describe_machine(results.get('machine'))}; phases: "
-        + ", ".join(f"{name} {seconds:.0f} s" + (f" ({_load_1min(machine)})" if machine else "")
-                    for name, seconds, machine in _phases(results))
-        + ".", "",
-        "## Static friction measured by tilting (mu_s = tan θ_min, steps of "
-        f"{protocol.tilt_step} rad)", "",
-        "| material | measured mu_s | simulator's mu_s |", "|---|---|---|",
+        + ", ".join(
+            f"{name} {seconds:.0f} s" + (f" ({_load_1min(machine)})" if machine else "")
+            for name, seconds, machine in _phases(results)
+        )
+        + ".",
+        "",
+        f"## Static friction measured by tilting (mu_s = tan θ_min, steps of {protocol.tilt_step} rad)",
+        "",
+        "| material | measured mu_s | simulator's mu_s |",
+        "|---|---|---|",
     ]
     for material, measured in results["mu_s"].items():
         lines.append(f"| {material} | {measured:.3f} | {protocol.materials[material]:.3f} |")
-    lines += ["", "## Friction models learned from heard slips", "",
-              "| model | material | slip events | trained speeds | validation RMSE | RMSE vs the simulator's α_true | α range |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Friction models learned from heard slips",
+        "",
+        "| model | material | slip events | trained speeds | validation RMSE | RMSE vs the simulator's α_true | α range |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, model in results["models"].items():
         low, high = model["speed_range_m_s"]
-        lines.append(f"| {name} | {model['material']} | {model['samples']} | {low:.2f}–{high:.2f} m/s | "
-                     f"{model['validation_rmse']:.4f} | {model['rmse_vs_alpha_true']:.4f} | "
-                     f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} |")
+        lines.append(
+            f"| {name} | {model['material']} | {model['samples']} | {low:.2f}–{high:.2f} m/s | "
+            f"{model['validation_rmse']:.4f} | {model['rmse_vs_alpha_true']:.4f} | "
+            f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} |"
+        )
     header = "| method | " + " | ".join(c.label for c in configurations) + " |"
     rule = "|---|" + "---|" * len(configurations)
     lines += ["", "## Table I: mean object displacement [mm] after transport (ours / paper)", "", header, rule]
     for method, label in METHOD_LABELS.items():
-        row = [f"{_cell(table[c.name].get(method))} / {c.paper_displacement_mm.get(method, '–')}" for c in configurations]
+        row = [
+            f"{_cell(table[c.name].get(method))} / {c.paper_displacement_mm.get(method, '–')}" for c in configurations
+        ]
         lines.append(f"| {label} | " + " | ".join(row) + " |")
-    lines += ["", "Paper: unconstrained time-optimal motions dropped every object (not tabled).", "",
-              "## Table II: time [s] to transport (ours / paper)", "", header, rule]
+    lines += [
+        "",
+        "Paper: unconstrained time-optimal motions dropped every object (not tabled).",
+        "",
+        "## Table II: time [s] to transport (ours / paper)",
+        "",
+        header,
+        rule,
+    ]
     for method in ("none", "coulomb", "learned_pla", "learned_glass"):
-        row = [f"{table[c.name][method]['duration_s']:.3f} / {c.paper_duration_s.get(method, '–')}"
-               if method in table[c.name] else "–" for c in configurations]
+        row = [
+            f"{table[c.name][method]['duration_s']:.3f} / {c.paper_duration_s.get(method, '–')}"
+            if method in table[c.name]
+            else "–"
+            for c in configurations
+        ]
         lines.append(f"| {METHOD_LABELS[method]} | " + " | ".join(row) + " |")
-    lines += ["", "## Against Coulomb (mean over configurations)", "",
-              "| method | displacement change | duration change | paper |", "|---|---|---|---|"]
+    lines += [
+        "",
+        "## Against Coulomb (mean over configurations)",
+        "",
+        "| method | displacement change | duration change | paper |",
+        "|---|---|---|---|",
+    ]
     for method, change in changes.items():
         paper = PAPER_REDUCTIONS.get(method)
-        lines.append(f"| {METHOD_LABELS[method]} | {change['displacement_change_pct']:+.1f} % | "
-                     f"{change['duration_change_pct']:+.1f} % | "
-                     + (f"{paper[0]:+.1f} % / {paper[1]:+.1f} %" if paper else "–") + " |")
+        lines.append(
+            f"| {METHOD_LABELS[method]} | {change['displacement_change_pct']:+.1f} % | "
+            f"{change['duration_change_pct']:+.1f} % | "
+            + (f"{paper[0]:+.1f} % / {paper[1]:+.1f} %" if paper else "–")
+            + " |"
+        )
     cpus = (results.get("machine") or {}).get("cpus")
-    lines += ["", "## Planning time [s] (planner_node, wall clock)"
-              + (" and the 1-min load average as the plan ended" if cpus else ""), "",
-              (f"On {cpus} CPUs: a load above {cpus} means the planner shared its cores with other work, and its "
-               "time is longer than on an idle machine (bench/bench_planner.py times the planner alone)."
-               if cpus else "The machine's load was not recorded in this run."), "", header, rule]
+    lines += [
+        "",
+        "## Planning time [s] (planner_node, wall clock)"
+        + (" and the 1-min load average as the plan ended" if cpus else ""),
+        "",
+        (
+            f"On {cpus} CPUs: a load above {cpus} means the planner shared its cores with other work, and its "
+            "time is longer than on an idle machine (bench/bench_planner.py times the planner alone)."
+            if cpus
+            else "The machine's load was not recorded in this run."
+        ),
+        "",
+        header,
+        rule,
+    ]
     for method, label in METHOD_LABELS.items():
         row = [_planning_cell(table[c.name].get(method)) for c in configurations]
         lines.append(f"| {label} | " + " | ".join(row) + " |")
-    lines += ["", "![displacement](displacement.png)", "",
-              "Bars: the mean displacement of the objects left on the tray (Table I's means count the fallen "
-              "ones too); a cross on the 'fell' row: every object fell off; hatched: some fell.", "",
-              "![durations](durations.png)", "", "Hatched: objects fell off in those transports.", ""]
+    lines += [
+        "",
+        "![displacement](displacement.png)",
+        "",
+        "Bars: the mean displacement of the objects left on the tray (Table I's means count the fallen "
+        "ones too); a cross on the 'fell' row: every object fell off; hatched: some fell.",
+        "",
+        "![durations](durations.png)",
+        "",
+        "Hatched: objects fell off in those transports.",
+        "",
+    ]
     _plot(configurations, table, out_dir)
     path = out_dir / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
@@ -340,10 +421,15 @@ def plot_figures(configurations, table) -> dict:
     paper_tick = dict(marker="_", s=220, color="black", linewidths=1.6, zorder=4)
 
     # Displacement of the objects left on the tray.
-    figure, axis = figure_with("Mean displacement of the objects left on the tray\n"
-                               "simulated workcell (bars) and the paper (black ticks)", "displacement [mm]")
-    on_tray = [cell["mean_displacement_on_tray_mm"] for cell in cells.values()
-               if cell and cell["mean_displacement_on_tray_mm"] is not None]
+    figure, axis = figure_with(
+        "Mean displacement of the objects left on the tray\nsimulated workcell (bars) and the paper (black ticks)",
+        "displacement [mm]",
+    )
+    on_tray = [
+        cell["mean_displacement_on_tray_mm"]
+        for cell in cells.values()
+        if cell and cell["mean_displacement_on_tray_mm"] is not None
+    ]
     paper_all = [v for m in methods for v in numeric(paper_values("paper_displacement_mm", m))]
     top = np.nanmax(on_tray + paper_all + [1.0])
     fell_row = 1.15 * top
@@ -355,33 +441,70 @@ def plot_figures(configurations, table) -> dict:
             if cell is None:
                 continue
             if cell["mean_displacement_on_tray_mm"] is None:  # every object fell
-                axis.scatter(position, fell_row, marker="X", s=60, color=colours[method], edgecolor="black",
-                             linewidths=0.5, zorder=5)
+                axis.scatter(
+                    position,
+                    fell_row,
+                    marker="X",
+                    s=60,
+                    color=colours[method],
+                    edgecolor="black",
+                    linewidths=0.5,
+                    zorder=5,
+                )
                 continue
             hatched = cell["falls"] > 0
-            axis.bar(position, cell["mean_displacement_on_tray_mm"], width, color=colours[method],
-                     hatch="///" if hatched else None, edgecolor="white" if hatched else None, linewidth=0)
+            axis.bar(
+                position,
+                cell["mean_displacement_on_tray_mm"],
+                width,
+                color=colours[method],
+                hatch="///" if hatched else None,
+                edgecolor="white" if hatched else None,
+                linewidth=0,
+            )
             if hatched:
-                axis.text(position, cell["mean_displacement_on_tray_mm"], f"{cell['falls']}/{cell['objects']}\nfell",
-                          ha="center", va="bottom", fontsize=6)
+                axis.text(
+                    position,
+                    cell["mean_displacement_on_tray_mm"],
+                    f"{cell['falls']}/{cell['objects']}\nfell",
+                    ha="center",
+                    va="bottom",
+                    fontsize=6,
+                )
         paper = paper_values("paper_displacement_mm", method)
         axis.scatter(positions, numeric(paper), **paper_tick)
-        failed = [position for position, value in zip(positions, paper)
-                  if isinstance(value, str) and value.lower() == "fail"]
+        failed = [
+            position for position, value in zip(positions, paper) if isinstance(value, str) and value.lower() == "fail"
+        ]
         axis.scatter(failed, [fell_row] * len(failed), **paper_tick)
     ticks = [t for t in axis.get_yticks() if 0 <= t <= top]
     axis.set_yticks(ticks + [fell_row], [f"{t:g}" for t in ticks] + ["fell"])
     axis.set_ylim(0, 1.25 * top)
-    finish(figure, "displacement", [
-        Line2D([], [], marker="X", linestyle="", color="grey", markeredgecolor="black", label="every object fell off"),
-        Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="some fell: mean of those left"),
-        Line2D([], [], marker="_", linestyle="", color="black", markersize=12, markeredgewidth=1.6,
-               label="paper (on the fell row: its 'Fail')"),
-    ])
+    finish(
+        figure,
+        "displacement",
+        [
+            Line2D(
+                [], [], marker="X", linestyle="", color="grey", markeredgecolor="black", label="every object fell off"
+            ),
+            Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="some fell: mean of those left"),
+            Line2D(
+                [],
+                [],
+                marker="_",
+                linestyle="",
+                color="black",
+                markersize=12,
+                markeredgewidth=1.6,
+                label="paper (on the fell row: its 'Fail')",
+            ),
+        ],
+    )
 
     # Durations.
-    figure, axis = figure_with("Time to transport\nsimulated workcell (bars) and the paper (black ticks)",
-                               "duration [s]")
+    figure, axis = figure_with(
+        "Time to transport\nsimulated workcell (bars) and the paper (black ticks)", "duration [s]"
+    )
     for method in methods:
         positions = x + offsets[method]
         for position, configuration in zip(positions, configurations):
@@ -389,12 +512,23 @@ def plot_figures(configurations, table) -> dict:
             if cell is None:
                 continue
             hatched = cell["falls"] > 0
-            axis.bar(position, cell["duration_s"], width, color=colours[method],
-                     hatch="///" if hatched else None, edgecolor="white" if hatched else None, linewidth=0)
+            axis.bar(
+                position,
+                cell["duration_s"],
+                width,
+                color=colours[method],
+                hatch="///" if hatched else None,
+                edgecolor="white" if hatched else None,
+                linewidth=0,
+            )
         axis.scatter(positions, numeric(paper_values("paper_duration_s", method)), **paper_tick)
     axis.set_ylim(0, 1.1 * axis.get_ylim()[1])
-    finish(figure, "durations", [
-        Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="objects fell off"),
-        Line2D([], [], marker="_", linestyle="", color="black", markersize=12, markeredgewidth=1.6, label="paper"),
-    ])
+    finish(
+        figure,
+        "durations",
+        [
+            Patch(facecolor="dimgrey", hatch="///", edgecolor="white", label="objects fell off"),
+            Line2D([], [], marker="_", linestyle="", color="black", markersize=12, markeredgewidth=1.6, label="paper"),
+        ],
+    )
     return figures

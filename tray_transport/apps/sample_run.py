@@ -29,8 +29,14 @@ def run_sample(duration: float = 2.0, out=print) -> dict:
     env = isolated_ros_environment()
     out(f"DDS: discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, domain {env['ROS_DOMAIN_ID']}")
     driver = subprocess.Popen(
-        [sys.executable, "-m", "tray_transport.ros.mock_ur5e_driver_node", "--ros-args",
-         "--params-file", str(CONFIG_DIR / "mock_ur5e_driver.yaml")],
+        [
+            sys.executable,
+            "-m",
+            "tray_transport.ros.mock_ur5e_driver_node",
+            "--ros-args",
+            "--params-file",
+            str(CONFIG_DIR / "mock_ur5e_driver.yaml"),
+        ],
     )
     rclpy.init()
     node = rclpy.create_node("tray_transport_sample_run")

@@ -103,9 +103,7 @@ def line_joint_trajectory(robot: TrayRobot, profile: LineProfile, seed, yaw: flo
         accelerations.append(qdd)
     positions, velocities, accelerations = (np.array(x) for x in (positions, velocities, accelerations))
     velocities[-1] = 0.0  # the controller wants an exact stop; Ruckig ends at rest
-    return JointTrajectoryData(
-        robot.joint_names, profile.times[1:], positions[1:], velocities[1:], accelerations[1:]
-    )
+    return JointTrajectoryData(robot.joint_names, profile.times[1:], positions[1:], velocities[1:], accelerations[1:])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,15 +146,25 @@ class CollectionGrid:
         with open(path, encoding="utf-8") as stream:
             raw = yaml.safe_load(stream)
         objects = tuple(
-            TransportedObject(o["name"], tuple(float(c) for c in o["centroid"]), float(o["mu_s"]), float(o.get("mass", 0.1)),
-                              o.get("material", ""))
+            TransportedObject(
+                o["name"],
+                tuple(float(c) for c in o["centroid"]),
+                float(o["mu_s"]),
+                float(o.get("mass", 0.1)),
+                o.get("material", ""),
+            )
             for o in raw["objects"]
         )
         grid = cls(
-            tuple(float(x) for x in raw["line"]["start"]), tuple(float(x) for x in raw["line"]["goal"]),
-            float(raw["line"].get("yaw", 0.0)), tuple(float(x) for x in raw["acceleration_limits"]),
-            tuple(float(x) for x in raw["jerk_limits"]), int(raw["executions_per_direction"]), objects,
-            int(raw.get("object_free_checks_per_direction", 0)), float(raw.get("start_delay", 0.3)),
+            tuple(float(x) for x in raw["line"]["start"]),
+            tuple(float(x) for x in raw["line"]["goal"]),
+            float(raw["line"].get("yaw", 0.0)),
+            tuple(float(x) for x in raw["acceleration_limits"]),
+            tuple(float(x) for x in raw["jerk_limits"]),
+            int(raw["executions_per_direction"]),
+            objects,
+            int(raw.get("object_free_checks_per_direction", 0)),
+            float(raw.get("start_delay", 0.3)),
             float(raw.get("settle_time", 0.3)),
         )
         grid.check()
@@ -198,7 +206,6 @@ class CollectionGrid:
         return straight_line_profile(
             *self.endpoints(execution.direction), execution.acceleration_limit, execution.jerk_limit, rate=rate
         )
-
 
 
 @dataclasses.dataclass

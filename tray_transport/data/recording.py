@@ -46,8 +46,17 @@ SEGMENT_PREFIX = "segment_"
 
 def _qos(reliability: QosReliability, depth: int) -> Qos:
     never = QosTime(sec=0, nsec=0)
-    return Qos(QosHistory.KEEP_LAST, depth, reliability, QosDurability.VOLATILE, never, never,
-               QosLiveliness.AUTOMATIC, never, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        depth,
+        reliability,
+        QosDurability.VOLATILE,
+        never,
+        never,
+        QosLiveliness.AUTOMATIC,
+        never,
+        False,
+    )
 
 
 # The publishers' offered QoS, stored per topic so that a playback offers the same.
@@ -187,7 +196,11 @@ class SegmentedRecorder:
     def write(self, topic: str, stamp_ns: int, cdr: bytes) -> None:
         if topic not in self._topics:
             raise KeyError(f"topic {topic} was not added")
-        if self._bag is not None and self.segment_ns is not None and stamp_ns >= self._segment_start_ns + self.segment_ns:
+        if (
+            self._bag is not None
+            and self.segment_ns is not None
+            and stamp_ns >= self._segment_start_ns + self.segment_ns
+        ):
             self.split()
         if self._bag is None:
             self._bag = BagRecorder(self.folder / f"{SEGMENT_PREFIX}{self.segments_closed:04d}", self.typestore)

@@ -60,7 +60,9 @@ def band_score(z: np.ndarray, spectrogram: BinnedSpectrogram, band=SLIDING_BAND)
     return z[:, spectrogram.band(*band)].mean(axis=1)
 
 
-def first_rise(score: np.ndarray, times: np.ndarray, threshold: float, until: float, persistence: int = 2) -> float | None:
+def first_rise(
+    score: np.ndarray, times: np.ndarray, threshold: float, until: float, persistence: int = 2
+) -> float | None:
     """The first time (s) where the score exceeds the threshold for `persistence` bins, before `until`."""
     above = (score > threshold) & (times <= until)
     for i in range(len(above) - persistence + 1):
@@ -109,7 +111,9 @@ class OnsetDetector:
 
     def score(self, audio: np.ndarray, audio_start: float) -> np.ndarray:
         """Per bin: the mean z-score over the sliding band against the noise profile."""
-        spectrogram = trial_spectrogram(self.method, audio, audio_start, self.sample_rate, self.bin_times, self.noise_audio)
+        spectrogram = trial_spectrogram(
+            self.method, audio, audio_start, self.sample_rate, self.bin_times, self.noise_audio
+        )
         return band_score(self.profile.zscore(spectrogram), spectrogram)
 
     def onset(self, audio: np.ndarray, audio_start: float, until: float) -> float | None:
@@ -140,8 +144,14 @@ class StreamingOnset:
     for `persistence` bins. `motion_start_index` is the audio sample index of the motion start.
     """
 
-    def __init__(self, detector: OnsetDetector, motion_start_index: int, until: float, persistence: int = 2,
-                 look_ahead: float = 0.002):
+    def __init__(
+        self,
+        detector: OnsetDetector,
+        motion_start_index: int,
+        until: float,
+        persistence: int = 2,
+        look_ahead: float = 0.002,
+    ):
         if detector.method != "profile":
             raise ValueError("the streaming detector uses the 'profile' noise method (noisereduce is not causal)")
         self.detector, self.until, self.persistence = detector, until, persistence
@@ -201,15 +211,21 @@ def check_listenable(duration: float, bin_s: float, max_duration_s: float) -> No
     t = 0: nothing to hear) or longer than `max_duration_s` (its bins, noise profile and
     calibration audio grow with it)."""
     if not duration >= bin_s:
-        raise TrajectoryRejected(f"the motion lasts {duration * 1e3:.3g} ms, less than one {bin_s * 1e3:g} ms bin: "
-                                 "nothing to hear")
+        raise TrajectoryRejected(
+            f"the motion lasts {duration * 1e3:.3g} ms, less than one {bin_s * 1e3:g} ms bin: nothing to hear"
+        )
     if duration > max_duration_s:
-        raise TrajectoryRejected(f"the motion lasts {duration:.6g} s; executions of at most {max_duration_s:g} s are "
-                                 "listened to")
+        raise TrajectoryRejected(
+            f"the motion lasts {duration:.6g} s; executions of at most {max_duration_s:g} s are listened to"
+        )
 
 
-def listening_bins(executed: JointTrajectoryData, tray_speed: Callable[[np.ndarray, np.ndarray], float],
-                   bin_s: float, max_duration_s: float) -> tuple[np.ndarray, float]:
+def listening_bins(
+    executed: JointTrajectoryData,
+    tray_speed: Callable[[np.ndarray, np.ndarray], float],
+    bin_s: float,
+    max_duration_s: float,
+) -> tuple[np.ndarray, float]:
     """The bins an execution is heard in and the time of its planned peak tray speed (onsets are looked for before it).
 
     executed: the trajectory as the controller runs it (from the start state, validated);

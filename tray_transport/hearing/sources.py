@@ -122,10 +122,15 @@ class Rechunker:
             take = min(block.frames, frames - taken)
             pieces.append(block.samples[:take])
             if take < block.frames:
-                self._pending.insert(0, AudioBlock(
-                    block.samples[take:], block.sample_rate, block.first_sample_index + take,
-                    block.stamp_ns + frames_to_ns(take, block.sample_rate),
-                ))
+                self._pending.insert(
+                    0,
+                    AudioBlock(
+                        block.samples[take:],
+                        block.sample_rate,
+                        block.first_sample_index + take,
+                        block.stamp_ns + frames_to_ns(take, block.sample_rate),
+                    ),
+                )
             taken += take
         return AudioBlock(np.concatenate(pieces), first.sample_rate, first.first_sample_index, first.stamp_ns)
 
@@ -195,9 +200,17 @@ class DeviceSource:
     max_slew: the most the stamps' offset moves, s per s of audio.
     """
 
-    def __init__(self, device: str | int | None, sample_rate: int, channels: int, chunk_frames: int,
-                 ros_now_ns: Callable[[], int], on_block: Callable[[], None] = lambda: None, smoothing_s: float = 5.0,
-                 max_slew: float = 0.005):
+    def __init__(
+        self,
+        device: str | int | None,
+        sample_rate: int,
+        channels: int,
+        chunk_frames: int,
+        ros_now_ns: Callable[[], int],
+        on_block: Callable[[], None] = lambda: None,
+        smoothing_s: float = 5.0,
+        max_slew: float = 0.005,
+    ):
         import sounddevice  # loads PortAudio; only this source needs it
 
         self.chunk_frames = check_chunk_frames(chunk_frames)
@@ -207,9 +220,13 @@ class DeviceSource:
             info = sounddevice.query_devices(device, "input")
             sounddevice.check_input_settings(device, channels=channels, dtype="float32", samplerate=sample_rate)
         except (ValueError, sounddevice.PortAudioError) as error:
-            inputs = [f"{i}: {d['name']}" for i, d in enumerate(sounddevice.query_devices()) if d["max_input_channels"] > 0]
-            raise ValueError(f"sound device {device!r} cannot capture {channels} channel(s) at {sample_rate} Hz "
-                             f"({error}); input devices: {inputs or 'none'}") from error
+            inputs = [
+                f"{i}: {d['name']}" for i, d in enumerate(sounddevice.query_devices()) if d["max_input_channels"] > 0
+            ]
+            raise ValueError(
+                f"sound device {device!r} cannot capture {channels} channel(s) at {sample_rate} Hz "
+                f"({error}); input devices: {inputs or 'none'}"
+            ) from error
         self.device_name = info["name"]
         self.sample_rate = sample_rate
         self._ros_now_ns = ros_now_ns
@@ -225,8 +242,12 @@ class DeviceSource:
         self.clock_offset_ns = 0  # ROS time - stream time
         self.clock_offset_uncertainty_ns = 0
         self._stream = sounddevice.InputStream(
-            device=device, samplerate=sample_rate, channels=channels, blocksize=chunk_frames,
-            dtype="float32", callback=self._callback,
+            device=device,
+            samplerate=sample_rate,
+            channels=channels,
+            blocksize=chunk_frames,
+            dtype="float32",
+            callback=self._callback,
         )
         self.sync_clock()
 

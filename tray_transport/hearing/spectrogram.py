@@ -76,10 +76,21 @@ def plot_onset(spectrogram: BinnedSpectrogram, profile, t_sliding: float | None,
     import matplotlib.pyplot as plt
 
     figure, axis = plt.subplots(figsize=(8, 4.5), dpi=100)
-    extent = (spectrogram.times[0], spectrogram.times[-1], spectrogram.frequencies[0] / 1e3, spectrogram.frequencies[-1] / 1e3)
+    extent = (
+        spectrogram.times[0],
+        spectrogram.times[-1],
+        spectrogram.frequencies[0] / 1e3,
+        spectrogram.frequencies[-1] / 1e3,
+    )
     decibels = 20 * np.log10(np.expm1(spectrogram.log_magnitude) + 1e-9)
     image = axis.imshow(
-        decibels.T, origin="lower", aspect="auto", extent=extent, cmap="magma", vmin=decibels.max() - 70, vmax=decibels.max()
+        decibels.T,
+        origin="lower",
+        aspect="auto",
+        extent=extent,
+        cmap="magma",
+        vmin=decibels.max() - 70,
+        vmax=decibels.max(),
     )
     axis.set_xlabel("time from motion start (s)")
     axis.set_ylabel("frequency (kHz)")
@@ -89,8 +100,13 @@ def plot_onset(spectrogram: BinnedSpectrogram, profile, t_sliding: float | None,
     speed_axis.set_ylabel("planned tray speed (m/s)")
     if t_sliding is not None:
         axis.axvline(t_sliding, color="lime", linestyle="--", linewidth=1.5)
-        speed_axis.annotate(f"t_sliding = {t_sliding:.3f} s", (t_sliding, profile.speed().max() * 0.9), color="lime",
-                            xytext=(5, 0), textcoords="offset points")
+        speed_axis.annotate(
+            f"t_sliding = {t_sliding:.3f} s",
+            (t_sliding, profile.speed().max() * 0.9),
+            color="lime",
+            xytext=(5, 0),
+            textcoords="offset points",
+        )
     axis.set_title(title or "binned spectrogram (100 Hz x 2 ms bins)")
     figure.tight_layout()
     figure.savefig(path)

@@ -55,8 +55,13 @@ class AudioStreamCheck:
     clock, or a stream that a single chunk stamped in the future would otherwise stop.
     """
 
-    def __init__(self, sample_rate: int, channels: int = 0, max_gap_s: float = MAX_AUDIO_GAP_S,
-                 restart_after: float = AUDIO_RESTART_AFTER_S):
+    def __init__(
+        self,
+        sample_rate: int,
+        channels: int = 0,
+        max_gap_s: float = MAX_AUDIO_GAP_S,
+        restart_after: float = AUDIO_RESTART_AFTER_S,
+    ):
         self.sample_rate, self.channels = int(sample_rate), int(channels)
         self.max_gap_frames = int(round(max_gap_s * self.sample_rate))
         self.restart_after = restart_after
@@ -65,8 +70,15 @@ class AudioStreamCheck:
         self._last_first = 0
         self._next_index = 0  # first_sample_index the next contiguous chunk carries
 
-    def check(self, stamp_ns: int, sample_rate: int, channels: int, first_sample_index: int, data,
-              arrival: float | None = None) -> CheckedChunk:
+    def check(
+        self,
+        stamp_ns: int,
+        sample_rate: int,
+        channels: int,
+        first_sample_index: int,
+        data,
+        arrival: float | None = None,
+    ) -> CheckedChunk:
         """The chunk's frames, its gap and whether a new capture began; `arrival`: s, monotonic."""
         if sample_rate != self.sample_rate:
             raise BadAudio(f"sample_rate {sample_rate} Hz; expected {self.sample_rate} Hz")
@@ -101,8 +113,10 @@ class AudioStreamCheck:
                 )
             elif first_sample_index - self._next_index > self.max_gap_frames:
                 restarted = True
-                reason = (f"first_sample_index jumped {first_sample_index - self._next_index} frames ahead, "
-                          f"over {self.max_gap_frames / self.sample_rate:g} s")
+                reason = (
+                    f"first_sample_index jumped {first_sample_index - self._next_index} frames ahead, "
+                    f"over {self.max_gap_frames / self.sample_rate:g} s"
+                )
             else:
                 gap = first_sample_index - self._next_index
         self._last_stamp_ns, self._last_first = stamp_ns, first_sample_index
@@ -162,7 +176,8 @@ class RecentAudio:
             self._chunks[0] = KeptChunk(
                 oldest.first_sample_index + excess,
                 oldest.stamp_ns + (excess * 1_000_000_000 + self.sample_rate // 2) // self.sample_rate,
-                oldest.samples[excess:].copy(), oldest.gap,
+                oldest.samples[excess:].copy(),
+                oldest.gap,
             )
             self.frames -= excess
 

@@ -90,7 +90,9 @@ class ExportedAlpha:
     throw that trend away. The result is bounded to ALPHA_BOUNDS (derivative 0 where bounded).
     """
 
-    def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], speed_scale: float, speed_range, slope: float = 0.01):
+    def __init__(
+        self, layers: Sequence[tuple[np.ndarray, np.ndarray]], speed_scale: float, speed_range, slope: float = 0.01
+    ):
         self.layers = [(np.asarray(w, dtype=float), np.asarray(b, dtype=float)) for w, b in layers]
         self.speed_scale = float(speed_scale)
         self.low, self.high = (float(x) for x in speed_range)
@@ -136,8 +138,12 @@ class TrainedAlpha:
         import torch
 
         path = Path(path)
-        payload = {"format": MODEL_FORMAT, "info": dataclasses.asdict(self.info), "state": self.state,
-                   "speed_scale": self.speed_scale}
+        payload = {
+            "format": MODEL_FORMAT,
+            "info": dataclasses.asdict(self.info),
+            "state": self.state,
+            "speed_scale": self.speed_scale,
+        }
         buffer = io.BytesIO()  # serialised in memory: torch reports a failed file write as RuntimeError
         torch.save(payload, buffer)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -231,9 +237,18 @@ def train_alpha(
     state = {k: v.detach().clone() for k, v in network.state_dict().items()}
     trained = TrainedAlpha(
         ModelInfo(
-            name=name, material=material, mu_s=float(mu_s), version=int(version), provenance=provenance,
-            num_samples=len(speeds), speed_range=(float(speeds.min()), float(speeds.max())),
-            validation_rmse=math.nan, train_rmse=math.nan, seed=seed, hidden=hidden, dropout=dropout,
+            name=name,
+            material=material,
+            mu_s=float(mu_s),
+            version=int(version),
+            provenance=provenance,
+            num_samples=len(speeds),
+            speed_range=(float(speeds.min()), float(speeds.max())),
+            validation_rmse=math.nan,
+            train_rmse=math.nan,
+            seed=seed,
+            hidden=hidden,
+            dropout=dropout,
             created=time.strftime("%Y-%m-%dT%H:%M:%S"),
         ),
         state,

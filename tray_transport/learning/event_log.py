@@ -40,6 +40,7 @@ def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
     """
     return event.stamp_ns, event.onset_ns, event.object_name
 
+
 MAX_NAME_LENGTH = 128  # characters of a logged object name or material
 
 

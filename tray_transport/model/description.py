@@ -29,7 +29,14 @@ UR_JOINT_NAMES = (
 # Joint angles (rad) of the paper's start pose, (0.75, 0.30, 0.20) m in `base` with the tray
 # level and the elbow up (IK of config/ur5e.yaml): the mock arm's default start and the
 # planner's IK preference before any joint state arrives.
-PAPER_START_POSITIONS = (0.546285941063, -2.754598512938, -1.073191296564, -0.884599170883, -1.570796326795, -2.117082267858)
+PAPER_START_POSITIONS = (
+    0.546285941063,
+    -2.754598512938,
+    -1.073191296564,
+    -0.884599170883,
+    -1.570796326795,
+    -2.117082267858,
+)
 
 # ur_description's link names, one per joint in chain order.
 UR_LINK_NAMES = (

@@ -28,7 +28,9 @@ class JointStateCheck:
         self._last_stamp_ns: int | None = None
         self._last_arrival = -math.inf
 
-    def check(self, stamp_ns: int, names, positions, velocities=(), arrival: float = 0.0) -> tuple[np.ndarray, np.ndarray | None]:
+    def check(
+        self, stamp_ns: int, names, positions, velocities=(), arrival: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """(positions in rad, velocities in rad/s or None) in `joint_names` order; arrival in s (monotonic)."""
         names = list(names)
         if len(set(names)) != len(names):

@@ -113,8 +113,7 @@ class TrayRobot:
         if len(solutions) == 0:
             position = np.round(pose_in_base(pose, frame)[:3, 3], 4).tolist()
             raise UnreachablePose(
-                f"tray pose at {position} m in base is out of reach of the {self.config.name} "
-                "within its joint limits"
+                f"tray pose at {position} m in base is out of reach of the {self.config.name} within its joint limits"
             )
         return solutions[0]
 

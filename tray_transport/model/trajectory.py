@@ -131,7 +131,11 @@ def validate(
 
 
 def executed_motion(
-    trajectory: JointTrajectoryData, lateness: float, positions, velocities=None, accelerations=None,
+    trajectory: JointTrajectoryData,
+    lateness: float,
+    positions,
+    velocities=None,
+    accelerations=None,
     tolerance: float = JUMP_TOLERANCE,
 ) -> JointTrajectoryData:
     """The motion the JTC executes when `trajectory` takes over `lateness` s after its start.
@@ -161,8 +165,10 @@ def executed_motion(
         if lateness == 0.0:
             when = "its first point is at time_from_start 0"
         else:
-            when = (f"it takes over {lateness:.3f} s after its start (header.stamp in the past, or a late arrival), "
-                    "past its first point")
+            when = (
+                f"it takes over {lateness:.3f} s after its start (header.stamp in the past, or a late arrival), "
+                "past its first point"
+            )
         raise TrajectoryRejected(
             f"position jump of {jump[j]:.4g} rad on {trajectory.joint_names[j]} at the takeover: {when}, "
             f"where it is at {q_then[j]:.6f} rad and the arm at {q[j]:.6f} rad; the controller would jump there in one cycle"
@@ -213,8 +219,9 @@ def check_motion(
         if velocity_limit is not None:
             _check_bounds(names, np.abs(qd), None, np.asarray(velocity_limit, dtype=float), t, "velocity", "rad/s")
         if acceleration_limit is not None:
-            _check_bounds(names, np.abs(qdd), None, np.asarray(acceleration_limit, dtype=float), t, "acceleration",
-                          "rad/s^2")
+            _check_bounds(
+                names, np.abs(qdd), None, np.asarray(acceleration_limit, dtype=float), t, "acceleration", "rad/s^2"
+            )
     _check_bounds(names, motion.positions, lower, upper, times, "position", "rad")
     left, right = _velocities_at_points(motion)
     if velocity_limit is not None:
@@ -360,11 +367,13 @@ class Interpolant:
         segment = bisect.bisect_right(self._knots, t) - 1
         tau = t - self._knots[segment]
         t2, t3 = tau * tau, tau * tau * tau
-        powers = np.array([
-            [1.0, tau, t2, t3, t2 * t2, t3 * t2],
-            [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t2 * t2],
-            [0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3],
-        ])
+        powers = np.array(
+            [
+                [1.0, tau, t2, t3, t2 * t2, t3 * t2],
+                [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t2 * t2],
+                [0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3],
+            ]
+        )
         q, qd, qdd = powers @ self._coefficients[segment]
         return q, qd, qdd
 

@@ -123,7 +123,7 @@ def inverse_all(dh: DH, pose: np.ndarray, q6_at_singularity: float = 0.0) -> np.
             arc3 = _safe_acos((reach_sq - a2**2 - a3**2) / (2.0 * a2 * a3))
             if arc3 is None:
                 continue
-            for q3 in ((arc3, -arc3) if arc3 > 0.0 else (arc3,)):
+            for q3 in (arc3, -arc3) if arc3 > 0.0 else (arc3,):
                 q2 = math.atan2(p13[1], p13[0]) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
                 t13 = dh_transform(a2, dh.d[1], dh.alpha[1], q2) @ dh_transform(a3, dh.d[2], dh.alpha[2], q3)
                 t34 = _inverse(t13) @ t14

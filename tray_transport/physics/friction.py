@@ -177,6 +177,7 @@ def friction_margin(
     s, tangential_sq, mu, _ = contact_terms(kin, mu_s, model)
     return mu * s - np.sqrt(tangential_sq), s
 
+
 MAX_CURVE_POINTS = 4096  # samples of a friction curve: 1 mm/s spacing up to 4 m/s, 200 KiB of interpolant
 
 

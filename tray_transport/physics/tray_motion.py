@@ -12,7 +12,6 @@ import dataclasses
 import numpy as np
 
 
-
 @dataclasses.dataclass
 class TrayMotionSample:
     """The tray's rigid motion at one instant, world frame: rotation, origin velocity and

@@ -123,9 +123,7 @@ class PlannerSettings:
     max_sqp_iterations: int = _setting(
         15, "SQP iterations allowed at one t_step (25 finds up to 2 % shorter durations at 1.5-3x the time)", 1, 1000
     )
-    search_jerk_weight: float = _setting(
-        1.0, "Jerk cost weight while searching t_step (0: feasibility only)", 0.0, 1e3
-    )
+    search_jerk_weight: float = _setting(1.0, "Jerk cost weight while searching t_step (0: feasibility only)", 0.0, 1e3)
     polish_iterations: int = _setting(8, "Jerk-minimising SQP iterations at the final t_step", 0, 1000)
     line_search_fractions: tuple[float, ...] = _setting(
         (1.0, 0.5, 0.25, 0.125), "Fractions of the QP step the line search tries in turn, each in (0, 1]"
@@ -144,8 +142,10 @@ class PlannerSettings:
         500.0, "Rate of the final check of the executed motion, Hz (the controller's)", 50.0, 1e5
     )
     max_planning_time: float = _setting(
-        10.0, "Planning time limit, s: then the best feasible trajectory found is returned, flagged not time-optimal",
-        1e-3, 3600.0,
+        10.0,
+        "Planning time limit, s: then the best feasible trajectory found is returned, flagged not time-optimal",
+        1e-3,
+        3600.0,
     )
     qp_eps_abs: float = _setting(1e-5, "ProxSuite's absolute tolerance (rows carry 1e-3 margins)", 1e-12, 1e-2)
     qp_equilibration_iterations: int = _setting(
@@ -312,8 +312,15 @@ class _UnitStep:
         positions = _per_joint(grid.pos[1:horizon], n) * scale
         reduced_positions = positions @ basis
         return cls(
-            goal_rows, q_factor[:, : 2 * n], r_factor[: 2 * n], basis, jerk_rows, hessian_jerk, positions.T @ positions,
-            basis.T @ hessian_jerk @ basis, reduced_positions.T @ reduced_positions,
+            goal_rows,
+            q_factor[:, : 2 * n],
+            r_factor[: 2 * n],
+            basis,
+            jerk_rows,
+            hessian_jerk,
+            positions.T @ positions,
+            basis.T @ hessian_jerk @ basis,
+            reduced_positions.T @ reduced_positions,
         )
 
 
@@ -368,8 +375,14 @@ class TransportPlanner:
             totals["steps"] += 1
             return outcome
 
-        def result(success: bool, message: str, t_step=math.nan, outcome: _Outcome | None = None,
-                   time_optimal: bool = False, infeasible_below: float = 0.0) -> PlanResult:
+        def result(
+            success: bool,
+            message: str,
+            t_step=math.nan,
+            outcome: _Outcome | None = None,
+            time_optimal: bool = False,
+            infeasible_below: float = 0.0,
+        ) -> PlanResult:
             plan = PlanResult(
                 success,
                 message,
@@ -442,7 +455,10 @@ class TransportPlanner:
                 True,
                 f"not proven time-optimal: {_TIME_LIMIT} ({time_limit:g} s) before the search converged; the "
                 f"fastest lies in [{infeasible_below:.4f}, {best_t * horizon:.4f}] s",
-                best_t, best, time_optimal=False, infeasible_below=infeasible_below,
+                best_t,
+                best,
+                time_optimal=False,
+                infeasible_below=infeasible_below,
             )
         if target > 0:  # the requested duration itself, from the feasible trajectory just above it
             outcome = attempt(target, best.u * (best_t / target) ** 2)
@@ -451,8 +467,12 @@ class TransportPlanner:
         if polished is not None:
             best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
         return result(
-            True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best,
-            time_optimal=True, infeasible_below=infeasible_below,
+            True,
+            f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step",
+            best_t,
+            best,
+            time_optimal=True,
+            infeasible_below=infeasible_below,
         )
 
     @staticmethod
@@ -502,7 +522,10 @@ class TransportPlanner:
         settings, n = self.settings, self.n_joints
         key = (settings.horizon, settings.acceleration_limit, settings.jerk_limit, n)
         if self._unit_step_cache is None or self._unit_step_cache[0] != key:
-            self._unit_step_cache = (key, _UnitStep.build(settings.horizon, n, settings.acceleration_limit, settings.jerk_limit))
+            self._unit_step_cache = (
+                key,
+                _UnitStep.build(settings.horizon, n, settings.acceleration_limit, settings.jerk_limit),
+            )
         return self._unit_step_cache[1]
 
     # One SQP at a fixed t_step ---------------------------------------------------------------
@@ -588,7 +611,9 @@ class _FixedStepSQP:
         # every y, so each QP has 2n fewer variables, no equality rows, and the goal holds to
         # rounding whatever the QP's tolerance.
         self.null_basis = unit.null_basis
-        self.w_goal = unit.goal_q @ np.linalg.solve(unit.goal_r.T, self.equality_rhs / np.repeat([t_step**2, t_step], n))
+        self.w_goal = unit.goal_q @ np.linalg.solve(
+            unit.goal_r.T, self.equality_rhs / np.repeat([t_step**2, t_step], n)
+        )
         self.reduced_jerk = unit.reduced_hessian_jerk / t_step**2
         self.reduced_proximal = np.eye(unit.null_basis.shape[1]) + kappa * unit.reduced_position_gram
 
@@ -768,7 +793,15 @@ class _FixedStepSQP:
             qp.settings.eps_abs = self.settings.qp_eps_abs
             qp.settings.max_iter = 1000
             qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
-            qp.init(hessian, gradient, None, None, reduced_rows, low[working] - offset[working], high[working] - offset[working])
+            qp.init(
+                hessian,
+                gradient,
+                None,
+                None,
+                reduced_rows,
+                low[working] - offset[working],
+                high[working] - offset[working],
+            )
             if cold:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
                 qp.solve()
@@ -828,14 +861,19 @@ class _FixedStepSQP:
                 if status is _TIMED_OUT:
                     return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
                 if status == proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
-                    return _Outcome(False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves)
+                    return _Outcome(
+                        False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves
+                    )
                 if w_new is None:
                     proximal *= 10.0
                     continue
                 if sigma > settings.infeasible_slack_at_once * settings.friction_buffer:
                     return _Outcome(
-                        False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
-                        iterations, qp_solves,
+                        False,
+                        None,
+                        f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
+                        iterations,
+                        qp_solves,
                     )
                 # Backtracking along the QP step on the merit f + rho * violation. Every point
                 # of the segment satisfies the (linear) joint-space constraints if u does.
@@ -883,15 +921,23 @@ class _FixedStepSQP:
                 continue
             history.append(current)
             if len(history) >= 5 and current > 0.9 * history[-5]:
-                return _Outcome(False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves)
+                return _Outcome(
+                    False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves
+                )
             # Even the linearised constraints cannot be met, iteration after iteration: the
             # slack the QP needs stays above the margin it was asked for.
             slack_history.append(sigma)
-            if len(slack_history) >= settings.infeasible_slack_iterations and min(
-                slack_history[-settings.infeasible_slack_iterations :]
-            ) > settings.infeasible_slack_buffers * settings.friction_buffer:
+            if (
+                len(slack_history) >= settings.infeasible_slack_iterations
+                and min(slack_history[-settings.infeasible_slack_iterations :])
+                > settings.infeasible_slack_buffers * settings.friction_buffer
+            ):
                 return _Outcome(
-                    False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2", iterations, qp_solves
+                    False,
+                    None,
+                    f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
+                    iterations,
+                    qp_solves,
                 )
         return _Outcome(
             False, None, f"no feasible point in {settings.max_sqp_iterations} SQP iterations", iterations, qp_solves

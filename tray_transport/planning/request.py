@@ -152,7 +152,9 @@ def build_problem(
         q_start = np.asarray(current_q, dtype=float)
     else:
         try:
-            q_start = robot.ik_tray_nearest(request.start_pose, request.start_frame, current_q if current_q is not None else seed)
+            q_start = robot.ik_tray_nearest(
+                request.start_pose, request.start_frame, current_q if current_q is not None else seed
+            )
         except UnreachablePose as error:
             raise RequestError(f"start pose: {error}") from None
     try:
@@ -173,7 +175,6 @@ def build_problem(
     return TransportProblem(
         q_start, q_goal, list(request.objects), friction, request.duration, request.max_planning_time
     )
-
 
 
 def check_executed_friction(

@@ -39,9 +39,7 @@ def trajectory_from_msg(msg: JointTrajectory) -> JointTrajectoryData:
     points = msg.points
     for index, point in enumerate(points):
         if len(point.positions) != n:
-            raise TrajectoryRejected(
-                f"point {index} has {len(point.positions)} positions for {n} joints"
-            )
+            raise TrajectoryRejected(f"point {index} has {len(point.positions)} positions for {n} joints")
         for field in ("velocities", "accelerations"):
             size = len(getattr(point, field))
             if size not in (0, n):

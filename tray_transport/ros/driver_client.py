@@ -125,8 +125,9 @@ class DriverClient:
         self.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
         return start_ns
 
-    def move_to(self, q_target, peak_speed: float, duration: float | None = None, start_in: float = 0.3,
-                settle: float = 0.05) -> int:
+    def move_to(
+        self, q_target, peak_speed: float, duration: float | None = None, start_in: float = 0.3, settle: float = 0.05
+    ) -> int:
         """A minimum-jerk move from the arm's state to q_target (rad), waited for `settle` s past its end.
 
         Its duration is `duration` (s), or the time that keeps the farthest joint under
@@ -169,7 +170,9 @@ def call_service(node: Node, service_type, name: str, request, timeout: float = 
 
 def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 10.0) -> None:
     """Set parameters of the node named `target` (e.g. "mock_ur5e_driver"); RuntimeError if refused."""
-    request = SetParameters.Request(parameters=[Parameter(name, value=v).to_parameter_msg() for name, v in values.items()])
+    request = SetParameters.Request(
+        parameters=[Parameter(name, value=v).to_parameter_msg() for name, v in values.items()]
+    )
     response = call_service(node, SetParameters, f"/{target.lstrip('/')}/set_parameters", request, timeout)
     refused = [f"{p.name}: {r.reason}" for p, r in zip(request.parameters, response.results) if not r.successful]
     if refused:
@@ -178,8 +181,9 @@ def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 
 
 def get_node_parameter(node: Node, target: str, name: str, timeout: float = 10.0):
     """The value of parameter `name` of the node named `target`; KeyError if it has none."""
-    response = call_service(node, GetParameters, f"/{target.lstrip('/')}/get_parameters",
-                            GetParameters.Request(names=[name]), timeout)
+    response = call_service(
+        node, GetParameters, f"/{target.lstrip('/')}/get_parameters", GetParameters.Request(names=[name]), timeout
+    )
     if not response.values or response.values[0].type == ParameterType.PARAMETER_NOT_SET:
         raise KeyError(f"{target} has no parameter {name}")
     return parameter_value_to_python(response.values[0])
@@ -202,4 +206,12 @@ def wait_until(node: Node, t_ns: int) -> None:
         time.sleep(0.005)
 
 
-__all__ = ["DriverClient", "JointStateRecord", "call_service", "get_node_parameter", "set_node_parameters", "spin_in_background", "wait_until"]
+__all__ = [
+    "DriverClient",
+    "JointStateRecord",
+    "call_service",
+    "get_node_parameter",
+    "set_node_parameters",
+    "spin_in_background",
+    "wait_until",
+]

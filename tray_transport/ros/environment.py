@@ -61,6 +61,11 @@ def isolated_ros_environment(respect_user_settings: bool = False) -> dict[str, s
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     return {
         key: os.environ[key]
-        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE")
+        for key in (
+            "ROS_AUTOMATIC_DISCOVERY_RANGE",
+            "ROS_DOMAIN_ID",
+            "RMW_IMPLEMENTATION",
+            "FASTRTPS_DEFAULT_PROFILES_FILE",
+        )
         if key in os.environ
     }

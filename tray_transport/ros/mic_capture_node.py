@@ -68,16 +68,21 @@ class MicCaptureNode(Node):
         device = param("device", "", "device: PortAudio device name (or a unique part) or index; empty: default input")
         sample_rate = param("sample_rate", 44100, "device: sampling rate; sim: the rate its chunks must have, Hz")
         channels = param("channels", 1, "device: channels to capture; sim: the channel count its chunks must have")
-        clock_sync_period = param("clock_sync_period", 1.0, "device: s between measurements of the stream-to-ROS clock offset")
+        clock_sync_period = param(
+            "clock_sync_period", 1.0, "device: s between measurements of the stream-to-ROS clock offset"
+        )
         file_path = param("file_path", "", "file: the WAV/FLAC file to replay")
         loop = param("loop", False, "file: start again at the end of the file")
         sim_topic = param("sim_topic", "/mock/contact_mic", "sim: the simulator's AudioChunk topic")
         self.record_segment_s = param("record_segment_s", 10.0, "Recordings are split into closed bags of this many s")
         report_period = param("report_period", 5.0, "s between /diagnostics reports and log lines")
         record_dir = self.declare_parameter(
-            "record_dir", str(Path.home() / ".ros" / "tray_transport" / "recordings"),
-            ParameterDescriptor(description="~/record writes <record_dir>/contact_mic_<UTC time>/; may be changed at "
-                                            "run time to a folder under its start-up value (relative: from there)"),
+            "record_dir",
+            str(Path.home() / ".ros" / "tray_transport" / "recordings"),
+            ParameterDescriptor(
+                description="~/record writes <record_dir>/contact_mic_<UTC time>/; may be changed at "
+                "run time to a folder under its start-up value (relative: from there)"
+            ),
         ).value
         # The recordings root: record_dir as given at start-up; run-time values must stay inside it.
         self.record_root = Path(record_dir).expanduser().resolve()
@@ -100,8 +105,12 @@ class MicCaptureNode(Node):
             if self.source_kind == "device":
                 self._wake = self.create_guard_condition(self._publish_device_blocks)
                 self.device = DeviceSource(
-                    int(device) if device.isdigit() else (device or None), sample_rate, channels, chunk_frames,
-                    lambda: self.get_clock().now().nanoseconds, on_block=self._wake.trigger,
+                    int(device) if device.isdigit() else (device or None),
+                    sample_rate,
+                    channels,
+                    chunk_frames,
+                    lambda: self.get_clock().now().nanoseconds,
+                    on_block=self._wake.trigger,
                 )
                 self.create_timer(clock_sync_period, self.device.sync_clock)
                 self.device.start()
@@ -112,20 +121,29 @@ class MicCaptureNode(Node):
                 # The replay's clock starts at the first timer tick, once the node spins: started
                 # here, the time until then would come out as a burst of chunks.
                 self.file = FileSource(file_path, chunk_frames, loop=loop)
-                self._file_timer = self.create_timer(chunk_frames / self.file.sample_rate / 4, self._publish_file_blocks)
+                self._file_timer = self.create_timer(
+                    chunk_frames / self.file.sample_rate / 4, self._publish_file_blocks
+                )
                 self.hardware_id = file_path
             else:
                 self.rechunker = Rechunker(chunk_frames)
                 self._sim_check = AudioStreamCheck(sample_rate, channels)
-                create_draining_subscription(self, AudioChunk, sim_topic, self._on_sim_chunk,
-                                         QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+                create_draining_subscription(
+                    self,
+                    AudioChunk,
+                    sim_topic,
+                    self._on_sim_chunk,
+                    QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
+                )
                 self.hardware_id = sim_topic
         except ValueError as error:
             self.get_logger().fatal(f"cannot open the {self.source_kind} source: {error}")
             raise SystemExit(2) from error
         self.create_timer(report_period, self._report)
-        self.get_logger().info(f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self._publisher.topic_name}, "
-                               f"{chunk_frames} frames per chunk, {'reliable' if reliable else 'sensor-data'} QoS")
+        self.get_logger().info(
+            f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self._publisher.topic_name}, "
+            f"{chunk_frames} frames per chunk, {'reliable' if reliable else 'sensor-data'} QoS"
+        )
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
@@ -154,8 +172,9 @@ class MicCaptureNode(Node):
     def _on_sim_chunk(self, msg: AudioChunk) -> None:
         stamp_ns = time_to_nanoseconds(msg.header.stamp)
         try:
-            checked = self._sim_check.check(stamp_ns, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data,
-                                            arrival=time.monotonic())
+            checked = self._sim_check.check(
+                stamp_ns, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data, arrival=time.monotonic()
+            )
         except BadAudio as error:
             self.refused_chunks += 1
             self.get_logger().warning(f"dropping a chunk of {self.hardware_id}: {error}", throttle_duration_sec=2.0)
@@ -194,7 +213,9 @@ class MicCaptureNode(Node):
 
     def _report(self) -> None:
         counters = self.counters()
-        status = DiagnosticStatus(name=f"{self.get_name()}: contact microphone ({self.source_kind})", hardware_id=self.hardware_id)
+        status = DiagnosticStatus(
+            name=f"{self.get_name()}: contact microphone ({self.source_kind})", hardware_id=self.hardware_id
+        )
         lossy = counters["overruns"] or counters["dropped_frames"]
         status.level = DiagnosticStatus.WARN if lossy else DiagnosticStatus.OK
         status.message = "samples lost" if lossy else "ok"
@@ -242,7 +263,9 @@ class MicCaptureNode(Node):
             recorder, self.recorder = self.recorder, None
             recorder.close()
             response.success = True
-            response.message = f"{recorder.folder}: {recorder.message_count} chunks in {recorder.segments_closed} bag(s)"
+            response.message = (
+                f"{recorder.folder}: {recorder.message_count} chunks in {recorder.segments_closed} bag(s)"
+            )
         self.get_logger().info(f"record {request.data}: {response.message}")
         return response
 

@@ -147,7 +147,9 @@ class TrajectoryParser:
     def _start(self) -> None:
         self._process = subprocess.Popen(
             [sys.executable, "-m", "tray_transport.ros.mock_ur5e_driver_node", PARSER_FLAG],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            bufsize=0,
         )
         self._ready = False
 
@@ -206,12 +208,15 @@ class MockUR5eDriver(Node):
         rate = param("publish_rate", 500.0, "/joint_states rate, Hz (UR e-Series: 500)")
         check_limits = param("check_joint_limits", True, "Reject trajectories whose executed motion leaves the limits")
         acceleration_limit = param(
-            "acceleration_limit", 40.0,
+            "acceleration_limit",
+            40.0,
             "Joint acceleration limit, rad/s^2, every joint (UR publishes none; about what the shoulder's 150 N m "
             "gives the arm with the tray, 3.8 kg m^2 about the base axis); a velocity step counts as step / 2 ms",
         )
         trajectory_topic = param(
-            "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Trajectories, as ur_robot_driver"
+            "trajectory_topic",
+            "/scaled_joint_trajectory_controller/joint_trajectory",
+            "Trajectories, as ur_robot_driver",
         )
         joint_states_topic = param("joint_states_topic", "/joint_states", "Joint state topic")
 
@@ -219,7 +224,8 @@ class MockUR5eDriver(Node):
         accelerations = acceleration_limit * np.ones(len(config.joint_names))
         limits = (
             (config.position_lower, config.position_upper, config.velocity_limit, accelerations)
-            if check_limits else (None,) * 4
+            if check_limits
+            else (None,) * 4
         )
         self.arm = MockArm(config.joint_names, initial, *limits)
         self._period_ns = int(round(1e9 / rate))
@@ -227,9 +233,13 @@ class MockUR5eDriver(Node):
         self._last_tick = -1
         self._fast = param("fast_mode", False, "Run on simulated time, publishing /clock, faster than real time")
         self.declare_parameter(
-            "fast_mode_steps_per_tick", 10,
-            ParameterDescriptor(description="Fast mode: controller periods per 2 ms of wall time (settable at run time; "
-                                            "1 is real time)", integer_range=[IntegerRange(from_value=1, to_value=100)]),
+            "fast_mode_steps_per_tick",
+            10,
+            ParameterDescriptor(
+                description="Fast mode: controller periods per 2 ms of wall time (settable at run time; "
+                "1 is real time)",
+                integer_range=[IntegerRange(from_value=1, to_value=100)],
+            ),
         )
         # Simulated time starts at 1000 s (0 reads as 'unset' to ROS time users).
         self._sim_ns = 1_000_000_000_000
@@ -243,7 +253,8 @@ class MockUR5eDriver(Node):
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory_message, reliable, raw=True)
 
         self._friction_check = param(
-            "reject_friction_violations", True,
+            "reject_friction_violations",
+            True,
             "Reject trajectories that break the Coulomb cone of an object on the simulated tray (read-only)",
         )
         self._friction_tolerance = param("friction_tolerance", 1e-3, "Friction check: margin allowed below 0, m/s^2")
@@ -252,7 +263,9 @@ class MockUR5eDriver(Node):
         if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
             self._start_workcell(config, param, reliable)
         if self._fast:
-            self._clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+            self._clock_pub = self.create_publisher(
+                Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            )
             self.create_timer(0.002, lambda: self._fast_tick(self.get_parameter("fast_mode_steps_per_tick").value))
         else:
             self._control_timer = self.create_timer(1.0 / rate, self._control_tick)
@@ -506,7 +519,6 @@ class MockUR5eDriver(Node):
         self._onsets_sent = [0] * len(self.workcell.objects)
         response.success, response.message = True, "objects back at their set positions, at rest"
         return response
-
 
     def destroy_node(self) -> None:
         self._inbox.put(None)

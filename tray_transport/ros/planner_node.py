@@ -78,12 +78,16 @@ class PlannerNode(Node):
             default = list(field.default) if isinstance(field.default, tuple) else field.default
             self.declare_parameter(field.name, default, setting_descriptor(field))
         self.declare_parameter(
-            "robot_config", "", ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True)
+            "robot_config",
+            "",
+            ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True),
         )
         self.declare_parameter(
             "ik_seed",
             list(PAPER_START_POSITIONS),
-            ParameterDescriptor(description="Joint angles (rad) the start IK prefers before any /joint_states", read_only=True),
+            ParameterDescriptor(
+                description="Joint angles (rad) the start IK prefers before any /joint_states", read_only=True
+            ),
         )
         self.declare_parameter(
             "joint_states_topic", "/joint_states", ParameterDescriptor(description="Joint state topic", read_only=True)
@@ -135,8 +139,13 @@ class PlannerNode(Node):
         topics = MutuallyExclusiveCallbackGroup()
         # Named after this node and deaf to the command line's remaps (a `__node:=` remap would
         # give it this node's name); its topic is this node's, remaps applied.
-        self._state_listener = Node(f"{self.get_name()}_joint_states", namespace=self.get_namespace(),
-                                    context=self.context, use_global_arguments=False, start_parameter_services=False)
+        self._state_listener = Node(
+            f"{self.get_name()}_joint_states",
+            namespace=self.get_namespace(),
+            context=self.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+        )
         create_draining_subscription(
             self._state_listener,
             JointState,
@@ -148,8 +157,12 @@ class PlannerNode(Node):
         self._state_executor.add_node(self._state_listener)
         self._state_thread = threading.Thread(target=self._spin_state_listener, daemon=True)
         self._state_thread.start()
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(FrictionModelMsg, "/friction_model", self._on_friction_model, latched, callback_group=topics)
+        latched = QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self.create_subscription(
+            FrictionModelMsg, "/friction_model", self._on_friction_model, latched, callback_group=topics
+        )
         self.create_service(
             PlanTransport, "/plan_transport", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
         )
@@ -180,8 +193,11 @@ class PlannerNode(Node):
         if msg.weights_path:  # the trained network itself
             self._model_worker.submit(self._load_weights, sequence, msg.name, label, msg.weights_path)
         elif len(msg.speeds) > MAX_CURVE_POINTS or len(msg.alphas) > MAX_CURVE_POINTS:  # not even queued
-            self._refused(label, f"a sampled friction curve has {max(len(msg.speeds), len(msg.alphas))} points; "
-                                 f"at most {MAX_CURVE_POINTS} are taken")
+            self._refused(
+                label,
+                f"a sampled friction curve has {max(len(msg.speeds), len(msg.alphas))} points; "
+                f"at most {MAX_CURVE_POINTS} are taken",
+            )
         else:
             self._model_worker.submit(self._load_curve, sequence, msg.name, label, msg.speeds, msg.alphas)
 
@@ -240,8 +256,14 @@ class PlannerNode(Node):
         models, current_model = self.models.snapshot()
         try:
             problem = build_problem(
-                self._request_from_msg(request), self.robot, current_q, self.seed, models, current_model,
-                current_age, self.joint_state_timeout,
+                self._request_from_msg(request),
+                self.robot,
+                current_q,
+                self.seed,
+                models,
+                current_model,
+                current_age,
+                self.joint_state_timeout,
             )
         except RequestError as error:
             response.success, response.message = False, str(error)
@@ -263,19 +285,22 @@ class PlannerNode(Node):
             response.trajectory = trajectory_to_msg(result.trajectory(self.robot.joint_names))
             response.duration = result.duration
             response.t_step = result.t_step
-            response.min_friction_margin = result.min_friction_margin if math.isfinite(result.min_friction_margin) else 0.0
+            response.min_friction_margin = (
+                result.min_friction_margin if math.isfinite(result.min_friction_margin) else 0.0
+            )
             response.message = (
                 f"{result.message}: {result.duration:.4f} s in {result.planning_time:.3f} s planning, "
                 f"{result.sqp_iterations} SQP iterations, {result.search_steps} search steps, "
                 f"min friction margin at {self.planner.settings.check_rate:.0f} Hz "
                 f"{result.min_friction_margin:.4f} m/s^2{clamped}"
             )
-            self.get_logger().info(f"planned '{request.friction_model}' with {len(problem.objects)} objects: {response.message}")
+            self.get_logger().info(
+                f"planned '{request.friction_model}' with {len(problem.objects)} objects: {response.message}"
+            )
         else:
             response.message = result.message + clamped
             self.get_logger().warn(f"planning failed: {response.message}")
         return response
-
 
     def _spin_state_listener(self) -> None:
         try:

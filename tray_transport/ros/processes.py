@@ -55,14 +55,23 @@ class NodeProcesses:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, module: str, ready: str, params_file: str | None = None,
-              parameters: dict | None = None, timeout: float = 60.0) -> subprocess.Popen:
+    def start(
+        self,
+        name: str,
+        module: str,
+        ready: str,
+        params_file: str | None = None,
+        parameters: dict | None = None,
+        timeout: float = 60.0,
+    ) -> subprocess.Popen:
         """Start `module` as node `name`; returns once a log line matches `ready` (RuntimeError if not)."""
         log_path = self.log_dir / f"{name}.log"
         with open(log_path, "a", encoding="utf-8") as log:
             process = subprocess.Popen(
                 module_command(module, *ros_arguments(params_file, parameters)),
-                stdout=log, stderr=subprocess.STDOUT, env=node_environment(),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=node_environment(),
             )
         self.processes[name] = process
         pattern, deadline = re.compile(ready), time.monotonic() + timeout
@@ -92,8 +101,14 @@ class NodeProcesses:
         return codes
 
 
-def start_simulated_workcell(processes: NodeProcesses, data_dir: Path, fast: bool = True, detector: bool = True,
-                             mic_capture: bool = True, driver_parameters: dict | None = None) -> str:
+def start_simulated_workcell(
+    processes: NodeProcesses,
+    data_dir: Path,
+    fast: bool = True,
+    detector: bool = True,
+    mic_capture: bool = True,
+    driver_parameters: dict | None = None,
+) -> str:
     """The mock driver (physics, microphone), mic_capture_node on its stream, slip_detector_node on that.
 
     The microphone path is the real one: the driver's synthetic signal on /mock/contact_mic,
@@ -102,14 +117,29 @@ def start_simulated_workcell(processes: NodeProcesses, data_dir: Path, fast: boo
     simulated time (mic_capture_node keeps the source's stamps and needs no clock); the
     caller's own node must set use_sim_time too.
     """
-    processes.start("mock_ur5e_driver", "tray_transport.ros.mock_ur5e_driver_node", "driver up",
-                    "mock_ur5e_driver.yaml", {"fast_mode": fast, **(driver_parameters or {})})
+    processes.start(
+        "mock_ur5e_driver",
+        "tray_transport.ros.mock_ur5e_driver_node",
+        "driver up",
+        "mock_ur5e_driver.yaml",
+        {"fast_mode": fast, **(driver_parameters or {})},
+    )
     audio_topic = "/mock/contact_mic"
     if mic_capture:
-        processes.start("mic_capture", "tray_transport.ros.mic_capture_node", "mic capture up", "mic_capture.yaml",
-                        {"source": "sim", "sim_topic": audio_topic, "record_dir": str(Path(data_dir) / "recordings")})
+        processes.start(
+            "mic_capture",
+            "tray_transport.ros.mic_capture_node",
+            "mic capture up",
+            "mic_capture.yaml",
+            {"source": "sim", "sim_topic": audio_topic, "record_dir": str(Path(data_dir) / "recordings")},
+        )
         audio_topic = "/audio/contact_mic"
     if detector:
-        processes.start("slip_detector", "tray_transport.ros.slip_detector_node", "slip detector up", None,
-                        {"audio_topic": audio_topic, "data_dir": str(Path(data_dir) / "noise"), "use_sim_time": fast})
+        processes.start(
+            "slip_detector",
+            "tray_transport.ros.slip_detector_node",
+            "slip detector up",
+            None,
+            {"audio_topic": audio_topic, "data_dir": str(Path(data_dir) / "noise"), "use_sim_time": fast},
+        )
     return audio_topic

@@ -23,8 +23,10 @@ def slip_events_publisher_qos(history: int = DEFAULT_SLIP_EVENT_HISTORY) -> QoSP
     if history < 1:
         raise ValueError(f"the slip event history must be >= 1, got {history}")
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=history,
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=history,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
 
 
@@ -33,5 +35,6 @@ def slip_events_subscriber_qos() -> QoSProfile:
     (a burst waits in the queue instead of overwriting the oldest events not yet logged)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL,
-        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )

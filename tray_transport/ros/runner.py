@@ -9,7 +9,9 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 
 
-def run_node(make_node: Callable[[], Node], args=None, make_executor: Callable[[], Executor] = SingleThreadedExecutor) -> None:
+def run_node(
+    make_node: Callable[[], Node], args=None, make_executor: Callable[[], Executor] = SingleThreadedExecutor
+) -> None:
     """Initialise rclpy, spin the node on its executor, and shut down cleanly on Ctrl-C."""
     rclpy.init(args=args)
     node = None

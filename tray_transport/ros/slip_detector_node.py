@@ -94,7 +94,9 @@ def trajectory_key(msg: JointTrajectory) -> str:
     digest = hashlib.sha1()
     digest.update(",".join(msg.joint_names).encode())
     for point in msg.points:
-        digest.update(np.asarray(list(point.positions) + [point.time_from_start.sec, point.time_from_start.nanosec]).tobytes())
+        digest.update(
+            np.asarray(list(point.positions) + [point.time_from_start.sec, point.time_from_start.nanosec]).tobytes()
+        )
     return digest.hexdigest()[:16]
 
 
@@ -103,7 +105,9 @@ class SlipDetectorNode(Node):
         super().__init__("slip_detector")
         param = self._parameter
         audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
-        trajectory_topic = param("trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories")
+        trajectory_topic = param(
+            "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories"
+        )
         # The object on the tray may change between executions: these three can be set at run time.
         self.object = TransportedObject(
             name=self._settable("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
@@ -111,15 +115,24 @@ class SlipDetectorNode(Node):
             material=self._settable("material", "", "Its material"),
             mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
         )
-        event_history = param("slip_event_history", DEFAULT_SLIP_EVENT_HISTORY,
-                              "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)")
+        event_history = param(
+            "slip_event_history",
+            DEFAULT_SLIP_EVENT_HISTORY,
+            "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)",
+        )
         report_period = param("report_period", 1.0, "s between /diagnostics reports of what is heard (> 0)")
         sample_rate = param("sample_rate", 44100, "Expected sample rate of the microphone, Hz")
         channels = param("channels", 0, "Expected channel count (0: any; the first channel is used)")
-        recent_audio_s = self._ranged("recent_audio_s", 9.0, 1.0, 60.0,
-                                      "s of the newest audio kept for executions registered after their first chunks")
-        self.max_execution_s = self._ranged("max_execution_s", 30.0, 0.1, MAX_TRAJECTORY_DURATION,
-                                            "s: longer executions are not listened to")
+        recent_audio_s = self._ranged(
+            "recent_audio_s",
+            9.0,
+            1.0,
+            60.0,
+            "s of the newest audio kept for executions registered after their first chunks",
+        )
+        self.max_execution_s = self._ranged(
+            "max_execution_s", 30.0, 0.1, MAX_TRAJECTORY_DURATION, "s: longer executions are not listened to"
+        )
         if event_history < 1 or not report_period > 0 or sample_rate < 1 or channels < 0:
             self.get_logger().fatal(
                 "bad parameters: slip_event_history must be >= 1, report_period > 0 s, sample_rate >= 1 Hz and "
@@ -128,8 +141,11 @@ class SlipDetectorNode(Node):
             raise SystemExit(2)
         self.audio_topic = audio_topic
         self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
-        self.data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"),
-                                   "Noise references ('~' is expanded)")).expanduser()
+        self.data_dir = Path(
+            param(
+                "data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references ('~' is expanded)"
+            )
+        ).expanduser()
         config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.data_dir.mkdir(parents=True, exist_ok=True)
@@ -139,8 +155,17 @@ class SlipDetectorNode(Node):
         self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
         # Counts since start, for /diagnostics (and audio_frames_missing as of the last report).
         self._counts = dict.fromkeys(
-            ("audio_chunks", "audio_frames_missing", "audio_restarts", "audio_chunks_refused", "joint_states",
-             "trajectories", "trajectories_ignored", "slip_events"), 0
+            (
+                "audio_chunks",
+                "audio_frames_missing",
+                "audio_restarts",
+                "audio_chunks_refused",
+                "joint_states",
+                "trajectories",
+                "trajectories_ignored",
+                "slip_events",
+            ),
+            0,
         )
         self._frames_missing_reported = 0
         self.calibration_dir = self.data_dir / "calibration"
@@ -164,13 +189,20 @@ class SlipDetectorNode(Node):
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
-        create_draining_subscription(self, JointState, "/joint_states", self._on_joint_state,
-                                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        create_draining_subscription(
+            self,
+            JointState,
+            "/joint_states",
+            self._on_joint_state,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+        )
         self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
         self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(report_period, self._report)
-        self.get_logger().info(f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}")
+        self.get_logger().info(
+            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}"
+        )
 
     def _parameter(self, name, default, description):
         return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
@@ -180,8 +212,11 @@ class SlipDetectorNode(Node):
 
     def _ranged(self, name, default: float, low: float, high: float, description: str) -> float:
         """A read-only float parameter in [low, high]; the node stops with the reason for another value."""
-        descriptor = ParameterDescriptor(description=f"{description}, in [{low:g}, {high:g}]", read_only=True,
-                                         floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
+        descriptor = ParameterDescriptor(
+            description=f"{description}, in [{low:g}, {high:g}]",
+            read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=low, to_value=high)],
+        )
         try:
             return self.declare_parameter(name, default, descriptor).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as error:
@@ -200,8 +235,10 @@ class SlipDetectorNode(Node):
             return SetParametersResult(successful=False, reason=f"mu_s must be a float in (0, 2], got {mu_s!r}")
         with self._lock:
             self.object = dataclasses.replace(
-                self.object, name=changes.get("object_name", self.object.name),
-                material=changes.get("material", self.object.material), mu_s=mu_s,
+                self.object,
+                name=changes.get("object_name", self.object.name),
+                material=changes.get("material", self.object.material),
+                mu_s=mu_s,
             )
         return SetParametersResult(successful=True)
 
@@ -212,8 +249,11 @@ class SlipDetectorNode(Node):
             try:
                 with np.load(path) as data:
                     detector = OnsetDetector(
-                        "profile", data["bin_times"], int(data["sample_rate"]),
-                        NoiseProfile(data["mean"], data["spread"]), float(data["threshold"]),
+                        "profile",
+                        data["bin_times"],
+                        int(data["sample_rate"]),
+                        NoiseProfile(data["mean"], data["spread"]),
+                        float(data["threshold"]),
                     )
                     detectors[path.stem] = (detector, float(data["until"]))
             except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
@@ -235,8 +275,17 @@ class SlipDetectorNode(Node):
         threshold = float(max(scores)) + self.margin
         temporary = self.data_dir / f"{key}.npz.tmp"
         with open(temporary, "wb") as stream:
-            np.savez(stream, bin_times=bins, sample_rate=fs, mean=profile.mean, spread=profile.spread,
-                     threshold=threshold, until=execution["until"], margin=self.margin, trials=len(trials))
+            np.savez(
+                stream,
+                bin_times=bins,
+                sample_rate=fs,
+                mean=profile.mean,
+                spread=profile.spread,
+                threshold=threshold,
+                until=execution["until"],
+                margin=self.margin,
+                trials=len(trials),
+            )
         temporary.replace(self.data_dir / f"{key}.npz")  # a crash mid-write never leaves a torn reference
         self._detectors[key] = (OnsetDetector("profile", bins, fs, profile, threshold), execution["until"])
         return f"{key}: {len(trials)} executions, threshold {threshold:.2f}"
@@ -257,8 +306,11 @@ class SlipDetectorNode(Node):
             for path in paths:
                 with np.load(path) as data:
                     trials.append(data["audio"])
-                    execution = {"sample_rate": int(data["sample_rate"]), "bin_times": data["bin_times"],
-                                 "until": float(data["until"])}
+                    execution = {
+                        "sample_rate": int(data["sample_rate"]),
+                        "bin_times": data["bin_times"],
+                        "until": float(data["until"]),
+                    }
             results.append(self._build_reference(key, trials, execution))
             if "threshold" in results[-1]:
                 for path in paths:
@@ -290,8 +342,12 @@ class SlipDetectorNode(Node):
 
     def _report(self) -> None:
         with self._lock:
-            values = dict(self._counts, executions_listened_to=len(self._runs),
-                          calibrated_trajectories=len(self._detectors), audio_kept_s=f"{self._audio.seconds:.3f}")
+            values = dict(
+                self._counts,
+                executions_listened_to=len(self._runs),
+                calibrated_trajectories=len(self._detectors),
+                audio_kept_s=f"{self._audio.seconds:.3f}",
+            )
             audio_age = time.monotonic() - self._audio_arrival
             newly_missing = self._counts["audio_frames_missing"] - self._frames_missing_reported
             self._frames_missing_reported = self._counts["audio_frames_missing"]
@@ -336,15 +392,17 @@ class SlipDetectorNode(Node):
             self._ignore_trajectory()
             return
         if age > JOINT_STATE_TIMEOUT:
-            self.get_logger().warning(f"ignoring a trajectory: /joint_states stalled {age:.2f} s",
-                                      throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                f"ignoring a trajectory: /joint_states stalled {age:.2f} s", throttle_duration_sec=2.0
+            )
             self._ignore_trajectory()
             return
         index = [list(q_start.name).index(n) for n in robot.joint_names]
         executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
         try:
-            times, until = listening_bins(executed, lambda q, qd: float(np.linalg.norm(robot.point_velocity(q, qd))),
-                                          BIN, self.max_execution_s)
+            times, until = listening_bins(
+                executed, lambda q, qd: float(np.linalg.norm(robot.point_velocity(q, qd))), BIN, self.max_execution_s
+            )
         except TrajectoryRejected as error:
             self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
             self._ignore_trajectory()
@@ -355,8 +413,14 @@ class SlipDetectorNode(Node):
             if len(self._runs) == MAX_RUNS:
                 self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
             run = {
-                "key": key, "start_ns": start_ns, "trajectory": executed, "bin_times": times,
-                "until": until, "audio": [], "stream": None, "sample_rate": None,
+                "key": key,
+                "start_ns": start_ns,
+                "trajectory": executed,
+                "bin_times": times,
+                "until": until,
+                "audio": [],
+                "stream": None,
+                "sample_rate": None,
             }
             self._runs.append(run)
             # Audio of this execution that was taken before the trajectory's callback ran.
@@ -369,8 +433,9 @@ class SlipDetectorNode(Node):
     def _on_audio(self, msg: AudioChunk) -> None:
         stamp, arrival = time_to_nanoseconds(msg.header.stamp), time.monotonic()
         try:
-            chunk = self._audio_check.check(stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data,
-                                            arrival)
+            chunk = self._audio_check.check(
+                stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data, arrival
+            )
         except BadAudio as error:
             self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
             with self._lock:
@@ -404,7 +469,9 @@ class SlipDetectorNode(Node):
                 # the gap was counted above for every run
                 self._deliver(run, msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap, count_gap=False)
 
-    def _deliver(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True) -> None:
+    def _deliver(
+        self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
+    ) -> None:
         """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
         if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
             self._finish(run)
@@ -445,8 +512,13 @@ class SlipDetectorNode(Node):
             # Written whole under a temporary name, then renamed: a crash leaves no torn file.
             partial = self.calibration_dir / f"{run['key']}_{n}.tmp"
             with open(partial, "wb") as stream:
-                np.savez(stream, audio=aligned.astype(np.float32), sample_rate=fs, bin_times=run["bin_times"],
-                         until=run["until"])
+                np.savez(
+                    stream,
+                    audio=aligned.astype(np.float32),
+                    sample_rate=fs,
+                    bin_times=run["bin_times"],
+                    until=run["until"],
+                )
                 stream.flush()
                 os.fsync(stream.fileno())
             partial.rename(self.calibration_dir / f"{run['key']}_{n}.npz")
@@ -466,7 +538,9 @@ class SlipDetectorNode(Node):
         )
         self._event_pub.publish(event)
         self._counts["slip_events"] += 1
-        self.get_logger().info(f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}")
+        self.get_logger().info(
+            f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}"
+        )
 
 
 def main(args=None):

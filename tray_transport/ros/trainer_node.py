@@ -71,8 +71,13 @@ class TrainerNode(Node):
     def __init__(self):
         super().__init__("trainer")
         param = self._parameter
-        data_dir = Path(param("data_dir", str(Path.home() / ".ros" / "tray_transport"),
-                              "Event log and models live here ('~' is expanded)")).expanduser()
+        data_dir = Path(
+            param(
+                "data_dir",
+                str(Path.home() / ".ros" / "tray_transport"),
+                "Event log and models live here ('~' is expanded)",
+            )
+        ).expanduser()
         self.log_path = data_dir / "slip_events.jsonl"
         self.models_dir = data_dir / "models"
         self.min_samples = param("min_samples", 5, "Fewest slip events a model is trained on")
@@ -105,7 +110,9 @@ class TrainerNode(Node):
         except OSError as error:  # a read-only disk, say: training answers why it cannot save
             self.get_logger().error(f"cannot make {self.models_dir}: {error}")
 
-        latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        latched = QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
         self._model_pub = self.create_publisher(FrictionModelMsg, "/friction_model", latched)
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # Keep-all (a burst waits in the queue), transient local (the events missed while down).
@@ -143,7 +150,8 @@ class TrainerNode(Node):
             self._counts["events_refused"] += 1
             self.get_logger().warning(
                 f"not logging a slip event of {msg.object_name[:40]!r}: {error} "
-                f"({self._counts['events_refused']} refused since start)", throttle_duration_sec=2.0
+                f"({self._counts['events_refused']} refused since start)",
+                throttle_duration_sec=2.0,
             )
             return
         identity = slip_identity(event)
@@ -158,7 +166,8 @@ class TrainerNode(Node):
             self._counts["events_dropped"] += 1
             self.get_logger().error(
                 f"dropped a slip event: {len(self._pending)} are waiting for the log already "
-                f"({self._counts['events_dropped']} dropped since start)", throttle_duration_sec=2.0
+                f"({self._counts['events_dropped']} dropped since start)",
+                throttle_duration_sec=2.0,
             )
             return
         self._pending.append(event)
@@ -205,8 +214,12 @@ class TrainerNode(Node):
             status.level, status.message = DiagnosticStatus.WARN, f"{new['events_refused']} slip events refused"
         else:
             status.level, status.message = DiagnosticStatus.OK, "logging"
-        values = dict(counts, events_in_log=self._events_in_log, events_waiting=len(self._pending),
-                      last_write_error=self._write_error)
+        values = dict(
+            counts,
+            events_in_log=self._events_in_log,
+            events_waiting=len(self._pending),
+            last_write_error=self._write_error,
+        )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         report = DiagnosticArray(status=[status])
         report.header.stamp = self.get_clock().now().to_msg()
@@ -238,9 +251,15 @@ class TrainerNode(Node):
         info = trained.info
         speeds, alphas = trained.exported().curve()
         msg = FrictionModelMsg(
-            name=info.name, version=info.version, material=info.material, mu_s=info.mu_s,
-            speeds=speeds.tolist(), alphas=alphas.tolist(), weights_path=str(path.resolve()),
-            num_training_samples=info.num_samples, validation_error=info.validation_rmse,
+            name=info.name,
+            version=info.version,
+            material=info.material,
+            mu_s=info.mu_s,
+            speeds=speeds.tolist(),
+            alphas=alphas.tolist(),
+            weights_path=str(path.resolve()),
+            num_training_samples=info.num_samples,
+            validation_error=info.validation_rmse,
         )
         msg.header.stamp = self.get_clock().now().to_msg()
         return msg
@@ -261,7 +280,8 @@ class TrainerNode(Node):
         events, _ = SlipLog.read(self.log_path)
         since = time_to_nanoseconds(request.since)
         chosen = [
-            e for e in events
+            e
+            for e in events
             if (not request.material or e.material == request.material)
             and (not request.object_name or e.object_name == request.object_name)
             and e.stamp_ns >= since
@@ -272,8 +292,15 @@ class TrainerNode(Node):
         version = previous[-1][0] + 1 if previous else 1
         try:
             trained = train_alpha(
-                speeds, alphas, name=request.name, material=request.material, mu_s=request.mu_s, version=version,
-                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}", seed=self.seed, epochs=self.epochs,
+                speeds,
+                alphas,
+                name=request.name,
+                material=request.material,
+                mu_s=request.mu_s,
+                version=version,
+                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}",
+                seed=self.seed,
+                epochs=self.epochs,
                 min_samples=self.min_samples,
             )
         except DegenerateData as error:

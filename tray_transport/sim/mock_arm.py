@@ -82,8 +82,9 @@ class MockArm:
         q, qd, qdd = _state_at([p for p in plans if p[0] < takeover_time], hold, takeover_time)
         executed = jtc.executed_motion(ordered, takeover_time - start_time, q, qd, qdd)
         if self.lower is not None:
-            jtc.check_motion(executed, self.lower, self.upper, self.velocity_limit, self.acceleration_limit,
-                             initial_velocity=qd)
+            jtc.check_motion(
+                executed, self.lower, self.upper, self.velocity_limit, self.acceleration_limit, initial_velocity=qd
+            )
         return Takeover(start_time, takeover_time, executed, Interpolant(executed), basis)
 
     def commit(self, takeover: Takeover) -> bool:

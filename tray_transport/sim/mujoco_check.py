@@ -47,7 +47,9 @@ class SlideComparison:
     tray_physics_mm: float
 
 
-def mujoco_slide(mu: float, acceleration: float, duration: float, timestep: float = 5e-4, impratio: float = 10.0) -> float:
+def mujoco_slide(
+    mu: float, acceleration: float, duration: float, timestep: float = 5e-4, impratio: float = 10.0
+) -> float:
     """Object displacement relative to the tray (mm) after `duration` s of constant horizontal
     tray acceleration, in MuJoCo. The object first settles on the still tray for 0.3 s."""
     import mujoco
@@ -80,5 +82,6 @@ def tray_physics_slide(mu: float, acceleration: float, duration: float, rate: fl
 
 def compare(mu: float, accelerations, duration: float = 0.25) -> list[SlideComparison]:
     return [
-        SlideComparison(a, mu, mujoco_slide(mu, a, duration), tray_physics_slide(mu, a, duration)) for a in accelerations
+        SlideComparison(a, mu, mujoco_slide(mu, a, duration), tray_physics_slide(mu, a, duration))
+        for a in accelerations
     ]

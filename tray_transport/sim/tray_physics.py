@@ -87,6 +87,7 @@ class VibrationModel:
         normal, tangential = self.amplitudes(speed)
         return 1.0 - self.peak * (normal / STANDARD_GRAVITY + tangential / (mu_s * STANDARD_GRAVITY))
 
+
 NO_VIBRATION = VibrationModel(normal_gain=0.0, tangential_gain=0.0)
 
 
@@ -162,9 +163,7 @@ class TrayPhysics:
         relative_velocity = np.column_stack([self.velocity, np.zeros(len(self.objects))]) @ rotation.T
         # a + dw x r + w x (w x r) + 2 w x v_rel - g, for every centroid at once.
         spin, spin_rate = skew(w), skew(dw)
-        specific = (
-            motion.acceleration - GRAVITY + r @ (spin_rate + spin @ spin).T + 2.0 * relative_velocity @ spin.T
-        )
+        specific = motion.acceleration - GRAVITY + r @ (spin_rate + spin @ spin).T + 2.0 * relative_velocity @ spin.T
         in_tray = specific @ rotation  # tray frame
         normal = in_tray[:, 2].copy()
         tangential = in_tray[:, :2].copy()
@@ -257,9 +256,7 @@ class TrayPhysics:
         return result
 
 
-def simulate(
-    physics: TrayPhysics, samples: Sequence[TrayMotionSample], times: Sequence[float]
-) -> list[ObjectTruth]:
+def simulate(physics: TrayPhysics, samples: Sequence[TrayMotionSample], times: Sequence[float]) -> list[ObjectTruth]:
     """Run the physics through motion samples at the given times (s); returns the ground truth."""
     for motion, t in zip(samples, times):
         physics.step(motion, float(t))

@@ -68,7 +68,12 @@ class WorkcellSimulation:
         """Place objects on the tray (at their centroids, at rest); [] clears the tray."""
         self.objects = list(objects)
         self.physics = TrayPhysics(
-            self.objects, self.robot.tray_radius, self.vibration, self.kinetic_ratio, self.physics_rate, self.history_rate
+            self.objects,
+            self.robot.tray_radius,
+            self.vibration,
+            self.kinetic_ratio,
+            self.physics_rate,
+            self.history_rate,
         )
         self.physics.step(robot_tray_motion(self.robot, *self.arm.sample_at(self._time)), self._time)
 
