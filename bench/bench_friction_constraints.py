@@ -19,9 +19,9 @@ for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from tray_transport.model.robot import TrayRobot  # noqa: E402
 from tray_transport.physics.friction import FrictionModel, friction_constraints  # noqa: E402
 from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
-from tray_transport.model.robot import TrayRobot  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "friction_constraints.json"
 

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.hearing.onset import OnsetDetector, sliding_features
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.model.objects import TransportedObject
+from tray_transport.hearing.onset import OnsetDetector, sliding_features
 from tray_transport.learning.alpha_model import plot_alpha, train_alpha
+from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import run_trial
@@ -49,7 +49,7 @@ def main() -> dict:
             for j_lim in JERKS:
                 profile = straight_line_profile(*LINE, a_lim, j_lim)
                 trajectory = line_joint_trajectory(robot, profile, seed)
-                run = lambda objects, s: run_trial(robot, trajectory, seed, objects, s, vibration)  # noqa: E731
+                run = lambda objects, s: run_trial(robot, trajectory, seed, objects, s, vibration)  # noqa: E731, B023 (used here)
                 until = float(profile.times[np.argmax(profile.speed())])
                 detector = OnsetDetector.calibrate(
                     "profile",
@@ -86,7 +86,7 @@ def main() -> dict:
             model,
             RESULTS / f"fig5_alpha_{material}.png",
             f"learned alpha(v), simulated {material} (mu_s {obj.mu_s})",
-            lambda v: vibration.alpha_true(v, obj.mu_s),
+            lambda v: vibration.alpha_true(v, obj.mu_s),  # noqa: B023 (called by plot_alpha, in this iteration)
         )
         report["materials"][material] = {
             "mu_s": obj.mu_s,

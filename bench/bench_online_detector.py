@@ -49,11 +49,11 @@ def collect_online(grid_path: Path, out: Path) -> dict:
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-    from tray_transport.data.collection import CollectionGrid
     from tray_transport.apps.collect import GridCollector
+    from tray_transport.data.collection import CollectionGrid
     from tray_transport.ros.driver_client import spin_in_background
-    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
     from tray_transport.ros.environment import isolated_ros_environment
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
 
     isolated_ros_environment()
     processes = NodeProcesses(out / "logs")
@@ -146,8 +146,8 @@ def onset_metrics(rows: list[dict], free_rows: list[dict]) -> dict:
 
 
 def offline(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
-    from tray_transport.hearing.onset import OnsetDetector
     from tray_transport.data.collection import load_recorded_trial
+    from tray_transport.hearing.onset import OnsetDetector
 
     results = {"profile": ([], []), "stationary": ([], [])}
     for a_lim, j_lim in grid.settings():
@@ -196,9 +196,9 @@ def first_before(onsets, until):
 
 def core_real_time_factor(grid, out: Path, records: list[dict], audio_topic: str) -> dict:
     """StreamingOnset alone, fed 1024-frame chunks of recorded object trials, pinned to one core."""
+    from tray_transport.data.collection import load_recorded_trial
     from tray_transport.hearing.onset import NoiseProfile, OnsetDetector, StreamingOnset
     from tray_transport.hearing.spectrogram import binned_spectrogram
-    from tray_transport.data.collection import load_recorded_trial
 
     os.sched_setaffinity(0, {0})
     a_lim, j_lim = grid.settings()[-1]

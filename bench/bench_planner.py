@@ -39,12 +39,12 @@ import toppra  # noqa: E402
 import toppra.algorithm  # noqa: E402
 import toppra.constraint  # noqa: E402
 
-from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel, friction_margin  # noqa: E402
 from tray_transport.model.objects import TransportedObject  # noqa: E402
-from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
 from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
 from tray_transport.model.trajectory import sample  # noqa: E402
+from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel, friction_margin  # noqa: E402
+from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "planner.json"
 START, GOAL = np.array([0.75, 0.30, 0.20]), np.array([0.15, 0.80, 0.20])
@@ -190,7 +190,7 @@ def main() -> dict:
             "platform": platform.platform(),
             "load_average_1_5_15_min_at_end": [round(x, 2) for x in os.getloadavg()],
         },
-        "command": "python bench/bench_planner.py --runs %d" % args.runs,
+        "command": f"python bench/bench_planner.py --runs {args.runs}",
         "date": time.strftime("%Y-%m-%d"),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,8 @@ Checked on every answer: a valid request succeeds, with a non-negative friction 
 computed here beforehand without ROS; an invalid one fails with its reason in the message.
 How many durations equal the reference to 1e-6 s is counted beside it: not all do, because
 ProxSuite (its AVX-512 build) returns a different last bit for the same QP in about one solve
-in four, and at mu_s 0.30 the SQP then ends on one of two feasible durations 0.1 % apart. Recorded: client-side latency (median, p95, max, histogram), the
+in four, and at mu_s 0.30 the SQP then ends on one of two feasible durations 0.1 % apart.
+Recorded: client-side latency (median, p95, max, histogram), the
 planner's own planning_time, planner RSS (VmRSS, VmHWM from /proc/<pid>/status) before, between
 and after the phases, its CPU time, and the machine's load average (others share the cores).
 
@@ -38,10 +39,10 @@ from pathlib import Path
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(variable, "1")  # the node inherits these: same numerics as the reference
 
-import numpy as np
-import yaml
+import numpy as np  # noqa: E402 (after the thread variables)
+import yaml  # noqa: E402 (after the thread variables)
 
-from tray_transport.ros.environment import isolated_ros_environment
+from tray_transport.ros.environment import isolated_ros_environment  # noqa: E402 (after the thread variables)
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
@@ -101,12 +102,12 @@ def request_msg(kind: str, value):
 
 def reference_durations() -> dict[float, float]:
     """Duration (s) of the core planner's plan of each valid request, without ROS."""
-    from tray_transport.resources import DEFAULT_ROBOT_CONFIG
     from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
     from tray_transport.model.objects import TransportedObject
-    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
     from tray_transport.model.robot import TrayRobot, level_tray_pose
+    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
     from tray_transport.planning.request import TransportRequest, build_problem
+    from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 
     parameters = yaml.safe_load(PLANNER_CONFIG.read_text())["planner"]["ros__parameters"]
     known = PlannerSettings.__dataclass_fields__

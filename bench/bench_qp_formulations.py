@@ -27,11 +27,11 @@ import numpy as np  # noqa: E402
 import proxsuite  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 
-from tray_transport.physics.friction import FrictionModel, friction_constraints  # noqa: E402
 from tray_transport.model.objects import TransportedObject  # noqa: E402
+from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
+from tray_transport.physics.friction import FrictionModel, friction_constraints  # noqa: E402
 from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
 from tray_transport.planning.planner import TransportPlanner, TransportProblem, _FixedStepSQP  # noqa: E402
-from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "qp_formulations.json"
 

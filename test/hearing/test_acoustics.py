@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
 from tray_transport.hearing.onset import OnsetDetector, sliding_features
 from tray_transport.hearing.spectrogram import binned_spectrogram, plot_onset, trial_spectrogram
-from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.sim.tray_physics import VibrationModel

@@ -12,6 +12,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
+from tray_transport.data.recording import folder_under
+from tray_transport.hearing.onset import listening_bins
+from tray_transport.hearing.sources import AudioBlock, Rechunker, frames_to_ns
 from tray_transport.hearing.stream_check import (
     MAX_AUDIO_GAP_S,
     MAX_SAMPLE_INDEX,
@@ -19,9 +22,6 @@ from tray_transport.hearing.stream_check import (
     BadAudio,
     RecentAudio,
 )
-from tray_transport.hearing.onset import listening_bins
-from tray_transport.hearing.sources import AudioBlock, Rechunker, frames_to_ns
-from tray_transport.data.recording import folder_under
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, minimum_jerk
 
 FS = 44100

@@ -20,7 +20,7 @@ class NodeProcess:
     """A node process (a command line), its output lines collected as they come."""
 
     @classmethod
-    def module(cls, module: str, *args: str) -> "NodeProcess":
+    def module(cls, module: str, *args: str) -> NodeProcess:
         """Start `python -m module args...` with this interpreter."""
         return cls(module_command(module, *args))
 

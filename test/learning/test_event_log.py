@@ -7,10 +7,10 @@ import math
 import os
 
 import pytest
-from helpers.disk import PAGE, fill, remount, small_tmpfs
 
-from tray_transport.learning.event_log import MAX_NAME_LENGTH, LoggedSlip, SlipLog, check_slip, slip_identity
+from helpers.disk import PAGE, fill, remount, small_tmpfs
 from tray_transport.data.jsonl import JsonLinesLog
+from tray_transport.learning.event_log import MAX_NAME_LENGTH, LoggedSlip, SlipLog, check_slip, slip_identity
 
 
 def event(i, score=4.0):

@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
+from planning.test_planner import CUBE, check_executed_motion, endpoints, robot  # noqa: F401 (fixtures)
+from tray_transport.learning.alpha_model import ExportedAlpha, train_alpha
 from tray_transport.learning.friction_intake import (
     MAX_WEIGHTS_BYTES,
     FrictionModelTable,
@@ -19,10 +20,8 @@ from tray_transport.learning.friction_intake import (
     load_weights,
     read_weights,
 )
-from tray_transport.learning.alpha_model import ExportedAlpha, train_alpha
+from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
 from tray_transport.planning.planner import TransportPlanner, TransportProblem
-
-from planning.test_planner import CUBE, check_executed_motion, endpoints, robot  # noqa: F401 (fixtures)
 
 SPEEDS = np.linspace(0.0, 1.5, 16)
 
@@ -205,11 +204,11 @@ def coulomb_duration(robot, endpoints):  # noqa: F811
 
 @pytest.mark.parametrize("name", ["alpha one", "quadratic", "sampled", "trained"])
 def test_a_learned_plan_is_never_faster_than_the_coulomb_plan(
-    robot,
-    endpoints,
+    robot,  # noqa: F811
+    endpoints,  # noqa: F811
     coulomb_duration,
     trained,
-    name,  # noqa: F811
+    name,
 ):
     alpha = {
         "alpha one": SampledFrictionScale(SPEEDS, np.ones(len(SPEEDS))),

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from helpers.disk import fill, small_tmpfs
 
+from helpers.disk import fill, small_tmpfs
 from tray_transport.learning.alpha_model import (
     MAX_VALIDATION_RMSE,
     DegenerateData,
@@ -52,9 +52,7 @@ def test_training_is_deterministic_for_a_seed(trained):
 def test_export_agrees_with_torch_and_its_derivative_with_differences(trained):
     import torch
 
-    from tray_transport.learning.alpha_model import _network
-
-    from tray_transport.learning.alpha_model import ALPHA_BOUNDS
+    from tray_transport.learning.alpha_model import ALPHA_BOUNDS, _network
 
     network = _network(trained.info.hidden, trained.info.dropout).double()
     network.load_state_dict(trained.state)

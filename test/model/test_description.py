@@ -8,9 +8,9 @@ import pinocchio as pin
 import pytest
 
 from tray_transport.model import ur_ik
-from tray_transport.resources import DEFAULT_URDF
 from tray_transport.model.description import RobotConfig, urdf_xml
 from tray_transport.model.robot import TrayRobot
+from tray_transport.resources import DEFAULT_URDF
 
 DATA = Path(__file__).resolve().parent
 EXAMPLE_ROBOT_DATA = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"

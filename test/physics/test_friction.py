@@ -6,11 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tray_transport.physics.friction import STANDARD_GRAVITY as G, FrictionModel, friction_constraints, friction_margin
 from tray_transport.model.objects import TransportedObject
-from tray_transport.physics.inertial import inertial_kinematics
-from tray_transport.physics.tilt import measure_static_friction, cone_tilt_slides
 from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.physics.friction import STANDARD_GRAVITY as G
+from tray_transport.physics.friction import FrictionModel, friction_constraints, friction_margin
+from tray_transport.physics.inertial import inertial_kinematics
+from tray_transport.physics.tilt import cone_tilt_slides, measure_static_friction
 
 START = (0.75, 0.30, 0.20)
 CENTRE = np.array([[0.0, 0.0, 0.03]])  # a cube's centroid 3 cm above the tray centre

@@ -17,12 +17,11 @@ import pytest
 import ruckig
 
 import tray_transport.planning.planner as planner_module
-from tray_transport.physics.friction import FrictionModel
-from tray_transport.model.objects import TransportedObject
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
-from tray_transport.model.robot import TrayRobot, level_tray_pose
-
 from planning.test_planner import CUBE, GOAL, START, check_executed_motion
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.physics.friction import FrictionModel
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
 
 FOUR = [
     TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), 0.21)

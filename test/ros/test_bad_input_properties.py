@@ -13,7 +13,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from tray_transport.model.description import UR_JOINT_NAMES
 from tray_transport.model.objects import TransportedObject
-from tray_transport.ros.conversions import seconds_to_duration, trajectory_from_msg
 from tray_transport.model.robot import TrayRobot
 from tray_transport.model.trajectory import TrajectoryRejected, validate
 from tray_transport.planning.request import (
@@ -23,6 +22,7 @@ from tray_transport.planning.request import (
     build_problem,
     pose_from_position_quaternion,
 )
+from tray_transport.ros.conversions import seconds_to_duration, trajectory_from_msg
 
 ROBOT = TrayRobot()
 SEED = np.array([0.55, -2.75, -1.07, -0.88, -1.57, -2.1])

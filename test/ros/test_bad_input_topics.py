@@ -20,24 +20,24 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from helpers.ros import NodeProcess, Topic, last_counters, last_status, statuses
 from sensor_msgs.msg import JointState
-from ros.test_planner_node import paper_request
-from ros.test_trainer_node import call_service, slip_events
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
 
+from helpers.ros import NodeProcess, Topic, last_counters, last_status, statuses
+from ros.test_planner_node import paper_request
+from ros.test_trainer_node import call_service, slip_events
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
-from tray_transport.resources import CONFIG_DIR
-from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.learning.event_log import LoggedSlip, check_slip
 from tray_transport.learning.alpha_model import train_alpha
-from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
-from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.learning.event_log import LoggedSlip, check_slip
+from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
 from tray_transport.model.trajectory import minimum_jerk
+from tray_transport.resources import CONFIG_DIR
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 
 FS = 44100
 samples = st.one_of(st.floats(-1.0, 1.0, width=32), st.sampled_from([math.nan, math.inf, -math.inf]))

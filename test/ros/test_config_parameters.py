@@ -15,9 +15,9 @@ from rclpy.parameter import parameter_value_to_python
 
 from helpers.ros import NodeProcess
 from ros.test_trainer_node import call_service
+from tray_transport.planning.planner import PlannerSettings
 from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.planner_node import PlannerNode
-from tray_transport.planning.planner import PlannerSettings
 
 NODES = {  # node name -> (module, the line it prints once up)
     "planner": ("tray_transport.ros.planner_node", "serving /plan_transport"),

@@ -16,9 +16,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from helpers.ros import NodeProcess
 from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.model.trajectory import JointTrajectoryData, executed_motion, minimum_jerk, sample
 from tray_transport.ros.conversions import nanoseconds_to_time, seconds_to_duration, trajectory_to_msg
 from tray_transport.ros.driver_client import DriverClient, wait_until
-from tray_transport.model.trajectory import JointTrajectoryData, executed_motion, minimum_jerk, sample
 
 VELOCITY_LIMIT = np.pi  # rad/s, every joint of config/ur5e.yaml
 PAN = np.eye(6)[0]  # a move of shoulder_pan_joint alone

@@ -8,14 +8,14 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from helpers.ros import NodeProcess
-from ros.test_driver_safety import plan_to, send_and_wait
-from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.ros.driver_client import DriverClient, get_node_parameter
+from helpers.ros import NodeProcess
+from ros.test_driver_safety import plan_to, send_and_wait
+from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport.model.robot import TrayRobot
+from tray_transport.ros.driver_client import DriverClient, get_node_parameter
 
 ROBOT = TrayRobot()
 

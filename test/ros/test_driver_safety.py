@@ -12,21 +12,21 @@ from hypothesis import strategies as st
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from helpers.ros import NodeProcess
-from ros.test_bad_input_properties import floats, names
-from ros.test_mock_workcell_node import call, cube_msg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
+from helpers.ros import NodeProcess
+from ros.test_bad_input_properties import floats, names
+from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport.model.description import UR_JOINT_NAMES
-from tray_transport.physics.friction import FrictionModel
 from tray_transport.model.objects import TransportedObject
-from tray_transport.ros.conversions import seconds_to_duration, trajectory_to_msg
-from tray_transport.ros.driver_client import DriverClient, get_node_parameter, wait_until
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import minimum_jerk
+from tray_transport.physics.friction import FrictionModel
+from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.ros.conversions import seconds_to_duration, trajectory_to_msg
+from tray_transport.ros.driver_client import DriverClient, get_node_parameter, wait_until
 
 ROBOT = TrayRobot()
 CUBE = TransportedObject("cube", (0.0, 0.0, 0.025), 0.21)

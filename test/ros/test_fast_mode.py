@@ -18,9 +18,9 @@ from rosgraph_msgs.msg import Clock
 
 from helpers.ros import NodeProcess
 from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.model.trajectory import minimum_jerk, sample
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.driver_client import DriverClient, spin_in_background
-from tray_transport.model.trajectory import minimum_jerk, sample
 
 PERIOD_NS = 2_000_000  # one controller period at 500 Hz
 STEPS_PER_TICK = 10  # fast_mode_steps_per_tick's default: the clock advances 20 ms per tick

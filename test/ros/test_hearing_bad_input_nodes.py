@@ -13,14 +13,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from helpers.ros import NodeProcess, Topic, last_counters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
-from ros.test_mock_workcell_node import call
-from ros.test_slip_detector_inputs import DEGENERATE, good_move
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk
 
+from helpers.ros import NodeProcess, Topic, last_counters
+from ros.test_mock_workcell_node import call
+from ros.test_slip_detector_inputs import DEGENERATE, good_move
 from tray_transport.hearing.sources import frames_to_ns
 from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds

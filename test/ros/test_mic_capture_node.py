@@ -8,15 +8,15 @@ import pytest
 import soundfile
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from helpers.ros import NodeProcess, Topic, last_counters
 from std_srvs.srv import SetBool
-from hearing.test_audio_sources import LEAD_IN, known_signal, pulse  # noqa: F401 (pulse: the PulseAudio fixture)
-from ros.test_mock_workcell_node import call
 from tray_transport_interfaces.msg import AudioChunk
 
+from hearing.test_audio_sources import LEAD_IN, known_signal, pulse  # noqa: F401 (pulse: the PulseAudio fixture)
+from helpers.ros import NodeProcess, Topic, last_counters
+from ros.test_mock_workcell_node import call
+from tray_transport.data.recording import read_bag
 from tray_transport.hearing.sources import frames_to_ns
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
-from tray_transport.data.recording import read_bag
 
 RATE = 44100
 NODE = "tray_transport.ros.mic_capture_node"
@@ -70,7 +70,8 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
     # real speed: each chunk arrives once its last frame's time has passed, and not much later
     delay = (np.array(audio.arrivals) - stamps - frames_to_ns(1024, RATE)) * 1e-9
     print(
-        f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, max {delay.max() * 1e3:.1f} ms"
+        f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, "
+        f"max {delay.max() * 1e3:.1f} ms"
     )
     span = (audio.arrivals[-1] - audio.arrivals[0]) * 1e-9
     measured = (

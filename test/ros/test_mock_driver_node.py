@@ -15,9 +15,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from helpers.ros import NodeProcess, Topic
 from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk, sample
 from tray_transport.ros.conversions import seconds_to_duration, trajectory_from_msg, trajectory_to_msg
 from tray_transport.ros.driver_client import DriverClient, wait_until
-from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk, sample
 
 REJECTED = r"trajectory rejected: "
 PERIOD_NS = 2_000_000  # the controller's 500 Hz cycle

@@ -11,8 +11,8 @@ from tray_transport_interfaces.msg import TransportObject
 from tray_transport_interfaces.srv import PlanTransport
 
 from helpers.ros import NodeProcess
-from tray_transport.resources import CONFIG_DIR
 from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.resources import CONFIG_DIR
 
 
 @pytest.fixture(scope="module")

@@ -15,10 +15,10 @@ from tray_transport_interfaces.srv import PlanTransport
 
 from helpers.ros import NodeProcess
 from ros.test_planner_node import call, paper_request
-from tray_transport.resources import CONFIG_DIR
-from tray_transport.physics.friction import MAX_CURVE_POINTS
 from tray_transport.learning.alpha_model import train_alpha
+from tray_transport.physics.friction import MAX_CURVE_POINTS
 from tray_transport.planning.planner import PlannerSettings
+from tray_transport.resources import CONFIG_DIR
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SEARCH_RESOLUTION = PlannerSettings().horizon * PlannerSettings().t_step_tolerance  # s of duration

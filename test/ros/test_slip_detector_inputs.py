@@ -19,8 +19,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.msg import AudioChunk
 
 from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
-from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
 from tray_transport.model.trajectory import minimum_jerk
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
 
 FS = 44100
 START = np.asarray(PAPER_START_POSITIONS, dtype=float)

@@ -11,8 +11,8 @@ from tray_transport_interfaces.srv import SetObjects
 from helpers.ros import NodeProcess
 from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
-from tray_transport.ros.driver_client import DriverClient, wait_until
 from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.ros.driver_client import DriverClient, wait_until
 
 LINE = ((0.20, 0.60, 0.20), (-0.30, 0.60, 0.20))
 

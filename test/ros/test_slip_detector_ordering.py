@@ -16,8 +16,8 @@ from tray_transport_interfaces.msg import AudioChunk
 
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
 from tray_transport.model.objects import TransportedObject
-from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
 from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import run_trial
 

@@ -8,17 +8,17 @@ import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from helpers.disk import fill, remount, small_tmpfs
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from helpers.ros import NodeProcess, Topic, counters, statuses
-from learning.test_learning import samples
-from ros.test_trainer_node import call_service, slip_events
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.learning.event_log import MAX_NAME_LENGTH, SlipLog
+from helpers.disk import fill, remount, small_tmpfs
+from helpers.ros import NodeProcess, Topic, counters, statuses
+from learning.test_learning import samples
+from ros.test_trainer_node import call_service, slip_events
 from tray_transport.learning.alpha_model import MAX_VALIDATION_RMSE, train_alpha
+from tray_transport.learning.event_log import MAX_NAME_LENGTH, SlipLog
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 
 LOG = "slip_events.jsonl"

@@ -5,13 +5,13 @@ import time
 
 import numpy as np
 import pytest
-from helpers.ros import NodeProcess
-from ros.test_planner_node import call, paper_request
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
 
-from tray_transport.resources import CONFIG_DIR
+from helpers.ros import NodeProcess
+from ros.test_planner_node import call, paper_request
 from tray_transport.learning.event_log import SlipLog
+from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.sim.tray_physics import VibrationModel
 

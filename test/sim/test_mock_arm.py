@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from tray_transport.model.description import UR_JOINT_NAMES
-from tray_transport.sim.mock_arm import MockArm
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, minimum_jerk, sample
+from tray_transport.sim.mock_arm import MockArm
 
 
 def test_arm_holds_then_follows_then_holds_the_goal():

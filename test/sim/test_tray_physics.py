@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from tray_transport.physics.friction import STANDARD_GRAVITY as G
 from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.friction import STANDARD_GRAVITY as G
 from tray_transport.physics.inertial import inertial_kinematics
 from tray_transport.physics.tilt import measure_static_friction
-from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.tray_motion import TrayMotionSample, robot_tray_motion
-from tray_transport.sim.tray_physics import TrayPhysics, VibrationModel, simulate, physics_tilt_slides
+from tray_transport.sim.tray_physics import TrayPhysics, VibrationModel, physics_tilt_slides, simulate
 
 RADIUS = 0.15
 RATE = 2000.0

@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from tray_transport.data.collection import CollectionGrid
-from tray_transport.resources import DEFAULT_COLLECTION_GRID
 from tray_transport.data.recording import read_bag
 from tray_transport.model.robot import TrayRobot
+from tray_transport.resources import DEFAULT_COLLECTION_GRID
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 

@@ -71,7 +71,7 @@ def test_learned_models_displace_less_than_coulomb_and_take_longer(demo):
 
 def test_as_coulomb_displaces_more_than_learned_glass_at_the_same_duration(demo):
     _, results, _ = demo
-    for configuration, methods in cells(results).items():
+    for methods in cells(results).values():
         assert methods["as_coulomb"]["duration_s"] == pytest.approx(methods["learned_glass"]["duration_s"], abs=1e-6)
         assert methods["as_coulomb"]["mean_displacement_mm"] > methods["learned_glass"]["mean_displacement_mm"]
 

@@ -21,25 +21,25 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from helpers.ros import NodeProcess, Topic, counters, last_counters, statuses
 from std_srvs.srv import SetBool
-from ros.test_planner_node import paper_request
-from ros.test_trainer_node import call_service, slip_events
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TransportObject
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.resources import CONFIG_DIR
-from tray_transport.model.description import PAPER_START_POSITIONS
-from tray_transport.learning.event_log import SlipLog
-from tray_transport.physics.friction import FrictionModel
-from tray_transport.model.objects import TransportedObject
+from helpers.ros import NodeProcess, Topic, counters, last_counters, statuses
+from ros.test_planner_node import paper_request
+from ros.test_trainer_node import call_service, slip_events
+from tray_transport.data.recording import bag_paths, read_bag
 from tray_transport.learning.alpha_model import train_alpha
+from tray_transport.learning.event_log import SlipLog
+from tray_transport.model.description import PAPER_START_POSITIONS
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.physics.friction import FrictionModel
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.driver_client import DriverClient
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
-from tray_transport.data.recording import bag_paths, read_bag
-from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 DRIVER = ("tray_transport.ros.mock_ur5e_driver_node",)
 
@@ -357,7 +357,8 @@ def test_kill_9_of_the_detector_and_it_comes_back(cell, reports):
         about=lambda: f"the restarted detector reported {detector_heard(reports, seen)}",
     )
     print(
-        f"\ndetector kill -9: up again {up:.2f} s, hearing audio {time.monotonic() - restarted_at:.2f} s after the restart"
+        f"\ndetector kill -9: up again {up:.2f} s, "
+        f"hearing audio {time.monotonic() - restarted_at:.2f} s after the restart"
     )
     assert cell["detector"].alive
     assert not any("dropping an AudioChunk" in line for line in cell["detector"].lines)

@@ -79,7 +79,8 @@ def test_installed_node_runs_from_the_install_space(colcon_install, monkeypatch)
         [
             sys.executable,
             "-c",
-            "import tray_transport, tray_transport_interfaces; from tray_transport.resources import CONFIG_DIR; print(tray_transport.__file__); print(CONFIG_DIR)",
+            "import tray_transport, tray_transport_interfaces; from tray_transport.resources import CONFIG_DIR; "
+            "print(tray_transport.__file__); print(CONFIG_DIR)",
         ],
         capture_output=True,
         text=True,

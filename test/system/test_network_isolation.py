@@ -29,8 +29,8 @@ import tempfile
 import time
 
 import pytest
-from helpers.ros import NodeProcess
 
+from helpers.ros import NodeProcess
 from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.environment import LOOPBACK_PROFILE
 

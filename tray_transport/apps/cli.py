@@ -44,10 +44,10 @@ def _cmd_ik(args) -> int:
 def _cmd_plan(args) -> int:
     """Plan offline with the core planner (no ROS), as planner_node would."""
     from tray_transport.model.description import PAPER_START_POSITIONS
-    from tray_transport.physics.friction import FrictionModel
     from tray_transport.model.objects import TransportedObject
-    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
     from tray_transport.model.robot import TrayRobot, level_tray_pose
+    from tray_transport.physics.friction import FrictionModel
+    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
     from tray_transport.planning.request import RequestError, TransportRequest, build_problem
 
     robot = TrayRobot.from_config_file(args.config)
@@ -161,7 +161,7 @@ def _robot_config(text: str) -> str:
     try:
         RobotConfig.load(text)
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as error:
-        raise argparse.ArgumentTypeError(f"not a robot configuration that loads: {text}: {_reason(error)}")
+        raise argparse.ArgumentTypeError(f"not a robot configuration that loads: {text}: {_reason(error)}") from error
     return text
 
 
@@ -174,7 +174,7 @@ def _collection_grid(text: str) -> str:
     try:
         CollectionGrid.load(text)
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as error:
-        raise argparse.ArgumentTypeError(f"not a collection grid that loads: {text}: {_reason(error)}")
+        raise argparse.ArgumentTypeError(f"not a collection grid that loads: {text}: {_reason(error)}") from error
     return text
 
 
@@ -236,8 +236,8 @@ def _ros_topic_name(text: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of `tray-transport` and its subcommands (each names its handler as `run`)."""
-    from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
     from tray_transport.planning.planner import PlannerSettings
+    from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
 
     parser = argparse.ArgumentParser(prog="tray-transport", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

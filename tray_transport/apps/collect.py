@@ -26,8 +26,8 @@ import dataclasses
 import shutil
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import yaml
@@ -41,6 +41,9 @@ from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.data.collection import CollectionGrid, GridExecution, line_joint_trajectory
 from tray_transport.data.jsonl import JsonLinesLog
+from tray_transport.data.recording import BagRecorder
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.ros.conversions import (
     nanoseconds_to_time,
     time_to_nanoseconds,
@@ -55,9 +58,6 @@ from tray_transport.ros.driver_client import (
     set_node_parameters,
     wait_until,
 )
-from tray_transport.data.recording import BagRecorder
-from tray_transport.model.robot import TrayRobot, level_tray_pose
-from tray_transport.model.trajectory import JointTrajectoryData
 
 TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
@@ -388,8 +388,8 @@ def collect(
     from rclpy.signals import SignalHandlerOptions
 
     from tray_transport.ros.driver_client import spin_in_background
-    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
     from tray_transport.ros.environment import isolated_ros_environment
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
 
     grid = CollectionGrid.load(grid_path)
     out_dir = Path(out_dir)

@@ -28,8 +28,8 @@ import json
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 from tray_transport_interfaces.msg import ObjectTruth
 from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
 
-from tray_transport.data.collection import CollectionGrid
+from tray_transport.apps.collect import GridCollector
 from tray_transport.apps.demo_protocol import (
     CAPPED_AT,
     METHODS,
@@ -49,13 +49,13 @@ from tray_transport.apps.demo_protocol import (
     machine_context,
     write_report,
 )
-from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
+from tray_transport.data.collection import CollectionGrid
 from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.tilt import measure_static_friction
-from tray_transport.apps.collect import GridCollector
+from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, transport_object_to_msg
 from tray_transport.ros.driver_client import DriverClient, call_service, set_node_parameters, wait_until
-from tray_transport.model.robot import TrayRobot, level_tray_pose
 
 START_DELAY = 0.5  # s from sending a trajectory to its start: the driver refuses one that arrives late
 SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
@@ -156,7 +156,8 @@ class DemoSession:
 
 
 def measure_mu_s(session: DemoSession, obj: TransportedObject, position, step: float) -> float:
-    """The paper's tilt test on the mock: mu_s = tan(theta_min), theta in steps of `step` rad about the tray's x axis."""
+    """The paper's tilt test on the mock: mu_s = tan(theta_min), theta in steps of `step` rad about the
+    tray's x axis."""
     q_level = session.level_start(position)
     session.move_to(q_level)
     session.set_objects([obj])
@@ -269,8 +270,8 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     from rclpy.signals import SignalHandlerOptions
 
     from tray_transport.ros.driver_client import spin_in_background
-    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
     from tray_transport.ros.environment import isolated_ros_environment
+    from tray_transport.ros.processes import NodeProcesses, start_simulated_workcell
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -281,7 +282,8 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     processes = NodeProcesses(out_dir / "logs")
     progress(f"DDS on loopback, domain {env['ROS_DOMAIN_ID']}; node logs in {processes.log_dir}")
     progress(
-        "starting the suite: mock driver (fast mode), mic capture, slip detector, trainer (the planner joins for the transports)"
+        "starting the suite: mock driver (fast mode), mic capture, slip detector, trainer "
+        "(the planner joins for the transports)"
     )
     audio_topic = start_simulated_workcell(
         processes, out_dir, fast=True, driver_parameters={"reject_friction_violations": False}

@@ -106,7 +106,7 @@ class DemoProtocol:
     configurations: tuple[Configuration, ...]
 
     @classmethod
-    def load(cls, path, quick: bool = False) -> "DemoProtocol":
+    def load(cls, path, quick: bool = False) -> DemoProtocol:
         import yaml
 
         with open(path, encoding="utf-8") as stream:
@@ -278,7 +278,8 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "",
         "## Friction models learned from heard slips",
         "",
-        "| model | material | slip events | trained speeds | validation RMSE | RMSE vs the simulator's α_true | α range |",
+        "| model | material | slip events | trained speeds | validation RMSE "
+        "| RMSE vs the simulator's α_true | α range |",
         "|---|---|---|---|---|---|---|",
     ]
     for name, model in results["models"].items():

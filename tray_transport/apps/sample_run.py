@@ -15,11 +15,11 @@ import sys
 import numpy as np
 import rclpy
 
+from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import minimum_jerk, sample
 from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.driver_client import DriverClient, spin_in_background, wait_until
-from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.ros.environment import isolated_ros_environment
-from tray_transport.model.trajectory import minimum_jerk, sample
 
 PAPER_GOAL = (0.15, 0.80, 0.20)  # m in `base`, tray level
 

@@ -140,7 +140,7 @@ class CollectionGrid:
     settle_time: float = 0.3  # s
 
     @classmethod
-    def load(cls, path) -> "CollectionGrid":
+    def load(cls, path) -> CollectionGrid:
         import yaml
 
         with open(path, encoding="utf-8") as stream:

@@ -21,7 +21,7 @@ Times are seconds from the motion start; audio is int16 or float, mono.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy import signal
@@ -44,7 +44,7 @@ class NoiseProfile:
     spread: np.ndarray  # (T, F), floored
 
     @classmethod
-    def from_spectrograms(cls, spectrograms: Sequence[BinnedSpectrogram], floor: float = 1e-3) -> "NoiseProfile":
+    def from_spectrograms(cls, spectrograms: Sequence[BinnedSpectrogram], floor: float = 1e-3) -> NoiseProfile:
         stack = np.stack([s.log_magnitude for s in spectrograms])
         spread = stack.std(axis=0, ddof=1) if len(stack) > 1 else np.zeros(stack.shape[1:])
         # The spread of a few trials is noisy: never below the median spread of its frequency.
@@ -92,7 +92,7 @@ class OnsetDetector:
         bin_times: np.ndarray,
         until: float,
         margin: float = 1.0,
-    ) -> "OnsetDetector":
+    ) -> OnsetDetector:
         """noise_trials, held_out: (audio, audio_start) pairs of object-free executions.
 
         The threshold is the held-out trials' largest band score before `until`, plus `margin`.

@@ -109,7 +109,8 @@ class AudioStreamCheck:
                 restarted, reason = True, "first_sample_index went back"
             elif first_sample_index < self._next_index:
                 raise BadAudio(
-                    f"first_sample_index {first_sample_index} repeats frames up to {self._next_index - 1} already received"
+                    f"first_sample_index {first_sample_index} repeats frames up to {self._next_index - 1} "
+                    "already received"
                 )
             elif first_sample_index - self._next_index > self.max_gap_frames:
                 restarted = True

@@ -103,12 +103,12 @@ class RobotConfig:
     tray: TrayGeometry
 
     @classmethod
-    def load(cls, path: str | Path = DEFAULT_ROBOT_CONFIG) -> "RobotConfig":
+    def load(cls, path: str | Path = DEFAULT_ROBOT_CONFIG) -> RobotConfig:
         with open(path, encoding="utf-8") as stream:
             return cls.from_dict(yaml.safe_load(stream))
 
     @classmethod
-    def from_dict(cls, raw: dict) -> "RobotConfig":
+    def from_dict(cls, raw: dict) -> RobotConfig:
         robot = raw["robot"]
         dh = DH(*(tuple(float(x) for x in robot["dh"][key]) for key in ("a", "d", "alpha")))
         if not all(len(v) == 6 for v in (dh.a, dh.d, dh.alpha)):
@@ -185,12 +185,10 @@ def urdf_xml(config: RobotConfig) -> str:
             f'    <parent link="{parent}"/><child link="{link.name}"/>',
             f'    <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>',
             '    <axis xyz="0 0 1"/>',
-            '    <limit lower="{!r}" upper="{!r}" effort="{!r}" velocity="{!r}"/>'.format(
-                float(config.position_lower[index]),
-                float(config.position_upper[index]),
-                float(config.effort_limit[index]),
-                float(config.velocity_limit[index]),
-            ),
+            f'    <limit lower="{float(config.position_lower[index])!r}" '
+            f'upper="{float(config.position_upper[index])!r}" '
+            f'effort="{float(config.effort_limit[index])!r}" '
+            f'velocity="{float(config.velocity_limit[index])!r}"/>',
             "  </joint>",
         ]
         parent = link.name
@@ -219,7 +217,8 @@ def urdf_xml(config: RobotConfig) -> str:
         "    <inertial>",
         f'      <origin xyz="0 0 {0.5 * tray.thickness!r}" rpy="0 0 0"/>',
         f'      <mass value="{tray.mass!r}"/>',
-        f'      <inertia ixx="{disc_inertia_xy!r}" ixy="0" ixz="0" iyy="{disc_inertia_xy!r}" iyz="0" izz="{disc_inertia_z!r}"/>',
+        f'      <inertia ixx="{disc_inertia_xy!r}" ixy="0" ixz="0" iyy="{disc_inertia_xy!r}" iyz="0" '
+        f'izz="{disc_inertia_z!r}"/>',
         "    </inertial>",
         "    <visual>",
         f'      <origin xyz="0 0 {0.5 * tray.thickness!r}" rpy="0 0 0"/>',

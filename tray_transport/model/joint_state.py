@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -50,7 +50,8 @@ class JointStateCheck:
         recent = arrival - self._last_arrival <= self.restart_after
         if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns and recent:
             raise BadJointState(
-                f"header.stamp {(self._last_stamp_ns - stamp_ns) * 1e-6:.3f} ms before the previous state's: out of order"
+                f"header.stamp {(self._last_stamp_ns - stamp_ns) * 1e-6:.3f} ms before the previous state's: "
+                "out of order"
             )
         self._last_stamp_ns, self._last_arrival = stamp_ns, arrival
         return q, qd

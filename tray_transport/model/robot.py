@@ -14,9 +14,9 @@ import numpy as np
 import pinocchio as pin
 
 from tray_transport.model import ur_ik
-from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.model.description import RobotConfig, urdf_xml
 from tray_transport.model.ur_ik import UnreachablePose
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 
 FRAMES = ("base", "base_link")
 
@@ -64,7 +64,7 @@ class TrayRobot:
         self._tray_in_tool0[2, 3] = self.config.tray.tool0_to_tray
 
     @classmethod
-    def from_config_file(cls, path: str | Path) -> "TrayRobot":
+    def from_config_file(cls, path: str | Path) -> TrayRobot:
         return cls(RobotConfig.load(path))
 
     # Forward kinematics -------------------------------------------------------------------

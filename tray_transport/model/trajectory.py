@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -44,7 +44,7 @@ class JointTrajectoryData:
     def duration(self) -> float:
         return float(self.times[-1])
 
-    def reordered(self, joint_names: Sequence[str]) -> "JointTrajectoryData":
+    def reordered(self, joint_names: Sequence[str]) -> JointTrajectoryData:
         """The same trajectory with its columns in the order of `joint_names`."""
         index = [self.joint_names.index(name) for name in joint_names]
 
@@ -55,7 +55,7 @@ class JointTrajectoryData:
             tuple(joint_names), self.times, self.positions[:, index], pick(self.velocities), pick(self.accelerations)
         )
 
-    def with_start_state(self, positions, velocities=None, accelerations=None) -> "JointTrajectoryData":
+    def with_start_state(self, positions, velocities=None, accelerations=None) -> JointTrajectoryData:
         """The trajectory prefixed by the state at t = 0, as the JTC does when the first point is later.
 
         The JTC interpolates from the state it holds when the trajectory starts to the first
@@ -171,7 +171,8 @@ def executed_motion(
             )
         raise TrajectoryRejected(
             f"position jump of {jump[j]:.4g} rad on {trajectory.joint_names[j]} at the takeover: {when}, "
-            f"where it is at {q_then[j]:.6f} rad and the arm at {q[j]:.6f} rad; the controller would jump there in one cycle"
+            f"where it is at {q_then[j]:.6f} rad and the arm at {q[j]:.6f} rad; "
+            "the controller would jump there in one cycle"
         )
     ahead = times > 0.0
 

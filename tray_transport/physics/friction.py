@@ -53,11 +53,11 @@ class FrictionModel:
     alpha: FrictionScale | None = None
 
     @classmethod
-    def coulomb(cls) -> "FrictionModel":
+    def coulomb(cls) -> FrictionModel:
         return cls("coulomb", None)
 
     @classmethod
-    def learned(cls, name: str, alpha: FrictionScale) -> "FrictionModel":
+    def learned(cls, name: str, alpha: FrictionScale) -> FrictionModel:
         return cls(name, alpha)
 
 

@@ -64,6 +64,9 @@ import numpy as np
 import proxsuite
 import ruckig
 
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.physics.friction import (
     LIFT_OFF_EPSILON,
     FrictionModel,
@@ -72,10 +75,7 @@ from tray_transport.physics.friction import (
     friction_constraints,
     friction_margin,
 )
-from tray_transport.model.objects import TransportedObject
 from tray_transport.physics.inertial import inertial_kinematics
-from tray_transport.model.robot import TrayRobot
-from tray_transport.model.trajectory import JointTrajectoryData
 
 _TIME_LIMIT = "planning time limit reached"
 _TIMED_OUT = "timed out"  # the QP status of a QP not started because the deadline had passed

@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
-from tray_transport.physics.friction import FrictionModel, friction_margin
 from tray_transport.model.objects import TransportedObject
-from tray_transport.planning.planner import TransportProblem
 from tray_transport.model.robot import FRAMES, TrayRobot, UnreachablePose
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, sample
+from tray_transport.physics.friction import FrictionModel, friction_margin
+from tray_transport.planning.planner import TransportProblem
 
 MAX_OBJECTS = 32  # each object adds 2 constraints per point; more is not a tray of objects
 MAX_DURATION = 60.0  # s
@@ -90,7 +90,8 @@ def check_objects(objects: list[TransportedObject], tray_radius: float) -> None:
             raise RequestError(f"{label}: mass must be > 0 kg, got {obj.mass}")
         if math.hypot(centroid[0], centroid[1]) > tray_radius:
             raise RequestError(
-                f"{label}: centroid ({centroid[0]:.3f}, {centroid[1]:.3f}) m is off the tray of radius {tray_radius:.3f} m"
+                f"{label}: centroid ({centroid[0]:.3f}, {centroid[1]:.3f}) m is off the tray of radius "
+                f"{tray_radius:.3f} m"
             )
         if not 0.0 <= centroid[2] <= 1.0:
             raise RequestError(f"{label}: centroid height must be in [0, 1] m above the tray, got {centroid[2]}")

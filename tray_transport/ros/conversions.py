@@ -6,11 +6,11 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import BASE_FROM_BASE_LINK
-from tray_transport.physics.tray_motion import TrayMotionSample
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected
+from tray_transport.physics.friction import STANDARD_GRAVITY
+from tray_transport.physics.tray_motion import TrayMotionSample
 
 
 def duration_to_seconds(duration: Duration) -> float:

@@ -17,15 +17,15 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.serialization import deserialize_message
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from tray_transport.model.description import UR_JOINT_NAMES
+from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_to_msg
 from tray_transport.ros.draining import create_draining_subscription
-from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk
 
 
 class JointStateRecord:

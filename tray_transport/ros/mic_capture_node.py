@@ -45,12 +45,12 @@ from rclpy.serialization import serialize_message
 from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import AudioChunk
 
-from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
+from tray_transport.data.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
 from tray_transport.hearing.sources import AudioBlock, DeviceSource, FileSource, Rechunker, check_chunk_frames
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.runner import run_node
-from tray_transport.data.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
 
 SOURCES = ("device", "file", "sim")
 AUDIO_CHUNK_TYPE = "tray_transport_interfaces/msg/AudioChunk"

@@ -67,26 +67,25 @@ from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.resources import CONFIG_DIR, DEFAULT_ROBOT_CONFIG
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
 from tray_transport.model.objects import TransportedObject
-from tray_transport.sim.mock_arm import MockArm
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import MAX_TRAJECTORY_POINTS, JointTrajectoryData, TrajectoryRejected, validate
+from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.planning.request import RequestError, check_executed_friction, check_objects
+from tray_transport.resources import CONFIG_DIR, DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import (
     nanoseconds_to_time,
-    time_to_nanoseconds,
     slip_event_msg,
+    time_to_nanoseconds,
     trajectory_from_msg,
     transport_object_from_msg,
 )
 from tray_transport.ros.runner import run_node
-from tray_transport.model.robot import TrayRobot
 from tray_transport.sim.contact_mic import ContactMicConfig
+from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import VibrationModel
-from tray_transport.physics.tray_motion import robot_tray_motion
 from tray_transport.sim.workcell import WorkcellSimulation
-from tray_transport.model.trajectory import MAX_TRAJECTORY_POINTS, JointTrajectoryData, TrajectoryRejected, validate
-from tray_transport.planning.request import RequestError, check_executed_friction, check_objects
-
 
 MAX_TRAJECTORY_BYTES = 8 * 1024 * 1024  # a message of MAX_TRAJECTORY_POINTS 6-joint points (positions,
 # velocities, accelerations) is ~5.5 MB: bigger ones are refused before they are read

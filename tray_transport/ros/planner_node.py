@@ -41,17 +41,17 @@ from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.resources import DEFAULT_ROBOT_CONFIG
-from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
-from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
 from tray_transport.learning.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
+from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+from tray_transport.planning.request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.runner import run_node
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner
-from tray_transport.model.robot import TrayRobot
-from tray_transport.model.joint_state import BadJointState, JointStateCheck
-from tray_transport.planning.request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
 
 RESERVED_MODEL_NAMES = ("none", "coulomb", "learned")
 

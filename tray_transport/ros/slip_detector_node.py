@@ -60,7 +60,6 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.hearing.onset import (
     NoiseProfile,
     OnsetDetector,
@@ -70,17 +69,18 @@ from tray_transport.hearing.onset import (
     listening_bins,
 )
 from tray_transport.hearing.spectrogram import binned_spectrogram
-from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.model.description import RobotConfig
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
 from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import MAX_TRAJECTORY_DURATION, TrajectoryRejected, sample, validate
+from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.ros.runner import run_node
-from tray_transport.model.robot import TrayRobot
-from tray_transport.physics.tray_motion import robot_tray_motion
-from tray_transport.model.trajectory import MAX_TRAJECTORY_DURATION, TrajectoryRejected, sample, validate
-from tray_transport.model.joint_state import BadJointState, JointStateCheck
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)

@@ -47,8 +47,6 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
-from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
-from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.learning.alpha_model import (
     MAX_VALIDATION_RMSE,
     DegenerateData,
@@ -58,6 +56,8 @@ from tray_transport.learning.alpha_model import (
     load_alpha,
     train_alpha,
 )
+from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
@@ -235,8 +235,8 @@ class TrainerNode(Node):
 
     def _republish_saved_models(self) -> int:
         count = 0
-        for name, versions in self._saved().items():
-            for version, path in reversed(versions):  # newest readable version of each name
+        for versions in self._saved().values():
+            for _version, path in reversed(versions):  # newest readable version of each name
                 try:
                     trained = load_alpha(path)
                     check_fit(trained, self.max_validation_rmse)
@@ -320,7 +320,8 @@ class TrainerNode(Node):
         response.success = True
         response.message = (
             f"model '{request.name}' v{version} from {len(chosen)} events: validation RMSE "
-            f"{trained.info.validation_rmse:.4f}, alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}"
+            f"{trained.info.validation_rmse:.4f}, "
+            f"alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}"
         )
         self.get_logger().info(response.message)
         return response

@@ -45,7 +45,7 @@ class ContactMicConfig:
     noise_floor_dbfs: float = -70.0  # RMS
 
     @classmethod
-    def load(cls, path) -> "ContactMicConfig":
+    def load(cls, path) -> ContactMicConfig:
         """From a YAML file of these fields (config/contact_mic.yaml); missing fields keep defaults."""
         import yaml
 

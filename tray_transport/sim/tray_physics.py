@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -58,7 +58,7 @@ class VibrationModel:
         if not (len(self.frequencies) == len(self.weights) == len(self.phases)):
             raise ValueError("vibration frequencies, weights and phases need one entry per tone")
 
-    def with_random_phases(self, seed: int) -> "VibrationModel":
+    def with_random_phases(self, seed: int) -> VibrationModel:
         """The same vibration with tone phases drawn from the seed (one execution of many)."""
         rng = np.random.default_rng(seed)
         return dataclasses.replace(self, phases=tuple(rng.uniform(0.0, 2 * np.pi, len(self.frequencies))))

@@ -13,16 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from tray_transport.model.objects import TransportedObject
-from tray_transport.sim.mock_arm import MockArm
 from tray_transport.model.robot import TrayRobot
-from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
-from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel
 from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
+from tray_transport.sim.mock_arm import MockArm
+from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel
 
 
 @dataclasses.dataclass
