@@ -9,7 +9,7 @@
   Why: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST only stops a participant from announcing itself
   beyond loopback; it still listens on every interface and answers unicast discovery from a
   host that names this machine's address in its ROS_STATIC_PEERS, which can then publish to
-  its topics and call its services (test/test_network_isolation.py shows both).
+  its topics and call its services (test/system/test_network_isolation.py shows both).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
