@@ -91,7 +91,7 @@ def mic_args(record_dir):
 
 
 READY = {
-    "mock_ur5e_driver": "mock ur5e driver up",
+    "mock_ur5e_driver_node": "mock ur5e driver up",
     "planner_node": "serving /plan_transport",
     "trainer_node": "trainer up",
     "slip_detector_node": "slip detector up",
