@@ -49,7 +49,8 @@ def main() -> dict:
             for j_lim in JERKS:
                 profile = straight_line_profile(*LINE, a_lim, j_lim)
                 trajectory = line_joint_trajectory(robot, profile, seed)
-                run = lambda objects, s: run_trial(robot, trajectory, seed, objects, s, vibration)  # noqa: E731, B023 (used here)
+                # B023: run is called in this iteration only, with this iteration's trajectory.
+                run = lambda objects, s: run_trial(robot, trajectory, seed, objects, s, vibration)  # noqa: E731, B023
                 until = float(profile.times[np.argmax(profile.speed())])
                 detector = OnsetDetector.calibrate(
                     "profile",
