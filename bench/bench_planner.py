@@ -39,10 +39,12 @@ import toppra  # noqa: E402
 import toppra.algorithm  # noqa: E402
 import toppra.constraint  # noqa: E402
 
-from tray_transport.friction import STANDARD_GRAVITY, FrictionModel, TransportedObject, friction_margin, inertial_kinematics  # noqa: E402
-from tray_transport.planner import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
-from tray_transport.robot import TrayRobot, level_tray_pose  # noqa: E402
-from tray_transport.trajectory import sample  # noqa: E402
+from tray_transport.model.objects import TransportedObject  # noqa: E402
+from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
+from tray_transport.model.trajectory import sample  # noqa: E402
+from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel, friction_margin  # noqa: E402
+from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
+from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "planner.json"
 START, GOAL = np.array([0.75, 0.30, 0.20]), np.array([0.15, 0.80, 0.20])
@@ -53,7 +55,10 @@ def objects_for(mu_s: float, count: int) -> list[TransportedObject]:
     if count == 1:
         return [TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)]
     angles = np.arange(count) * 2 * math.pi / count
-    return [TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), mu_s) for i, a in enumerate(angles)]
+    return [
+        TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), mu_s)
+        for i, a in enumerate(angles)
+    ]
 
 
 def executed_violations(robot, plan, q_start, objects) -> dict:
@@ -95,7 +100,9 @@ def toppra_level_line(robot: TrayRobot, settings: PlannerSettings, q_start, mu_s
         return kin.acceleration[0, 0]
 
     angles = np.arange(POLYGON_SIDES) * 2 * math.pi / POLYGON_SIDES
-    rows = np.column_stack([np.cos(angles), np.sin(angles), -mu_s * math.cos(math.pi / POLYGON_SIDES) * np.ones(POLYGON_SIDES)])
+    rows = np.column_stack(
+        [np.cos(angles), np.sin(angles), -mu_s * math.cos(math.pi / POLYGON_SIDES) * np.ones(POLYGON_SIDES)]
+    )
     friction = toppra.constraint.SecondOrderConstraint(
         inertial_acceleration, lambda q: rows, lambda q: np.zeros(POLYGON_SIDES), dof=n
     )
@@ -183,7 +190,7 @@ def main() -> dict:
             "platform": platform.platform(),
             "load_average_1_5_15_min_at_end": [round(x, 2) for x in os.getloadavg()],
         },
-        "command": "python bench/bench_planner.py --runs %d" % args.runs,
+        "command": f"python bench/bench_planner.py --runs {args.runs}",
         "date": time.strftime("%Y-%m-%d"),
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)

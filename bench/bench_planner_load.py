@@ -1,7 +1,7 @@
 """Benchmark: planner_node under load — sequential calls, then concurrent clients.
 
 One planner_node process (config/planner.yaml, loopback DDS, a domain of its own via
-tray_transport.ros_env) serves /plan_transport to client processes, each with its own rclpy
+tray_transport.ros.environment) serves /plan_transport to client processes, each with its own rclpy
 node: first one client making 1,000 sequential calls, then 4 clients at once making 50 calls
 each. The requests mix the paper's task (one cube, mu_s cycling over 0.17 / 0.21 / 0.30) with
 an invalid request every 25th call (NaN goal, unknown frame, mu_s = 0, negative duration).
@@ -11,7 +11,8 @@ Checked on every answer: a valid request succeeds, with a non-negative friction 
 computed here beforehand without ROS; an invalid one fails with its reason in the message.
 How many durations equal the reference to 1e-6 s is counted beside it: not all do, because
 ProxSuite (its AVX-512 build) returns a different last bit for the same QP in about one solve
-in four, and at mu_s 0.30 the SQP then ends on one of two feasible durations 0.1 % apart. Recorded: client-side latency (median, p95, max, histogram), the
+in four, and at mu_s 0.30 the SQP then ends on one of two feasible durations 0.1 % apart.
+Recorded: client-side latency (median, p95, max, histogram), the
 planner's own planning_time, planner RSS (VmRSS, VmHWM from /proc/<pid>/status) before, between
 and after the phases, its CPU time, and the machine's load average (others share the cores).
 
@@ -38,10 +39,10 @@ from pathlib import Path
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(variable, "1")  # the node inherits these: same numerics as the reference
 
-import numpy as np
-import yaml
+import numpy as np  # noqa: E402 (after the thread variables)
+import yaml  # noqa: E402 (after the thread variables)
 
-from tray_transport.ros_env import isolated_ros_environment
+from tray_transport.ros.environment import isolated_ros_environment  # noqa: E402 (after the thread variables)
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
@@ -101,15 +102,12 @@ def request_msg(kind: str, value):
 
 def reference_durations() -> dict[float, float]:
     """Duration (s) of the core planner's plan of each valid request, without ROS."""
-    from tray_transport.description import (
-        DEFAULT_ROBOT_CONFIG,
-        PAPER_START_POSITIONS,
-        RobotConfig,
-    )
-    from tray_transport.friction import TransportedObject
-    from tray_transport.planner import PlannerSettings, TransportPlanner
-    from tray_transport.robot import TrayRobot, level_tray_pose
-    from tray_transport.transport_request import TransportRequest, build_problem
+    from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
+    from tray_transport.model.objects import TransportedObject
+    from tray_transport.model.robot import TrayRobot, level_tray_pose
+    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+    from tray_transport.planning.request import TransportRequest, build_problem
+    from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 
     parameters = yaml.safe_load(PLANNER_CONFIG.read_text())["planner"]["ros__parameters"]
     known = PlannerSettings.__dataclass_fields__
@@ -119,9 +117,12 @@ def reference_durations() -> dict[float, float]:
     durations = {}
     for mu_s in MU_S_VALUES:
         request = TransportRequest(
-            goal_pose=level_tray_pose(np.array(GOAL)), goal_frame="base",
+            goal_pose=level_tray_pose(np.array(GOAL)),
+            goal_frame="base",
             objects=[TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)],
-            friction_model="coulomb", duration=0.0, start_pose=level_tray_pose(np.array(START)),
+            friction_model="coulomb",
+            duration=0.0,
+            start_pose=level_tray_pose(np.array(START)),
         )
         result = planner.plan(build_problem(request, robot, None, np.array(PAPER_START_POSITIONS), {}, None))
         assert result.success, result.message
@@ -148,15 +149,21 @@ def run_client(name: str, items: list, results) -> None:
             rclpy.spin_until_future_complete(node, future, timeout_sec=CALL_TIMEOUT)
             latency = time.perf_counter() - sent
             response = future.result()
-            records.append({
-                "client": name, "index": index, "kind": kind, "value": value, "latency_s": latency,
-                "answered": response is not None,
-                "success": bool(response.success) if response else None,
-                "duration_s": response.duration if response else None,
-                "planning_time_s": response.planning_time if response else None,
-                "min_friction_margin": response.min_friction_margin if response else None,
-                "message": response.message if response else f"no answer within {CALL_TIMEOUT:.0f} s",
-            })
+            records.append(
+                {
+                    "client": name,
+                    "index": index,
+                    "kind": kind,
+                    "value": value,
+                    "latency_s": latency,
+                    "answered": response is not None,
+                    "success": bool(response.success) if response else None,
+                    "duration_s": response.duration if response else None,
+                    "planning_time_s": response.planning_time if response else None,
+                    "min_friction_margin": response.min_friction_margin if response else None,
+                    "message": response.message if response else f"no answer within {CALL_TIMEOUT:.0f} s",
+                }
+            )
     finally:
         results.put((name, records))
         node.destroy_node()
@@ -212,7 +219,9 @@ def check(records: list[dict], reference: dict[float, float]) -> list[str]:
             elif r["min_friction_margin"] < 0.0:
                 problems.append(f"{where}: friction margin {r['min_friction_margin']}")
         elif r["success"] or INVALID[r["value"]] not in r["message"]:
-            problems.append(f"{where}: expected failure with '{INVALID[r['value']]}', got {r['success']} '{r['message']}'")
+            problems.append(
+                f"{where}: expected failure with '{INVALID[r['value']]}', got {r['success']} '{r['message']}'"
+            )
     return problems
 
 
@@ -220,7 +229,9 @@ def durations_seen(records: list[dict], reference: dict[float, float]) -> dict:
     """Per mu_s: the distinct durations answered (s, with counts) and how many equal the reference."""
     seen = {}
     for mu_s, expected in reference.items():
-        durations = [r["duration_s"] for r in records if r["kind"] == "valid" and r["value"] == mu_s and r.get("success")]
+        durations = [
+            r["duration_s"] for r in records if r["kind"] == "valid" and r["value"] == mu_s and r.get("success")
+        ]
         values, counts = np.unique(np.round(durations, 6), return_counts=True)
         seen[str(mu_s)] = {
             "answers": len(durations),
@@ -241,13 +252,24 @@ def latency_stats(records: list[dict]) -> dict:
     def summary(values: np.ndarray) -> dict:
         if not len(values):
             return {}
-        return {k: round(float(v), 4) for k, v in (
-            ("median_s", np.median(values)), ("p95_s", np.percentile(values, 95)),
-            ("max_s", values.max()), ("min_s", values.min()), ("mean_s", values.mean()))}
+        return {
+            k: round(float(v), 4)
+            for k, v in (
+                ("median_s", np.median(values)),
+                ("p95_s", np.percentile(values, 95)),
+                ("max_s", values.max()),
+                ("min_s", values.min()),
+                ("mean_s", values.mean()),
+            )
+        }
 
     return {
-        "calls": len(records), "valid": len(valid), "invalid": len(invalid),
-        "latency_all": summary(latency), "latency_valid": summary(valid), "latency_invalid": summary(invalid),
+        "calls": len(records),
+        "valid": len(valid),
+        "invalid": len(invalid),
+        "latency_all": summary(latency),
+        "latency_valid": summary(valid),
+        "latency_invalid": summary(invalid),
         "planning_time_valid": summary(planning),
         "histogram_0.1s_bins": {f"{lo:.1f}-{lo + 0.1:.1f}": int(c) for lo, c in zip(edges[:-1], counts) if c},
     }
@@ -261,8 +283,9 @@ def main() -> int:
     ros = isolated_ros_environment()  # loopback DDS and a domain of our own, inherited by every child
 
     load_at_start = machine_load()
-    git_head = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False,
-                              capture_output=True, text=True).stdout.strip()
+    git_head = subprocess.run(
+        ["git", "-C", str(REPO), "describe", "--always", "--dirty"], check=False, capture_output=True, text=True
+    ).stdout.strip()
     print("reference plans (core planner, no ROS) ...", flush=True)
     reference = reference_durations()
     print("reference durations:", reference, flush=True)
@@ -270,8 +293,10 @@ def main() -> int:
     log_path = Path(tempfile.mkstemp(prefix="planner_load_", suffix=".log")[1])
     log = log_path.open("w")
     planner = subprocess.Popen(
-        [sys.executable, "-m", "tray_transport.nodes.planner_node", "--ros-args", "--params-file", str(PLANNER_CONFIG)],
-        stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+        [sys.executable, "-m", "tray_transport.ros.planner_node", "--ros-args", "--params-file", str(PLANNER_CONFIG)],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
     )
     rss_trace: list[tuple[float, float]] = []
     stop_sampling = threading.Event()
@@ -329,13 +354,19 @@ def main() -> int:
         "reference_durations_s": {str(k): v for k, v in reference.items()},
         "duration_tolerance_relative": DURATION_TOLERANCE,
         "sequential": {
-            "calls": sequential_calls, "wall_s": round(sequential_wall, 1), "planner_cpu_s": round(sequential_cpu, 1),
-            **latency_stats(sequential), "wrong_answers": len(problems["sequential"]),
+            "calls": sequential_calls,
+            "wall_s": round(sequential_wall, 1),
+            "planner_cpu_s": round(sequential_cpu, 1),
+            **latency_stats(sequential),
+            "wrong_answers": len(problems["sequential"]),
             "durations": durations_seen(sequential, reference),
         },
         "concurrent": {
-            "clients": clients, "calls_per_client": calls_per_client, "wall_s": round(concurrent_wall, 1),
-            "planner_cpu_s": round(concurrent_cpu, 1), **latency_stats(concurrent),
+            "clients": clients,
+            "calls_per_client": calls_per_client,
+            "wall_s": round(concurrent_wall, 1),
+            "planner_cpu_s": round(concurrent_cpu, 1),
+            **latency_stats(concurrent),
             "wrong_answers": len(problems["concurrent"]),
             "durations": durations_seen(concurrent, reference),
         },

@@ -2,14 +2,14 @@
 <!--
   Fast DDS participant profile that keeps DDS on this host: UDPv4 bound to the loopback
   interface only (interfaceWhiteList 127.0.0.1) plus shared memory, instead of the builtin
-  transports on every interface. tray_transport.ros_env sets FASTRTPS_DEFAULT_PROFILES_FILE to
+  transports on every interface. tray_transport.ros.environment sets FASTRTPS_DEFAULT_PROFILES_FILE to
   this file for every process the project starts (tests, benches, the demo); leave it unset
   on nodes that must be reached from other hosts.
 
   Why: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST only stops a participant from announcing itself
   beyond loopback; it still listens on every interface and answers unicast discovery from a
   host that names this machine's address in its ROS_STATIC_PEERS, which can then publish to
-  its topics and call its services (test/test_network_isolation.py shows both).
+  its topics and call its services (test/system/test_network_isolation.py shows both).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

@@ -13,8 +13,9 @@ import dataclasses
 
 import numpy as np
 
-from tray_transport.friction import TransportedObject
-from tray_transport.sim.tray_physics import TrayMotionSample, TrayPhysics, simulate
+from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.tray_motion import TrayMotionSample
+from tray_transport.sim.tray_physics import TrayPhysics, simulate
 
 _MODEL = """
 <mujoco model="tray_check">
@@ -46,7 +47,9 @@ class SlideComparison:
     tray_physics_mm: float
 
 
-def mujoco_slide(mu: float, acceleration: float, duration: float, timestep: float = 5e-4, impratio: float = 10.0) -> float:
+def mujoco_slide(
+    mu: float, acceleration: float, duration: float, timestep: float = 5e-4, impratio: float = 10.0
+) -> float:
     """Object displacement relative to the tray (mm) after `duration` s of constant horizontal
     tray acceleration, in MuJoCo. The object first settles on the still tray for 0.3 s."""
     import mujoco
@@ -79,5 +82,6 @@ def tray_physics_slide(mu: float, acceleration: float, duration: float, rate: fl
 
 def compare(mu: float, accelerations, duration: float = 0.25) -> list[SlideComparison]:
     return [
-        SlideComparison(a, mu, mujoco_slide(mu, a, duration), tray_physics_slide(mu, a, duration)) for a in accelerations
+        SlideComparison(a, mu, mujoco_slide(mu, a, duration), tray_physics_slide(mu, a, duration))
+        for a in accelerations
     ]

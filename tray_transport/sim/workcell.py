@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from tray_transport.friction import TransportedObject
-from tray_transport.mock_arm import MockArm
-from tray_transport.robot import TrayRobot
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.tray_motion import robot_tray_motion
 from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
-from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel, robot_tray_motion
+from tray_transport.sim.mock_arm import MockArm
+from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel
 
 
 @dataclasses.dataclass
@@ -67,7 +68,12 @@ class WorkcellSimulation:
         """Place objects on the tray (at their centroids, at rest); [] clears the tray."""
         self.objects = list(objects)
         self.physics = TrayPhysics(
-            self.objects, self.robot.tray_radius, self.vibration, self.kinetic_ratio, self.physics_rate, self.history_rate
+            self.objects,
+            self.robot.tray_radius,
+            self.vibration,
+            self.kinetic_ratio,
+            self.physics_rate,
+            self.history_rate,
         )
         self.physics.step(robot_tray_motion(self.robot, *self.arm.sample_at(self._time)), self._time)
 

@@ -1,0 +1,88 @@
+"""The slip event log: what training needs of each heard slip, checked, and kept durably.
+
+`SlipLog` is a JSON-lines log (data.jsonl: every append fsynced, a failed one undone) of
+`LoggedSlip` records; `check_slip` refuses a record that training cannot use and
+`slip_identity` tells a redelivered event from a new one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from tray_transport.data.jsonl import JsonLinesLog
+
+
+@dataclasses.dataclass(frozen=True)
+class LoggedSlip:
+    """What training needs of a slip event (SI units, times in ns of ROS time)."""
+
+    stamp_ns: int  # the /joint_states stamp nearest the onset
+    onset_ns: int
+    object_name: str
+    material: str
+    mu_s: float  # as configured when the slip was heard
+    speed: float  # m/s, tray speed at the onset
+    acceleration: float  # m/s^2, tray acceleration norm at the onset
+    alpha: float  # as computed by the detector with its mu_s
+    score: float
+
+
+def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
+    """What tells one slip event from another, for de-duplication (SlipEvent has no id field).
+
+    (header stamp, onset time, object name): the detector publishes at most one event per
+    execution and per object, its onset time is that execution's start plus the onset heard
+    in it (ROS time, ns), and the stamp is the /joint_states sample nearest that onset; two
+    different slips share all three only if the same object slid at the same nanosecond twice.
+    The measured values (speed, score, ...) are not part of it: a redelivered event carries the
+    same ones anyway, and floats make poor keys.
+    """
+    return event.stamp_ns, event.onset_ns, event.object_name
+
+
+MAX_NAME_LENGTH = 128  # characters of a logged object name or material
+
+
+def check_slip(event: LoggedSlip) -> None:
+    """ValueError naming the field if the event cannot be trained on (NaN, negative speed, ...).
+
+    score may be inf (ground truth); mu_s must be in (0, 2]. The planned acceleration (and so
+    alpha) must be > 0: nothing slides on a tray that is not accelerating, so an onset heard
+    there (at the very start of a motion, say) is a false alarm, not a friction limit.
+    object_name and material are at most MAX_NAME_LENGTH characters: they are names, and every
+    event's are kept in the log, so an unbounded one would grow it without limit.
+    """
+    for field in ("object_name", "material"):
+        length = len(getattr(event, field))
+        if length > MAX_NAME_LENGTH:
+            raise ValueError(f"{field} is {length} characters long, at most {MAX_NAME_LENGTH} are logged")
+    if not (math.isfinite(event.speed) and event.speed >= 0.0):
+        raise ValueError(f"speed must be finite and >= 0, got {event.speed}")
+    for field in ("acceleration", "alpha"):
+        value = getattr(event, field)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{field} must be finite and > 0 (no slip without acceleration), got {value}")
+    if not 0.0 < event.mu_s <= 2.0:  # False for NaN too
+        raise ValueError(f"mu_s must be in (0, 2], got {event.mu_s}")
+    if math.isnan(event.score):
+        raise ValueError("score is NaN")
+
+
+class SlipLog(JsonLinesLog):
+    """The trainer's log of slip events."""
+
+    def append(self, event: LoggedSlip) -> None:
+        super().append(dataclasses.asdict(event))
+
+    @staticmethod
+    def read(path) -> tuple[list[LoggedSlip], int]:
+        """(events, torn or malformed lines skipped) of a slip log."""
+        records, torn = JsonLinesLog.read(path)
+        events = []
+        for record in records:
+            try:
+                events.append(LoggedSlip(**record))
+            except TypeError:
+                torn += 1
+        return events, torn

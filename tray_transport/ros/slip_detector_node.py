@@ -1,0 +1,551 @@
+"""slip_detector_node: hears the first slip of each execution and publishes it on /slip_events.
+
+Listens to the contact microphone (AudioChunk on `audio_topic`), /joint_states and the
+trajectories sent to the controller. Each trajectory is identified by its points; object-free
+executions recorded during calibration (/slip_detector/calibrate, std_srvs/SetBool: true
+starts, false stops and builds the references) give that trajectory's per-(time, frequency)
+noise profile and a leave-one-out threshold, stored under `data_dir`. Each calibration
+execution is written to `data_dir/calibration/` as soon as it ends, so a calibration
+interrupted by a crash (of this node or of whoever drives it) goes on where it stopped;
+building the references consumes those files. When a calibrated
+trajectory runs, its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the
+first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
+/joint_states stamp, that joint state, the planned tray velocity and acceleration at the
+onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
+/slip_events is reliable and transient local: the last `slip_event_history` events are kept
+and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
+the events it missed (it skips those it has logged); volatile subscribers get only new ones.
+
+Bad input is dropped with a rate-limited warning (tray_transport.hearing.stream_check.AudioStreamCheck,
+tray_transport.model.joint_state.JointStateCheck, tray_transport.model.trajectory.validate): chunks of
+another sample rate or channel count, empty, ragged or non-finite, out of order or
+repeated; joint states without the UR joints, non-finite or out of order; trajectories the
+controller would refuse (validate with the robot's joint and velocity limits) and those
+there is nothing to listen to in (tray_transport.hearing.onset.listening_bins: a motion shorter
+than one 2 ms bin, such as a single point at t = 0, or longer than `max_execution_s`). An
+audio dropout (a jump in first_sample_index of at most MAX_AUDIO_GAP_S of audio) is heard
+as silence while detecting and discards that execution during calibration; a restarted
+capture (the index starts again, or jumps further ahead than that) ends the execution being
+listened to. The last `recent_audio_s` of audio are kept, bounded in frames whatever the
+chunk sizes (tray_transport.hearing.stream_check.RecentAudio), for executions registered late.
+
+What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
+counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
+trajectories listened to and ignored, and slip events since start, the seconds of audio
+kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
+AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went missing since the
+last report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import threading
+import time
+import zipfile
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+from tray_transport_interfaces.msg import AudioChunk, SlipEvent
+
+from tray_transport.hearing.onset import (
+    NoiseProfile,
+    OnsetDetector,
+    StreamingOnset,
+    band_score,
+    check_listenable,
+    listening_bins,
+)
+from tray_transport.hearing.spectrogram import binned_spectrogram
+from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
+from tray_transport.model.description import RobotConfig
+from tray_transport.model.joint_state import BadJointState, JointStateCheck
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import MAX_TRAJECTORY_DURATION, TrajectoryRejected, sample, validate
+from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.ros.runner import run_node
+
+BIN = 0.002  # s, one controller step
+MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
+LEAD = 0.1  # s of audio before a motion's start given to its execution
+JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
+AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
+
+
+def trajectory_key(msg: JointTrajectory) -> str:
+    """Identifies a trajectory by its joint names and points (not its stamp)."""
+    digest = hashlib.sha1()
+    digest.update(",".join(msg.joint_names).encode())
+    for point in msg.points:
+        digest.update(
+            np.asarray(list(point.positions) + [point.time_from_start.sec, point.time_from_start.nanosec]).tobytes()
+        )
+    return digest.hexdigest()[:16]
+
+
+class SlipDetectorNode(Node):
+    def __init__(self):
+        super().__init__("slip_detector")
+        param = self._parameter
+        audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
+        trajectory_topic = param(
+            "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories"
+        )
+        # The object on the tray may change between executions: these three can be set at run time.
+        self.object = TransportedObject(
+            name=self._settable("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
+            centroid=(0.0, 0.0, 0.0),
+            material=self._settable("material", "", "Its material"),
+            mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
+        )
+        event_history = param(
+            "slip_event_history",
+            DEFAULT_SLIP_EVENT_HISTORY,
+            "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)",
+        )
+        report_period = param("report_period", 1.0, "s between /diagnostics reports of what is heard (> 0)")
+        sample_rate = param("sample_rate", 44100, "Expected sample rate of the microphone, Hz")
+        channels = param("channels", 0, "Expected channel count (0: any; the first channel is used)")
+        recent_audio_s = self._ranged(
+            "recent_audio_s",
+            9.0,
+            1.0,
+            60.0,
+            "s of the newest audio kept for executions registered after their first chunks",
+        )
+        self.max_execution_s = self._ranged(
+            "max_execution_s", 30.0, 0.1, MAX_TRAJECTORY_DURATION, "s: longer executions are not listened to"
+        )
+        if event_history < 1 or not report_period > 0 or sample_rate < 1 or channels < 0:
+            self.get_logger().fatal(
+                "bad parameters: slip_event_history must be >= 1, report_period > 0 s, sample_rate >= 1 Hz and "
+                f"channels >= 0, got {event_history}, {report_period}, {sample_rate} and {channels}"
+            )
+            raise SystemExit(2)
+        self.audio_topic = audio_topic
+        self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
+        self.data_dir = Path(
+            param(
+                "data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references ('~' is expanded)"
+            )
+        ).expanduser()
+        config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
+        self.robot = TrayRobot(config)
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self._audio_check = AudioStreamCheck(sample_rate, channels)
+        self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
+        self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
+        self._audio_arrival = -float("inf")  # time.monotonic() of the last accepted AudioChunk
+        # Counts since start, for /diagnostics (and audio_frames_missing as of the last report).
+        self._counts = dict.fromkeys(
+            (
+                "audio_chunks",
+                "audio_frames_missing",
+                "audio_restarts",
+                "audio_chunks_refused",
+                "joint_states",
+                "trajectories",
+                "trajectories_ignored",
+                "slip_events",
+            ),
+            0,
+        )
+        self._frames_missing_reported = 0
+        self.calibration_dir = self.data_dir / "calibration"
+        self.calibration_dir.mkdir(exist_ok=True)
+
+        self._lock = threading.Lock()
+        self.add_on_set_parameters_callback(self._on_set_object)
+        # The last seconds of audio: an execution registered after its first chunks were taken
+        # (callbacks of different topics run in any order) is given them when it registers.
+        self._audio = RecentAudio(sample_rate, recent_audio_s)
+        self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
+        self._calibrating = False
+        # Executions being listened to, oldest first: audio lags the trajectories, so the next one
+        # may arrive before the previous one's audio is over; each is finished by audio time.
+        self._runs: deque = deque(maxlen=MAX_RUNS)
+        # key -> (detector, time of the planned peak speed: onsets are looked for before it)
+        self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
+
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self._event_pub = self.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(event_history))
+        # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
+        audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
+        create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
+        create_draining_subscription(
+            self,
+            JointState,
+            "/joint_states",
+            self._on_joint_state,
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+        )
+        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
+        self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(report_period, self._report)
+        self.get_logger().info(
+            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}"
+        )
+
+    def _parameter(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    def _settable(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    def _ranged(self, name, default: float, low: float, high: float, description: str) -> float:
+        """A read-only float parameter in [low, high]; the node stops with the reason for another value."""
+        descriptor = ParameterDescriptor(
+            description=f"{description}, in [{low:g}, {high:g}]",
+            read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=low, to_value=high)],
+        )
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+            self.get_logger().fatal(f"bad parameters: {name} must be a float in [{low:g}, {high:g}]: {error}")
+            raise SystemExit(2) from error
+
+    def kept_audio_seconds(self) -> float:
+        """The audio held for executions registered late, s."""
+        with self._lock:
+            return self._audio.seconds
+
+    def _on_set_object(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in ("object_name", "material", "mu_s")}
+        mu_s = changes.get("mu_s", self.object.mu_s)
+        if not (isinstance(mu_s, float) and math.isfinite(mu_s) and 0.0 < mu_s <= 2.0):
+            return SetParametersResult(successful=False, reason=f"mu_s must be a float in (0, 2], got {mu_s!r}")
+        with self._lock:
+            self.object = dataclasses.replace(
+                self.object,
+                name=changes.get("object_name", self.object.name),
+                material=changes.get("material", self.object.material),
+                mu_s=mu_s,
+            )
+        return SetParametersResult(successful=True)
+
+    # References -------------------------------------------------------------------------------
+    def _load_references(self) -> dict[str, tuple[OnsetDetector, float]]:
+        detectors = {}
+        for path in self.data_dir.glob("*.npz"):
+            try:
+                with np.load(path) as data:
+                    detector = OnsetDetector(
+                        "profile",
+                        data["bin_times"],
+                        int(data["sample_rate"]),
+                        NoiseProfile(data["mean"], data["spread"]),
+                        float(data["threshold"]),
+                    )
+                    detectors[path.stem] = (detector, float(data["until"]))
+            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
+                self.get_logger().warn(f"skipping noise reference {path}: {error}")
+        return detectors
+
+    def _build_reference(self, key: str, trials: list[np.ndarray], execution) -> str:
+        if len(trials) < 3:
+            return f"{key}: {len(trials)} object-free executions, 3 or more needed"
+        fs, bins = execution["sample_rate"], execution["bin_times"]
+        spectrograms = [binned_spectrogram(t, fs, 0.0, bins) for t in trials]
+        # Leave one out: each trial scored against the profile of the others; the largest
+        # score before the peak speed, plus a margin, is the threshold.
+        scores = []
+        for i, spectrogram in enumerate(spectrograms):
+            others = NoiseProfile.from_spectrograms(spectrograms[:i] + spectrograms[i + 1 :])
+            scores.append(band_score(others.zscore(spectrogram), spectrogram)[bins <= execution["until"]].max())
+        profile = NoiseProfile.from_spectrograms(spectrograms)
+        threshold = float(max(scores)) + self.margin
+        temporary = self.data_dir / f"{key}.npz.tmp"
+        with open(temporary, "wb") as stream:
+            np.savez(
+                stream,
+                bin_times=bins,
+                sample_rate=fs,
+                mean=profile.mean,
+                spread=profile.spread,
+                threshold=threshold,
+                until=execution["until"],
+                margin=self.margin,
+                trials=len(trials),
+            )
+        temporary.replace(self.data_dir / f"{key}.npz")  # a crash mid-write never leaves a torn reference
+        self._detectors[key] = (OnsetDetector("profile", bins, fs, profile, threshold), execution["until"])
+        return f"{key}: {len(trials)} executions, threshold {threshold:.2f}"
+
+    def _on_calibrate(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            self._calibrating = request.data
+        if request.data:
+            waiting = len(list(self.calibration_dir.glob("*.npz")))
+            response.success = True
+            response.message = "calibrating: run the trajectories without objects" + (
+                f" ({waiting} executions of an interrupted calibration kept)" if waiting else ""
+            )
+            return response
+        results = []
+        for key, paths in self._stored_calibration().items():
+            trials, execution = [], None
+            for path in paths:
+                with np.load(path) as data:
+                    trials.append(data["audio"])
+                    execution = {
+                        "sample_rate": int(data["sample_rate"]),
+                        "bin_times": data["bin_times"],
+                        "until": float(data["until"]),
+                    }
+            results.append(self._build_reference(key, trials, execution))
+            if "threshold" in results[-1]:
+                for path in paths:
+                    path.unlink()
+        response.success = bool(results) and all("threshold" in r for r in results)
+        response.message = "; ".join(results) or "no executions were recorded"
+        self.get_logger().info(f"calibration: {response.message}")
+        return response
+
+    def _stored_calibration(self) -> dict[str, list[Path]]:
+        """Calibration executions on disk, by trajectory key (files <key>_<n>.npz)."""
+        stored: dict[str, list[Path]] = {}
+        for path in sorted(self.calibration_dir.glob("*.npz")):
+            stored.setdefault(path.stem.rsplit("_", 1)[0], []).append(path)
+        return stored
+
+    # Streams ----------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        stamp, arrival = time_to_nanoseconds(msg.header.stamp), time.monotonic()
+        try:
+            self._joint_state_check.check(stamp, msg.name, msg.position, msg.velocity, arrival)
+        except BadJointState as error:
+            self.get_logger().warning(f"ignoring a joint state: {error}", throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._joint_states.append((stamp, msg))
+            self._joint_state_arrival = arrival
+            self._counts["joint_states"] += 1
+
+    def _report(self) -> None:
+        with self._lock:
+            values = dict(
+                self._counts,
+                executions_listened_to=len(self._runs),
+                calibrated_trajectories=len(self._detectors),
+                audio_kept_s=f"{self._audio.seconds:.3f}",
+            )
+            audio_age = time.monotonic() - self._audio_arrival
+            newly_missing = self._counts["audio_frames_missing"] - self._frames_missing_reported
+            self._frames_missing_reported = self._counts["audio_frames_missing"]
+        status = DiagnosticStatus(name=f"{self.get_name()}: slip detection", hardware_id=self.audio_topic)
+        if audio_age > AUDIO_TIMEOUT:
+            status.level = DiagnosticStatus.WARN
+            status.message = "no audio yet" if math.isinf(audio_age) else f"no audio for {audio_age:.1f} s"
+        elif newly_missing:
+            status.level, status.message = DiagnosticStatus.WARN, f"{newly_missing} audio frames missing"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "hearing"
+        values["audio_age_s"] = "inf" if math.isinf(audio_age) else f"{audio_age:.3f}"
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        report = DiagnosticArray(status=[status])
+        report.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(report)
+
+    def _ignore_trajectory(self) -> None:
+        with self._lock:
+            self._counts["trajectories_ignored"] += 1
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        # Each reason warns from its own line: rclpy throttles a warning per call site.
+        robot = self.robot
+        try:
+            trajectory = trajectory_from_msg(msg)
+            validate(trajectory, robot.joint_names)  # well-formed, at most MAX_TRAJECTORY_DURATION
+            # The duration first: the limits are checked along the motion, at 500 Hz.
+            check_listenable(trajectory.duration, BIN, self.max_execution_s)  # as executed: the same times
+            validate(trajectory, robot.joint_names, robot.lower, robot.upper, robot.velocity_limit)  # as the controller
+            trajectory = trajectory.reordered(robot.joint_names)
+        except TrajectoryRejected as error:
+            self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
+            return
+        start_ns = time_to_nanoseconds(msg.header.stamp) or self.get_clock().now().nanoseconds
+        with self._lock:
+            q_start = self._joint_states[-1][1] if self._joint_states else None
+            age = time.monotonic() - self._joint_state_arrival
+        if q_start is None:
+            self.get_logger().warning("ignoring a trajectory: no /joint_states yet", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
+            return
+        if age > JOINT_STATE_TIMEOUT:
+            self.get_logger().warning(
+                f"ignoring a trajectory: /joint_states stalled {age:.2f} s", throttle_duration_sec=2.0
+            )
+            self._ignore_trajectory()
+            return
+        index = [list(q_start.name).index(n) for n in robot.joint_names]
+        executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
+        try:
+            times, until = listening_bins(
+                executed, lambda q, qd: float(np.linalg.norm(robot.point_velocity(q, qd))), BIN, self.max_execution_s
+            )
+        except TrajectoryRejected as error:
+            self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
+            self._ignore_trajectory()
+            return
+        key = trajectory_key(msg)
+        with self._lock:
+            self._counts["trajectories"] += 1
+            if len(self._runs) == MAX_RUNS:
+                self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
+            run = {
+                "key": key,
+                "start_ns": start_ns,
+                "trajectory": executed,
+                "bin_times": times,
+                "until": until,
+                "audio": [],
+                "stream": None,
+                "sample_rate": None,
+            }
+            self._runs.append(run)
+            # Audio of this execution that was taken before the trajectory's callback ran.
+            fs = self._audio.sample_rate
+            for chunk in self._audio.ending_from(start_ns - int(LEAD * 1e9)):
+                if run not in self._runs:
+                    break
+                self._deliver(run, chunk.first_sample_index, chunk.stamp_ns, fs, chunk.samples, chunk.gap)
+
+    def _on_audio(self, msg: AudioChunk) -> None:
+        stamp, arrival = time_to_nanoseconds(msg.header.stamp), time.monotonic()
+        try:
+            chunk = self._audio_check.check(
+                stamp, msg.sample_rate, msg.channels, msg.first_sample_index, msg.data, arrival
+            )
+        except BadAudio as error:
+            self.get_logger().warning(f"dropping an AudioChunk: {error}", throttle_duration_sec=2.0)
+            with self._lock:
+                self._counts["audio_chunks_refused"] += 1
+            return
+        samples = np.array(chunk.frames[:, 0], dtype=np.float32)  # the first channel, its own memory
+        with self._lock:
+            self._audio_arrival = arrival
+            self._counts["audio_chunks"] += 1
+            self._counts["audio_frames_missing"] += chunk.gap
+            self._counts["audio_restarts"] += chunk.restarted
+            if chunk.gap:
+                self.get_logger().warning(
+                    f"audio dropout: {chunk.gap} frames ({chunk.gap / msg.sample_rate * 1e3:.1f} ms) missing before "
+                    f"first_sample_index {msg.first_sample_index}"
+                    + (" (heard as silence)" if self._runs and not self._calibrating else ""),
+                    throttle_duration_sec=2.0,
+                )
+                for run in self._runs:
+                    run["gaps"] = run.get("gaps", 0) + chunk.gap
+            if chunk.restarted:
+                self.get_logger().warning(
+                    f"audio capture restarted ({chunk.reason})"
+                    + ("; the executions being listened to are ignored" if self._runs else ""),
+                    throttle_duration_sec=2.0,
+                )
+                self._runs.clear()
+                self._audio.clear()
+            self._audio.append(msg.first_sample_index, stamp, samples, chunk.gap)
+            for run in list(self._runs):
+                # the gap was counted above for every run
+                self._deliver(run, msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap, count_gap=False)
+
+    def _deliver(
+        self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
+    ) -> None:
+        """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
+        if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
+            self._finish(run)
+            return
+        if count_gap and gap:
+            run["gaps"] = run.get("gaps", 0) + gap
+        self._listen(run, first_index, stamp, fs, samples)
+
+    def _listen(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
+        """Called with the lock held: one chunk of an execution's audio."""
+        motion_index = first_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
+        if self._calibrating:
+            run["sample_rate"] = fs
+            run.setdefault("motion_index", motion_index)
+            run["audio"].append((first_index, samples))
+            return
+        reference = self._detectors.get(run["key"])
+        if reference is None:
+            return
+        if run["stream"] is None:
+            run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
+        if run["stream"].onset is None and run["stream"].feed(first_index, samples) is not None:
+            self._publish(run, run["stream"].onset, max(run["stream"].scores))
+
+    def _finish(self, run) -> None:
+        """Called with the lock held once an execution's audio is over."""
+        if self._calibrating and run.get("gaps"):
+            self.get_logger().warning(
+                f"calibration: an execution of {run['key']} had {run['gaps']} frames of audio missing; it is not used"
+            )
+        elif self._calibrating and run["audio"]:
+            fs, motion_index = run["sample_rate"], run["motion_index"]
+            first = run["audio"][0][0]
+            audio = np.concatenate([a for _, a in run["audio"]])
+            offset = motion_index - first  # samples before the motion start
+            aligned = audio[offset:] if offset >= 0 else np.concatenate([np.zeros(-offset), audio])
+            n = len(list(self.calibration_dir.glob(f"{run['key']}_*.npz")))
+            # Written whole under a temporary name, then renamed: a crash leaves no torn file.
+            partial = self.calibration_dir / f"{run['key']}_{n}.tmp"
+            with open(partial, "wb") as stream:
+                np.savez(
+                    stream,
+                    audio=aligned.astype(np.float32),
+                    sample_rate=fs,
+                    bin_times=run["bin_times"],
+                    until=run["until"],
+                )
+                stream.flush()
+                os.fsync(stream.fileno())
+            partial.rename(self.calibration_dir / f"{run['key']}_{n}.npz")
+        self._runs.remove(run)
+
+    def _publish(self, run, onset: float, score: float) -> None:
+        onset_ns = run["start_ns"] + int(round(onset * 1e9))
+        nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
+        q, qd, qdd = (x[0] for x in sample(run["trajectory"], [onset]))
+        event = slip_event_msg(
+            robot_tray_motion(self.robot, q, qd, qdd),
+            nearest[0] if nearest else onset_ns,
+            onset_ns,
+            nearest[1] if nearest else None,
+            self.object,
+            score,
+        )
+        self._event_pub.publish(event)
+        self._counts["slip_events"] += 1
+        self.get_logger().info(
+            f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}"
+        )
+
+
+def main(args=None):
+    run_node(SlipDetectorNode, args)
+
+
+if __name__ == "__main__":
+    main()
