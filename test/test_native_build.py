@@ -1,8 +1,9 @@
-"""The native ROS path: `colcon build --paths <repo> <repo>/msg_defs`, then the installed node runs.
+"""The native ROS path: `colcon build --paths <repo> <repo>/msg_defs/*`, then the installed node runs.
 
 Here the venv (ROS 2 Jazzy from wheels) serves as the underlay that /opt/ros/jazzy is on
-Ubuntu. The test builds both packages with colcon, checks that node executables land in
-lib/tray_transport (where `ros2 run` looks), and starts one from the install space.
+Ubuntu. The test builds the packages with colcon, checks that node executables land in
+lib/tray_transport (where `ros2 run` looks), that the venv-only stand-ins for control_msgs and
+tf2_msgs are not built over the underlay's, and starts a node from the install space.
 """
 
 import os
@@ -27,7 +28,7 @@ def colcon_install(tmp_path_factory):
     workspace = tmp_path_factory.mktemp("colcon_ws")
     env = dict(os.environ, AMENT_PREFIX_PATH=str(VENV), CMAKE_PREFIX_PATH=str(VENV), PATH=f"{VENV / 'bin'}:{os.environ['PATH']}")
     result = subprocess.run(
-        [str(colcon), "build", "--paths", str(REPO), str(REPO / "msg_defs"),
+        [str(colcon), "build", "--paths", str(REPO), *(str(p) for p in sorted((REPO / "msg_defs").iterdir())),
          "--cmake-args", f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"],
         cwd=workspace, env=env, capture_output=True, text=True, timeout=600,
     )
@@ -43,6 +44,14 @@ def test_colcon_installs_the_node_executables_under_lib_tray_transport(colcon_in
     assert (share / "ament_index" / "resource_index" / "packages" / "tray_transport").exists()
     assert (share / "tray_transport" / "config" / "ur5e.yaml").exists()
     assert (colcon_install / "tray_transport_interfaces" / "share" / "tray_transport_interfaces" / "package.xml").exists()
+
+
+def test_colcon_leaves_the_venv_only_stand_ins_to_the_underlay(colcon_install):
+    """msg_defs/control_msgs and msg_defs/tf2_msgs hold COLCON_IGNORE: a native install's real packages win."""
+    assert (REPO / "msg_defs" / "control_msgs" / "package.xml").exists()
+    assert (REPO / "msg_defs" / "tf2_msgs" / "package.xml").exists()
+    built = sorted(p.name for p in colcon_install.iterdir() if (p / "share" / p.name / "package.xml").exists())
+    assert built == ["tray_transport", "tray_transport_interfaces"]
 
 
 def test_installed_node_runs_from_the_install_space(colcon_install, monkeypatch):
