@@ -3,13 +3,14 @@
 <package format="3">
   <name>tray_transport_interfaces</name>
   <version>0.1.0</version>
-  <description>Messages and services of tray_transport: objects on the tray, contact-microphone audio, slip events, friction models and the transport planning service.</description>
+  <description>Messages, services and actions of tray_transport: objects on the tray, contact-microphone audio, slip events, friction models, the transport planning service and the transport execution action.</description>
   <maintainer email="tray-transport@example.com">tray_transport developers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>action_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
