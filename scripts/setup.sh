@@ -76,6 +76,7 @@ for package in "${interface_packages[@]}"; do
   package_hash=$(inputs_hash $(cd "$repo" && find "msg_defs/$package" msg_defs/cmake -type f | sort) requirements.txt)
   up_to_date "interfaces_$package" "$package_hash" && continue
   say "building $package from msg_defs/$package into $venv"
+  rm -f "$stamps/interfaces_$package"  # a build that fails half-way through install is redone next time
   ( build_interface_package "$package" && mark_done "interfaces_$package" "$package_hash" ) &
   interface_builds[$package]=$!
 done

@@ -19,11 +19,12 @@ rosbags carries for ROS 2 Jazzy (checked below).
 """
 
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
 import pytest
-from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from control_msgs.action import FollowJointTrajectory
 from control_msgs.msg import JointTolerance
 from rclpy.action import ActionServer
@@ -84,10 +85,12 @@ STAND_INS = ("control_msgs", "tf2_msgs")
 
 
 def installed_share(package: str) -> Path:
-    try:
-        return Path(get_package_share_directory(package))
-    except PackageNotFoundError:
-        pytest.fail(f"{package} is not installed: run scripts/setup.sh (it builds msg_defs/{package})")
+    """share/<package> of the first prefix on AMENT_PREFIX_PATH (when set) or of the venv that has it."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
+    for prefix in prefixes:
+        if (Path(prefix) / "share" / package / "package.xml").exists():
+            return Path(prefix) / "share" / package
+    pytest.fail(f"{package} is not installed in {prefixes}: run scripts/setup.sh (it builds msg_defs/{package})")
 
 
 def installed_hashes(package: str) -> dict[str, str]:
