@@ -52,7 +52,7 @@ fi
 # folder holds COLCON_IGNORE, so colcon never builds it over the real package, and here it is
 # skipped where the venv has a real package of its name (a registry wheel, should one appear).
 # The packages depend on the wheels' packages only, not on one another, so they are configured
-# and built side by side; each has its own stamp, and only those whose inputs changed are rebuilt.
+# and built side by side. One stamp covers all of msg_defs/: a change rebuilds every package.
 interface_packages=(tray_transport_interfaces control_msgs tf2_msgs)
 real_package_in_venv() {  # whether the venv has a package $1 that is not a stand-in from msg_defs/
   [ -e "$venv/share/ament_index/resource_index/packages/$1" ] \
@@ -67,24 +67,26 @@ build_interface_package() {  # $1: package folder under msg_defs/; logs in build
   make -j"$(nproc)" > make.log 2>&1 || { tail -50 make.log; return 1; }
   make install > install.log 2>&1 || { tail -50 install.log; return 1; }
 }
-declare -A interface_builds=()
-for package in "${interface_packages[@]}"; do
-  if [ -f "$repo/msg_defs/$package/COLCON_IGNORE" ] && real_package_in_venv "$package"; then
-    say "using the $package installed in $venv (not building the stand-in msg_defs/$package)"
-    continue
-  fi
-  package_hash=$(inputs_hash $(cd "$repo" && find "msg_defs/$package" msg_defs/cmake -type f | sort) requirements.txt)
-  up_to_date "interfaces_$package" "$package_hash" && continue
-  say "building $package from msg_defs/$package into $venv"
-  rm -f "$stamps/interfaces_$package"  # a build that fails half-way through install is redone next time
-  ( build_interface_package "$package" && mark_done "interfaces_$package" "$package_hash" ) &
-  interface_builds[$package]=$!
-done
-failed=()
-for package in "${!interface_builds[@]}"; do
-  wait "${interface_builds[$package]}" || failed+=("$package")
-done
-[ ${#failed[@]} -eq 0 ] || { say "building ${failed[*]} failed (logs in $repo/build/<package>/)"; exit 1; }
+msg_hash=$(inputs_hash $(cd "$repo" && find msg_defs -type f | sort) requirements.txt)
+if ! up_to_date interfaces "$msg_hash"; then
+  rm -f "$stamps/interfaces"  # a build that fails half-way through its install is redone next time
+  declare -A interface_builds=()
+  for package in "${interface_packages[@]}"; do
+    if [ -f "$repo/msg_defs/$package/COLCON_IGNORE" ] && real_package_in_venv "$package"; then
+      say "using the $package installed in $venv (not building the stand-in msg_defs/$package)"
+      continue
+    fi
+    say "building $package from msg_defs/$package into $venv"
+    build_interface_package "$package" &
+    interface_builds[$package]=$!
+  done
+  failed=()
+  for package in "${!interface_builds[@]}"; do
+    wait "${interface_builds[$package]}" || failed+=("$package")
+  done
+  [ ${#failed[@]} -eq 0 ] || { say "building ${failed[*]} failed (logs in $repo/build/<package>/)"; exit 1; }
+  mark_done interfaces "$msg_hash"
+fi
 
 # 4. This package, editable -------------------------------------------------------------
 pkg_hash=$(inputs_hash setup.py setup.cfg package.xml)
@@ -103,6 +105,7 @@ for executable in "$venv/lib/tray_transport"/*; do
 done
 [ -x "$venv/bin/tray-transport" ] || { say "no executable $venv/bin/tray-transport"; exit 1; }
 
-"$venv/bin/python" -c "import rclpy, pinocchio, proxsuite, tray_transport_interfaces.srv, tray_transport_interfaces.action, control_msgs.action, tf2_msgs.msg, tray_transport" \
+"$venv/bin/python" -c "import rclpy, pinocchio, proxsuite, tray_transport, tray_transport_interfaces.srv
+import tray_transport_interfaces.action, control_msgs.action, tf2_msgs.msg" \
   || { say "import check failed"; exit 1; }
 say "ready: source $venv/bin/activate"

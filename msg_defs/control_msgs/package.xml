@@ -3,7 +3,10 @@
 <package format="3">
   <name>control_msgs</name>
   <version>5.8.0</version>
-  <description>Stand-in for ROS 2 Jazzy's control_msgs in a venv of the registry's ROS wheels, built by tray_transport's scripts/setup.sh: FollowJointTrajectory with JointTolerance and JointComponentTolerance, field for field as in control_msgs 5.8.0 (same type hashes). Only these three interfaces; a native install uses the real package.</description>
+  <description>Stand-in for ROS 2 Jazzy's control_msgs in a venv of the registry's ROS wheels, built by
+    tray_transport's scripts/setup.sh: FollowJointTrajectory with JointTolerance and JointComponentTolerance,
+    field for field as in control_msgs 5.8.0 (same type hashes). Only these three interfaces; a native install
+    uses the real package.</description>
   <maintainer email="tray-transport@example.com">tray_transport developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -3,7 +3,9 @@
 <package format="3">
   <name>tf2_msgs</name>
   <version>0.36.4</version>
-  <description>Stand-in for ROS 2 Jazzy's tf2_msgs in a venv of the registry's ROS wheels, built by tray_transport's scripts/setup.sh: TFMessage (/tf, /tf_static), field for field as in tf2_msgs 0.36.4 (same type hash). Only this message; a native install uses the real package.</description>
+  <description>Stand-in for ROS 2 Jazzy's tf2_msgs in a venv of the registry's ROS wheels, built by
+    tray_transport's scripts/setup.sh: TFMessage (/tf, /tf_static), field for field as in tf2_msgs 0.36.4 (same
+    type hash). Only this message; a native install uses the real package.</description>
   <maintainer email="tray-transport@example.com">tray_transport developers</maintainer>
   <license>Apache-2.0</license>
 

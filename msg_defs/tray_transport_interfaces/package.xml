@@ -3,7 +3,8 @@
 <package format="3">
   <name>tray_transport_interfaces</name>
   <version>0.1.0</version>
-  <description>Messages, services and actions of tray_transport: objects on the tray, contact-microphone audio, slip events, friction models, the transport planning service and the transport execution action.</description>
+  <description>Messages, services and actions of tray_transport: objects on the tray, contact-microphone
+    audio, slip events, friction models, the transport planning service and the transport execution action.</description>
   <maintainer email="tray-transport@example.com">tray_transport developers</maintainer>
   <license>Apache-2.0</license>
 
