@@ -3,7 +3,7 @@
 `BagRecorder(path)` writes one rosbag2 bag with mcap storage: topics added with their ROS type
 name ("tray_transport_interfaces/msg/AudioChunk", "sensor_msgs/msg/JointState", ...), messages
 written as the CDR bytes that `rclpy.serialization.serialize_message` produces. The project's
-own types are registered from msg_defs/msg/*.msg into a ROS 2 Jazzy typestore, so the bag
+own types are registered from msg_defs/tray_transport_interfaces/msg/*.msg into a ROS 2 Jazzy typestore, so the bag
 carries their definitions and hashes and plays back with `ros2 bag play`.
 
 What survives a crash: rosbags buffers each mcap chunk (up to 1 MiB) in memory and writes the
@@ -65,8 +65,8 @@ SENSOR_DATA_QOS = _qos(QosReliability.BEST_EFFORT, 5)  # rclpy's qos_profile_sen
 
 
 def msg_defs_dir() -> Path:
-    """The .msg files of tray_transport_interfaces: msg_defs/msg of the source tree, else the installed share."""
-    source = PACKAGE_ROOT.parent / "msg_defs" / "msg"
+    """The .msg files of tray_transport_interfaces: msg_defs/tray_transport_interfaces/msg of the source tree, else the installed share."""
+    source = PACKAGE_ROOT.parent / "msg_defs" / "tray_transport_interfaces" / "msg"
     if (source / "AudioChunk.msg").exists():
         return source
     from ament_index_python.packages import get_package_share_directory

@@ -1,18 +1,20 @@
 <?xml version="1.0"?>
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
-  <name>tray_transport_interfaces</name>
-  <version>0.1.0</version>
-  <description>Messages and services of tray_transport: objects on the tray, contact-microphone audio, slip events, friction models and the transport planning service.</description>
+  <name>control_msgs</name>
+  <version>5.8.0</version>
+  <description>Stand-in for ROS 2 Jazzy's control_msgs in a venv of the registry's ROS wheels, built by
+    tray_transport's scripts/setup.sh: FollowJointTrajectory with JointTolerance and JointComponentTolerance,
+    field for field as in control_msgs 5.8.0 (same type hashes). Only these three interfaces; a native install
+    uses the real package.</description>
   <maintainer email="tray-transport@example.com">tray_transport developers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>action_msgs</depend>
   <depend>builtin_interfaces</depend>
-  <depend>geometry_msgs</depend>
-  <depend>sensor_msgs</depend>
   <depend>std_msgs</depend>
   <depend>trajectory_msgs</depend>
 
@@ -21,5 +23,6 @@
 
   <export>
     <build_type>ament_cmake</build_type>
+    <tray_transport_stand_in/>
   </export>
 </package>
