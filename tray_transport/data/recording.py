@@ -65,7 +65,7 @@ SENSOR_DATA_QOS = _qos(QosReliability.BEST_EFFORT, 5)  # rclpy's qos_profile_sen
 
 
 def msg_defs_dir() -> Path:
-    """The .msg files of tray_transport_interfaces: msg_defs/tray_transport_interfaces/msg of the source tree, else the installed share."""
+    """The .msg files of tray_transport_interfaces: in the source tree's msg_defs/, else the installed share."""
     source = PACKAGE_ROOT.parent / "msg_defs" / "tray_transport_interfaces" / "msg"
     if (source / "AudioChunk.msg").exists():
         return source
