@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.action import ExecuteTransport
 from tray_transport_interfaces.msg import SlipEvent, TransportObject, TrayObjects
 
-from tray_transport.nodes.driver_client import spin_in_background
+from tray_transport.ros.driver_client import spin_in_background
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "msg_defs" / "tray_transport_interfaces" / "msg"
 
