@@ -44,7 +44,7 @@ from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
 from tray_transport.model.trajectory import sample  # noqa: E402
 from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel, friction_margin  # noqa: E402
 from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
+from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "planner.json"
 START, GOAL = np.array([0.75, 0.30, 0.20]), np.array([0.15, 0.80, 0.20])

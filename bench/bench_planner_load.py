@@ -105,7 +105,7 @@ def reference_durations() -> dict[float, float]:
     from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
     from tray_transport.model.objects import TransportedObject
     from tray_transport.model.robot import TrayRobot, level_tray_pose
-    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+    from tray_transport.planning import PlannerSettings, TransportPlanner
     from tray_transport.planning.request import TransportRequest, build_problem
     from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 

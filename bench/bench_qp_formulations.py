@@ -31,12 +31,40 @@ from tray_transport.model.objects import TransportedObject  # noqa: E402
 from tray_transport.model.robot import TrayRobot, level_tray_pose  # noqa: E402
 from tray_transport.physics.friction import FrictionModel, friction_constraints  # noqa: E402
 from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
-from tray_transport.planning.planner import TransportPlanner, TransportProblem, _FixedStepSQP  # noqa: E402
+from tray_transport.planning import TransportPlanner, TransportProblem  # noqa: E402
+from tray_transport.planning.constraints import StepConstraints  # noqa: E402
+from tray_transport.planning.fixed_step_sqp import FixedStepSQP  # noqa: E402
+from tray_transport.planning.verification import Verification  # noqa: E402
+from tray_transport.planning.working_set_qp import WorkingSetQP  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "qp_formulations.json"
 
 
-def condensed_cost(sqp: _FixedStepSQP, u: np.ndarray):
+class SQPView:
+    """The planner's SQP at one t_step (its constraints, limits and objective) under one set of names."""
+
+    def __init__(self, planner: TransportPlanner, problem: TransportProblem, q_start, q_goal, t_step: float):
+        settings = planner.settings
+        self.planner, self.robot, self.q_goal = planner, planner.robot, q_goal
+        self.constraints = StepConstraints(planner.robot, settings, problem, q_start, q_goal, t_step)
+        verify = Verification(planner.robot, settings, problem, q_start)
+        self.sqp = FixedStepSQP(self.constraints, WorkingSetQP(settings), verify, [])
+
+    def __getattr__(self, name):
+        for part in (self.constraints, self.constraints.limits, self.sqp):
+            if hasattr(part, name):
+                return getattr(part, name)
+        raise AttributeError(name)
+
+    def _rows(self, u):
+        rows = self.constraints.rows(u)
+        return rows.matrix, rows.low, rows.high, rows.unit
+
+    def _states(self, u):
+        return self.constraints.states(u)
+
+
+def condensed_cost(sqp: SQPView, u: np.ndarray):
     n_u = sqp.n_u
     hessian = np.zeros((n_u + 1, n_u + 1))
     hessian[:n_u, :n_u] = sqp.hessian_jerk + sqp.settings.proximal_weight * sqp.proximal_metric
@@ -47,7 +75,7 @@ def condensed_cost(sqp: _FixedStepSQP, u: np.ndarray):
     return hessian, gradient
 
 
-def condensed_qp(sqp: _FixedStepSQP, u: np.ndarray):
+def condensed_qp(sqp: SQPView, u: np.ndarray):
     rows, low, high, unit = sqp._rows(u)
     hessian, gradient = condensed_cost(sqp, u)
     n_u = sqp.n_u
@@ -60,7 +88,7 @@ def condensed_qp(sqp: _FixedStepSQP, u: np.ndarray):
     return hessian, gradient, sqp.equality, sqp.equality_rhs, rows, low, high, None, working
 
 
-def full_state_qp(sqp: _FixedStepSQP, u: np.ndarray):
+def full_state_qp(sqp: SQPView, u: np.ndarray):
     """The same QP over all states: z = [x_0..x_H (each [q, qd, qdd] of 6 joints), sigma].
 
     Integration and boundary states are equality rows; every inequality row reads only the
@@ -182,7 +210,7 @@ def full_state_qp(sqp: _FixedStepSQP, u: np.ndarray):
     return hessian, select.T @ gradient_c, np.vstack(equality), np.concatenate(rhs), matrix, low, high, select, working
 
 
-def null_space(problem, sqp: _FixedStepSQP):
+def null_space(problem, sqp: SQPView):
     """The condensed problem in the goal rows' null space (w = w_goal + Z y), no equalities: the planner's form."""
     hessian, gradient, _, _, rows, low, high = problem[:7]
     n_u, basis = sqp.n_u, sqp.null_basis
@@ -251,7 +279,7 @@ def main() -> dict:
         q_start, q_goal, [TransportedObject("cube", (0.0, 0.0, 0.025), 0.21)], FrictionModel.coulomb()
     )
     plan = planner.plan(problem)
-    sqp = _FixedStepSQP(planner, problem, q_start, q_goal, plan.t_step, [])
+    sqp = SQPView(planner, problem, q_start, q_goal, plan.t_step)
     u = plan.accelerations[1:-1]
     condensed = condensed_qp(sqp, u)
     full = full_state_qp(sqp, u)

@@ -21,7 +21,7 @@ from tray_transport.learning.friction_intake import (
     read_weights,
 )
 from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 
 SPEEDS = np.linspace(0.0, 1.5, 16)
 

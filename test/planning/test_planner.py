@@ -10,7 +10,7 @@ from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import sample, validate
 from tray_transport.physics.friction import FrictionModel, friction_margin
 from tray_transport.physics.inertial import inertial_kinematics
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 
 START, GOAL = (0.75, 0.30, 0.20), (0.15, 0.80, 0.20)
 CUBE = TransportedObject("cube", (0.0, 0.0, 0.025), 0.21, 0.05, "PLA")

@@ -16,12 +16,15 @@ import proxsuite
 import pytest
 import ruckig
 
-import tray_transport.planning.planner as planner_module
+import tray_transport.planning.constraints as constraints_module
+import tray_transport.planning.deadline as deadline_module
+import tray_transport.planning.verification as verification_module
+import tray_transport.planning.working_set_qp as qp_module
 from planning.test_planner import CUBE, GOAL, START, check_executed_motion
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.friction import FrictionModel
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem
 
 FOUR = [
     TransportedObject(f"object{i}", (0.08 * math.cos(a), 0.08 * math.sin(a), 0.025), 0.21)
@@ -88,7 +91,7 @@ def test_a_duration_just_above_the_bound_is_planned_not_refused(robot, endpoints
 
 # The wall clock ---------------------------------------------------------------------------------
 class TimedQPs:
-    """proxsuite for the planner module, with every QP's start and end (perf_counter, s) recorded."""
+    """proxsuite for the planner's QP module, with every QP's start and end (perf_counter, s) recorded."""
 
     def __init__(self):
         self.spans: list[list[float]] = []
@@ -128,7 +131,7 @@ def test_when_time_runs_out_the_best_verified_trajectory_is_returned_within_one_
     # A limit the task needs longer than: 40 % of what this machine took for it just now.
     limit = max(0.05, 0.4 * unlimited.planning_time)
     qps = TimedQPs()
-    monkeypatch.setattr(planner_module, "proxsuite", qps)
+    monkeypatch.setattr(qp_module, "proxsuite", qps)
     planner = TransportPlanner(robot, PlannerSettings(max_planning_time=limit))
     tolerance = planner.settings.horizon * planner.settings.t_step_tolerance
     overruns = []
@@ -168,7 +171,7 @@ UNIT_COST = {"qp": 0.010, "linearisation": 0.004, "check": 0.003}  # s of virtua
 
 
 class VirtualClock:
-    """time for the planner module: its perf_counter advances only in the units charged to it."""
+    """time for the planner's clock (planning.deadline): its perf_counter advances only in the units charged to it."""
 
     def __init__(self):
         self.now = 0.0
@@ -205,9 +208,9 @@ def virtual_clock(monkeypatch):
 
         return wrapper
 
-    monkeypatch.setattr(planner_module, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
+    monkeypatch.setattr(deadline_module, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
     monkeypatch.setattr(
-        planner_module,
+        qp_module,
         "proxsuite",
         types.SimpleNamespace(
             proxqp=types.SimpleNamespace(
@@ -217,9 +220,9 @@ def virtual_clock(monkeypatch):
             )
         ),
     )
-    linearisation = charged("linearisation", planner_module.friction_constraints)
-    monkeypatch.setattr(planner_module, "friction_constraints", linearisation)
-    monkeypatch.setattr(planner_module, "friction_margin", charged("check", planner_module.friction_margin))
+    linearisation = charged("linearisation", constraints_module.friction_constraints)
+    monkeypatch.setattr(constraints_module, "friction_constraints", linearisation)
+    monkeypatch.setattr(verification_module, "friction_margin", charged("check", verification_module.friction_margin))
     return clock
 
 

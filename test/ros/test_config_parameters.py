@@ -15,7 +15,7 @@ from rclpy.parameter import parameter_value_to_python
 
 from helpers.ros import NodeProcess
 from ros.test_trainer_node import call_service
-from tray_transport.planning.planner import PlannerSettings
+from tray_transport.planning import PlannerSettings
 from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.planner_node import PlannerNode
 

@@ -24,7 +24,7 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import minimum_jerk
 from tray_transport.physics.friction import FrictionModel
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 from tray_transport.ros.conversions import seconds_to_duration, trajectory_to_msg
 from tray_transport.ros.driver_client import DriverClient, get_node_parameter, wait_until
 

@@ -13,7 +13,7 @@ from helpers.ros import NodeProcess
 from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 from tray_transport.ros.driver_client import DriverClient, wait_until
 
 FS = 44100

@@ -17,7 +17,7 @@ from helpers.ros import NodeProcess
 from ros.test_planner_node import call, paper_request
 from tray_transport.learning.alpha_model import train_alpha
 from tray_transport.physics.friction import MAX_CURVE_POINTS
-from tray_transport.planning.planner import PlannerSettings
+from tray_transport.planning import PlannerSettings
 from tray_transport.resources import CONFIG_DIR
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -5,7 +5,7 @@ import pytest
 
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import VibrationModel
 from tray_transport.sim.workcell import WorkcellSimulation

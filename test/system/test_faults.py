@@ -36,7 +36,7 @@ from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.friction import FrictionModel
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem
 from tray_transport.resources import CONFIG_DIR
 from tray_transport.ros.driver_client import DriverClient
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos

@@ -47,7 +47,7 @@ def _cmd_plan(args) -> int:
     from tray_transport.model.objects import TransportedObject
     from tray_transport.model.robot import TrayRobot, level_tray_pose
     from tray_transport.physics.friction import FrictionModel
-    from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+    from tray_transport.planning import PlannerSettings, TransportPlanner
     from tray_transport.planning.request import RequestError, TransportRequest, build_problem
 
     robot = TrayRobot.from_config_file(args.config)
@@ -236,7 +236,7 @@ def _ros_topic_name(text: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of `tray-transport` and its subcommands (each names its handler as `run`)."""
-    from tray_transport.planning.planner import PlannerSettings
+    from tray_transport.planning import PlannerSettings
     from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID, DEFAULT_ROBOT_CONFIG, DEFAULT_URDF
 
     parser = argparse.ArgumentParser(prog="tray-transport", description=__doc__)

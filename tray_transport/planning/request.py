@@ -17,7 +17,7 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import FRAMES, TrayRobot, UnreachablePose
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, sample
 from tray_transport.physics.friction import FrictionModel, friction_margin
-from tray_transport.planning.planner import TransportProblem
+from tray_transport.planning.problem import TransportProblem
 
 MAX_OBJECTS = 32  # each object adds 2 constraints per point; more is not a tray of objects
 MAX_DURATION = 60.0  # s

@@ -46,7 +46,7 @@ from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
 from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.friction import MAX_CURVE_POINTS, FrictionModel, SampledFrictionScale
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner
+from tray_transport.planning import PlannerSettings, TransportPlanner
 from tray_transport.planning.request import RequestError, TransportRequest, build_problem, pose_from_position_quaternion
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
