@@ -20,7 +20,7 @@ iterations and search steps, the duration against TOPP-RA's and against the leve
 2 sqrt(d / (mu_min g)), and an independent check of what the controller executes (the JTC's
 quintic through the returned points from the start at rest, sampled at 500 Hz: exact Coulomb
 margin and a.n of every object, joint position / velocity / acceleration limits with
-`trajectory.check_motion`, endpoints against the requested poses, tray tilt at both ends).
+`trajectory.check_motion`, acceleration and jerk to 1e-4 of their limits, endpoints against the requested poses, tray tilt at both ends).
 The load average is recorded per task. BLAS runs on one thread, as in planner_node.
 
 Summary per planner over the time-optimal general tasks: median / p90 / p95 / max of the
@@ -79,6 +79,9 @@ POLYGON_SIDES = 16  # the friction cone as an inscribed polygon for TOPP-RA
 LINE_IK_MAX_STEP = 0.3  # rad between consecutive grid points: more is a jump between IK branches
 FIXED_DURATION_FACTOR = 1.2  # fixed-duration variants: this times TOPP-RA's duration of the task
 CHECK_RATE = 500.0  # Hz
+# The planner meets its acceleration and jerk rows to its QP's tolerance (1e-5 of the limit in its
+# scaled variables): those limits are checked to 1e-4 of the limit, positions and velocities exactly.
+LIMIT_TOLERANCE = 1e-4
 NEAR_BASE = 0.25  # m: a line passing closer than this to the base z axis counts as near the base
 
 
@@ -324,7 +327,7 @@ def independent_check(robot: TrayRobot, settings, task: Task, problem, plan) -> 
     try:
         validate(executed, robot.joint_names)
         check_motion(executed, robot.lower, robot.upper, robot.velocity_limit * settings.velocity_scale,
-                     np.full(len(robot.joint_names), settings.acceleration_limit + 1e-6))
+                     np.full(len(robot.joint_names), settings.acceleration_limit * (1.0 + LIMIT_TOLERANCE)))
         report["joint_limits"] = "ok"
     except TrajectoryRejected as error:
         report["joint_limits"] = str(error)
@@ -340,14 +343,15 @@ def independent_check(robot: TrayRobot, settings, task: Task, problem, plan) -> 
     report["end_rotation_error"] = max(e[1] for e in end_errors)
     report["end_velocity_max"] = float(np.abs(qd[-1]).max())
     report["violations"] = (report.get("friction_violations") or 0) + (report.get("lift_off_violations") or 0) + int(
-        report["joint_limits"] != "ok") + int(report["max_jerk_over_limit"] > 1.0 + 1e-6) + int(
+        report["joint_limits"] != "ok") + int(report["max_jerk_over_limit"] > 1.0 + LIMIT_TOLERANCE) + int(
         report["end_position_error_m"] > 1e-6 or report["end_rotation_error"] > 1e-6)
     return report
 
 
 # Running ----------------------------------------------------------------------------------------
 def load_planner_module(spec: str):
-    """A planner module by dotted name or by file path; it must provide TransportPlanner and PlannerSettings."""
+    """A planner module by dotted name or by file path (MODULE[:FACTORY]); it provides TransportPlanner."""
+    spec = spec.split(":")[0]
     if spec.endswith(".py"):
         path = Path(spec).resolve()
         module_spec = importlib.util.spec_from_file_location(f"bench_planner_{path.stem}", path)
@@ -356,6 +360,14 @@ def load_planner_module(spec: str):
         module_spec.loader.exec_module(module)
         return module
     return importlib.import_module(spec)
+
+
+def make_planner(spec: str, robot: TrayRobot):
+    """MODULE: MODULE.TransportPlanner(robot, MODULE.PlannerSettings()); MODULE:FACTORY: MODULE.FACTORY(robot)."""
+    module = load_planner_module(spec)
+    if ":" in spec:
+        return getattr(module, spec.split(":", 1)[1])(robot)
+    return module.TransportPlanner(robot, module.PlannerSettings())
 
 
 def solve(planner, problem) -> tuple[object, float, float]:
@@ -471,8 +483,9 @@ def machine() -> dict:
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planner", action="append", default=None,
-                        help="planner module (dotted name or .py file) with TransportPlanner and PlannerSettings; "
-                             "repeat to compare, the first is the baseline (default tray_transport.planner)")
+                        help="MODULE (dotted name or .py file; its TransportPlanner with its default PlannerSettings) "
+                             "or MODULE:FACTORY (FACTORY(robot) makes the planner); repeat to compare side by side, "
+                             "the first is the baseline (default tray_transport.planner)")
     parser.add_argument("--tasks", type=int, default=40, help="general tasks (seeded)")
     parser.add_argument("--seed", type=int, default=18)
     parser.add_argument("--repeats", type=int, default=3, help="solves per task and solver, interleaved")
@@ -494,12 +507,12 @@ def main(argv=None) -> dict:
     tasks, rejected = general_tasks(robot, args.tasks, args.seed)
     tasks += paper_tasks()
     generation = time.perf_counter() - generation
-    modules = {spec: load_planner_module(spec) for spec in planner_specs}
-    planners = {spec: module.TransportPlanner(robot, module.PlannerSettings()) for spec, module in modules.items()}
+    planners = {spec: make_planner(spec, robot) for spec in planner_specs}
     settings = planners[planner_specs[0]].settings
 
     hogs = []
     started = time.time()
+    load_at_start = [round(x, 2) for x in os.getloadavg()]
     if args.background_load:
         context = multiprocessing.get_context("spawn")
         hogs = [context.Process(target=_burn, args=(started + 24 * 3600,), daemon=True)
@@ -545,7 +558,7 @@ def main(argv=None) -> dict:
         "git": git_head(),
         "machine": machine(),
         "background_load_processes": args.background_load,
-        "load_average_1_5_15_min": {"start": None, "end": [round(x, 2) for x in os.getloadavg()]},
+        "load_average_1_5_15_min": {"start": load_at_start, "end": [round(x, 2) for x in os.getloadavg()]},
         "planners": planner_specs,
         "baseline": planner_specs[0],
         "task_generation": {"seed": args.seed, "tasks": args.tasks, "rejected_candidates": rejected,
@@ -641,7 +654,7 @@ def _line(record: dict) -> str:
              f"{1e3 * record['toppra']['wall_median_s']:5.1f} ms load={record['load_average_1min'][0]:.1f}"]
     for name, entry in record["planners"].items():
         s = entry["solves"][-1]
-        parts.append(f"  [{Path(name).stem.split('.')[-1]}] {entry['duration_s'] or float('nan'):.4f} s "
+        parts.append(f"  [{name.split('.')[-1]}] {entry['duration_s'] or float('nan'):.4f} s "
                      f"{entry['wall_median_s']:.3f} s wall ({entry['wall_median_s'] / record['toppra']['wall_median_s']:.0f}x) "
                      f"qp={s['qp_solves']} it={s['sqp_iterations']} steps={s['search_steps']} "
                      f"viol={s['check']['violations'] if s['check'] else '-'}"

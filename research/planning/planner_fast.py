@@ -74,6 +74,7 @@ from tray_transport.friction import (
     friction_margin,
     inertial_kinematics,
 )
+from research.planning import friction_rows
 from tray_transport.robot import TrayRobot
 from tray_transport.trajectory import JointTrajectoryData
 
@@ -165,6 +166,35 @@ class PlannerSettings:
         self.line_search_fractions = tuple(float(f) for f in self.line_search_fractions)
         if not self.line_search_fractions or not all(0.0 < f <= 1.0 for f in self.line_search_fractions):
             raise ValueError(f"line_search_fractions must be fractions in (0, 1], got {self.line_search_fractions}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FastOptions:
+    """The prototype's changes, each switchable to measure its effect (research only; not settings).
+
+    qp_max_iter: ProxSuite's iteration cap; every QP that converged on the benchmark took < 100
+    iterations, and every one that reached 100 ran on to the cap of 1000 and failed.
+    project_initial_guess: the minimum-jerk guess is projected onto the goal and rest rows
+    (w = w_goal + Z Z' (w - w_goal)), so that a guess already feasible needs no QP.
+    safe_upper_bracket: the search starts at the shortest t_step (a geometric scan from the
+    joint-limit bound) at which the projected guess meets every constraint at the constraint
+    points, instead of at initial_t_step; initial_t_step stays the fallback.
+    lean_friction_rows: the friction rows, their Jacobians and the line search's values by
+    research.planning.friction_rows (in the tray's axes; equal to friction.py's to ~1e-15).
+    cached_point_maps: the state maps of the constraint points at t_step = 1 s are cached per
+    point set and scaled (positions t^2, velocities t), instead of rebuilt at every t_step.
+    """
+
+    qp_max_iter: int = 100
+    project_initial_guess: bool = True
+    safe_upper_bracket: bool = False
+    safe_scan_factor: float = 1.25
+    cached_point_maps: bool = True
+    lean_friction_rows: bool = True
+
+
+BASELINE_OPTIONS = FastOptions(qp_max_iter=1000, project_initial_guess=False, safe_upper_bracket=False,
+                               cached_point_maps=False, lean_friction_rows=False)
 
 
 @dataclasses.dataclass
@@ -318,9 +348,12 @@ class _UnitStep:
 
 
 class TransportPlanner:
-    def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None):
+    def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None,
+                 options: FastOptions | None = None):
         self.robot = robot or TrayRobot()
         self.settings = settings or PlannerSettings()
+        self.options = options or FastOptions()
+        self._point_map_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.n_joints = len(self.robot.joint_names)
         self._multipliers = None  # inequality multipliers of the last QP solved
         self._unit_step_cache = None
@@ -359,10 +392,13 @@ class TransportPlanner:
         totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
         horizon = settings.horizon
 
-        def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
+        def attempt(t_step: float, warm: np.ndarray | None, initial: bool = False) -> _Outcome:
             if time.perf_counter() > deadline:
                 return _Outcome(False, None, _TIME_LIMIT, 0, 0)
-            outcome = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points).run(warm, deadline)
+            sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
+            if initial and self.options.project_initial_guess:
+                warm = sqp.project(warm)
+            outcome = sqp.run(warm, deadline)
             totals["iterations"] += outcome.iterations
             totals["qp_solves"] += outcome.qp_solves
             totals["steps"] += 1
@@ -403,12 +439,22 @@ class TransportPlanner:
             # The requested duration straight from the initial guess; near the fastest possible
             # duration that SQP may not find a feasible point, and the search below shrinks to
             # it from a feasible longer trajectory instead (the paper: "stop shrinking there").
-            outcome = attempt(target, self._initial_guess(q_start, q_goal, target))
+            outcome = attempt(target, self._initial_guess(q_start, q_goal, target), initial=True)
             if outcome.feasible or target >= settings.initial_t_step or outcome.reason == _TIME_LIMIT:
                 return self._requested(result, problem.duration, target, outcome, time_limit, bound)
 
         high = settings.initial_t_step
-        best = attempt(high, self._initial_guess(q_start, q_goal, high))
+        best = None
+        if self.options.safe_upper_bracket:
+            safe = self._safe_upper_t_step(problem, q_start, q_goal, bound / horizon, extra_points, deadline)
+            if safe is not None:
+                best = attempt(safe, self._initial_guess(q_start, q_goal, safe), initial=True)
+                if best.feasible:
+                    high = safe
+                elif best.reason == _TIME_LIMIT:
+                    return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
+        if best is None or not best.feasible:
+            best = attempt(high, self._initial_guess(q_start, q_goal, high), initial=True)
         if not best.feasible:
             if best.reason == _TIME_LIMIT:
                 return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
@@ -496,6 +542,33 @@ class TransportPlanner:
         if otg.calculate(params, trajectory) not in (ruckig.Result.Working, ruckig.Result.Finished):
             return 0.0
         return float(max(trajectory.independent_min_durations))
+
+    def _safe_upper_t_step(self, problem, q_start, q_goal, bound_step, extra_points, deadline) -> float | None:
+        """The shortest t_step of a geometric scan up from the joint-limit bound at which the projected
+        minimum-jerk guess meets every constraint at the constraint points; None if none up to initial_t_step."""
+        settings, factor = self.settings, self.options.safe_scan_factor
+        t_step = max(bound_step, 1e-3)
+        while t_step < settings.initial_t_step:
+            if time.perf_counter() > deadline:
+                return None
+            sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
+            if sqp.guess_is_feasible(sqp.project(self._initial_guess(q_start, q_goal, t_step))):
+                return t_step
+            t_step *= factor
+        return None
+
+    def _unit_point_maps(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Eq, Ev, Ea) of `_Grid.at` at t_step = 1 s for these points (read-only, cached per point set)."""
+        key = points.tobytes()
+        maps = self._point_map_cache.get(key)
+        if maps is None:
+            if len(self._point_map_cache) > 64:
+                self._point_map_cache.clear()
+            maps = _Grid(self.settings.horizon, 1.0).at(points)
+            for array in maps:
+                array.flags.writeable = False
+            self._point_map_cache[key] = maps
+        return maps
 
     def _unit_step(self) -> _UnitStep:
         """The t_step-independent matrices of the SQP, cached per horizon and limits."""
@@ -609,7 +682,11 @@ class _FixedStepSQP:
         points = np.unique(np.concatenate([self.base_points, self.extra_points]))
         self.points = points[(points > 0.0) & (points < self.horizon)]
         count = len(self.points)
-        self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
+        if self.planner.options.cached_point_maps:
+            unit_q, unit_v, unit_a = self.planner._unit_point_maps(self.points)
+            self.eq_map, self.ev_map, self.ea_map = self.t**2 * unit_q, self.t * unit_v, unit_a
+        else:
+            self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
         self.state_maps = np.stack([self.eq_map, self.ev_map, self.ea_map], axis=2)  # (P, K, 3)
@@ -655,6 +732,8 @@ class _FixedStepSQP:
         """(cone h, normal s) at the points, each (P, m); None without objects."""
         if not self.objects:
             return None
+        if self.planner.options.lean_friction_rows:
+            return friction_rows.values(self.robot, *self._states(u), self.centroids, self.mu_s, self.problem.friction)
         kin = inertial_kinematics(self.robot, *self._states(u), self.centroids, derivatives=False)
         s, tangential_sq, mu, _ = contact_terms(kin, self.mu_s, self.problem.friction)
         return cone_function(s, tangential_sq, mu), s
@@ -690,16 +769,19 @@ class _FixedStepSQP:
         settings = self.settings
         n_linear = len(self.linear_low)
         kinds = []
-        if self.objects:
+        if self.objects and self.planner.options.lean_friction_rows:
+            cone, normal, d_cone, d_normal = friction_rows.rows(
+                self.robot, *self._states(u), self.centroids, self.mu_s, self.problem.friction
+            )
+            kinds = [(cone, d_cone, settings.friction_buffer), (normal, d_normal, settings.lift_off_epsilon)]
+        elif self.objects:
             kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
             cons = friction_constraints(kin, self.mu_s, self.problem.friction)
             kinds = [
-                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
+                (cons.cone, np.stack([cons.cone_dq, cons.cone_dqd, cons.cone_dqdd], axis=2), settings.friction_buffer),
                 (
                     cons.normal_acceleration,
-                    cons.normal_dq,
-                    cons.normal_dqd,
-                    cons.normal_dqdd,
+                    np.stack([cons.normal_dq, cons.normal_dqd, cons.normal_dqdd], axis=2),
                     settings.lift_off_epsilon,
                 ),
             ]
@@ -711,10 +793,10 @@ class _FixedStepSQP:
         low = np.empty(n_rows)
         low[:n_linear] = self.linear_low
         low[-1] = 0.0
-        for kind, (value, d_q, d_qd, d_qdd, target) in enumerate(kinds):
+        for kind, (value, derivative, target) in enumerate(kinds):
             start = n_linear + kind * n_per_kind
             # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
-            jacobian = (self.state_maps[:, None] @ np.stack([d_q, d_qd, d_qdd], axis=2)).reshape(-1, self.n_u)
+            jacobian = (self.state_maps[:, None] @ derivative).reshape(-1, self.n_u)
             matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
             low[start : start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
         high = low + _ONE_SIDED
@@ -766,7 +848,7 @@ class _FixedStepSQP:
             reduced_rows[:, n_reduced] = selected[:, n_u]
             qp = proxsuite.proxqp.dense.QP(n_reduced + 1, 0, int(working.sum()), False)
             qp.settings.eps_abs = self.settings.qp_eps_abs
-            qp.settings.max_iter = 1000
+            qp.settings.max_iter = self.planner.options.qp_max_iter
             qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
             qp.init(hessian, gradient, None, None, reduced_rows, low[working] - offset[working], high[working] - offset[working])
             if cold:
@@ -796,6 +878,16 @@ class _FixedStepSQP:
 
     def _out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
+
+    def project(self, u: np.ndarray) -> np.ndarray:
+        """u (K, 6) moved onto the goal and rest rows: the nearest point in the scaled accelerations w."""
+        w = u.ravel() / self.scale
+        w = self.w_goal + self.null_basis @ (self.null_basis.T @ (w - self.w_goal))
+        return (w * self.scale).reshape(self.k, self.n)
+
+    def guess_is_feasible(self, u: np.ndarray) -> bool:
+        """Whether u meets every constraint at the constraint points (no 500 Hz check)."""
+        return self._violation(self._values(u)) == 0.0 and self._meets_joint_rows(u)
 
     def run(self, warm, deadline) -> _Outcome:
         """The SQP from `warm` (K, 6) until feasible and verified at 500 Hz, judged infeasible, or `deadline`."""
@@ -933,3 +1025,45 @@ class _FixedStepSQP:
             self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
         )
         return (u, margin, normal) if ok else None
+
+
+def make_planner(robot, **changes) -> TransportPlanner:
+    """A prototype planner with these FastOptions changed (for bench --planner MODULE:FACTORY)."""
+    return TransportPlanner(robot, PlannerSettings(), dataclasses.replace(FastOptions(), **changes))
+
+
+def baseline(robot) -> TransportPlanner:
+    """The prototype with every change off: the planner as on main."""
+    return TransportPlanner(robot, PlannerSettings(), BASELINE_OPTIONS)
+
+
+
+def _only(settings_changes=None, **changes):
+    """A factory: the baseline with these FastOptions (and PlannerSettings) changed."""
+    def factory(robot):
+        settings = dataclasses.replace(PlannerSettings(), **(settings_changes or {}))
+        return TransportPlanner(robot, settings, dataclasses.replace(BASELINE_OPTIONS, **changes))
+    return factory
+
+
+only_qp_cap = _only(qp_max_iter=100)
+only_projection = _only(project_initial_guess=True)
+only_point_maps = _only(cached_point_maps=True)
+only_safe_bracket = _only(safe_upper_bracket=True)
+only_lean_rows = _only(lean_friction_rows=True)
+engineering = _only(qp_max_iter=100, cached_point_maps=True, lean_friction_rows=True)
+only_equilibration_1 = _only({"qp_equilibration_iterations": 1})
+only_equilibration_2 = _only({"qp_equilibration_iterations": 2})
+only_working_band_03 = _only({"working_band": 0.3})
+
+# The current planner under perturbations that change nothing but rounding-level details of its path:
+# how far its own time-optimal durations move (the noise floor of any per-task duration comparison).
+perturbed_start_up = _only({"initial_t_step": 0.2501})
+perturbed_start_down = _only({"initial_t_step": 0.2499})
+tighter_qp_tolerance = _only({"qp_eps_abs": 1e-6})
+
+_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True}
+engineering_tight_qp = _only({"qp_eps_abs": 1e-6}, **_ENGINEERING)
+engineering_safe_bracket = _only(safe_upper_bracket=True, **_ENGINEERING)
+engineering_safe_tight = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, **_ENGINEERING)
+engineering_all = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, project_initial_guess=True, **_ENGINEERING)

@@ -215,7 +215,7 @@ def main(argv=None) -> dict:
     else:
         tasks, _ = bench.general_tasks(robot, args.tasks, args.seed)
     module = bench.load_planner_module(args.planner)
-    planner = module.TransportPlanner(robot, module.PlannerSettings())
+    planner = bench.make_planner(args.planner, robot)
     problems = [build_problem(t.request(), robot, None, np.array(t.ik_seed), {}, None) for t in tasks]
 
     steps = []
