@@ -74,7 +74,7 @@ from tray_transport.friction import (
     friction_margin,
     inertial_kinematics,
 )
-from research.planning import friction_rows
+from research.planning import batched_kinematics, friction_rows
 from tray_transport.robot import TrayRobot
 from tray_transport.trajectory import JointTrajectoryData
 
@@ -179,6 +179,8 @@ class FastOptions:
     safe_upper_bracket: the search starts at the shortest t_step (a geometric scan from the
     joint-limit bound) at which the projected guess meets every constraint at the constraint
     points, instead of at initial_t_step; initial_t_step stays the fallback.
+    fast_verification: the 500 Hz check samples the piecewise cubic from the waypoint states and
+    evaluates the kinematics by research.planning.batched_kinematics (component-major arrays).
     lean_friction_rows: the friction rows, their Jacobians and the line search's values by
     research.planning.friction_rows (in the tray's axes; equal to friction.py's to ~1e-15).
     cached_point_maps: the state maps of the constraint points at t_step = 1 s are cached per
@@ -191,10 +193,63 @@ class FastOptions:
     safe_scan_factor: float = 1.25
     cached_point_maps: bool = True
     lean_friction_rows: bool = True
+    solution_cache: bool = False
+    fast_verification: bool = True
+    cache_bracket: float = 0.02
+
+
+@dataclasses.dataclass
+class _CachedPlan:
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    friction: str
+    mu_min: float
+    t_step: float
+    u: np.ndarray
+
+
+class SolutionCache:
+    """The last time-optimal plans (joint endpoints, t_step, free accelerations), for similar requests.
+
+    A workcell repeats similar transports: the nearest cached plan (same friction model; distance: the
+    largest joint change of start and goal, rad, plus 2 |ln(mu_min / mu_min')|; at most max_distance)
+    gives the next search its bracket and warm start. Only speed depends on it: every returned trajectory is still solved and verified
+    for its own request.
+    """
+
+    def __init__(self, size: int = 32, max_distance: float = 0.5):
+        self.size, self.max_distance = size, max_distance
+        self.plans: list[_CachedPlan] = []
+
+    @staticmethod
+    def _key(problem) -> tuple[str, float]:
+        mu_min = min((o.mu_s for o in problem.objects), default=1.0)
+        return ("none" if problem.friction is None else problem.friction.name, mu_min)
+
+    def nearest(self, q_start, q_goal, problem) -> _CachedPlan | None:
+        friction, mu_min = self._key(problem)
+        best, best_distance = None, self.max_distance
+        for plan in reversed(self.plans):
+            if plan.friction != friction:
+                continue
+            distance = max(np.abs(plan.q_start - q_start).max(), np.abs(plan.q_goal - q_goal).max())
+            distance += 2.0 * abs(math.log(mu_min / plan.mu_min))
+            if distance <= best_distance:
+                best, best_distance = plan, distance
+        return best
+
+    def add(self, q_start, q_goal, problem, t_step: float, u: np.ndarray) -> None:
+        friction, mu_min = self._key(problem)
+        self.plans.append(_CachedPlan(q_start.copy(), q_goal.copy(), friction, mu_min, t_step, u.copy()))
+        del self.plans[: -self.size]
+
+    def clear(self) -> None:
+        self.plans.clear()
 
 
 BASELINE_OPTIONS = FastOptions(qp_max_iter=1000, project_initial_guess=False, safe_upper_bracket=False,
-                               cached_point_maps=False, lean_friction_rows=False)
+                               cached_point_maps=False, lean_friction_rows=False,
+                               fast_verification=False)
 
 
 @dataclasses.dataclass
@@ -354,6 +409,7 @@ class TransportPlanner:
         self.settings = settings or PlannerSettings()
         self.options = options or FastOptions()
         self._point_map_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.cache = SolutionCache() if self.options.solution_cache else None
         self.n_joints = len(self.robot.joint_names)
         self._multipliers = None  # inequality multipliers of the last QP solved
         self._unit_step_cache = None
@@ -445,7 +501,17 @@ class TransportPlanner:
 
         high = settings.initial_t_step
         best = None
-        if self.options.safe_upper_bracket:
+        low = target
+        bound_step = bound / horizon
+        cached = None
+        if self.cache is not None and target == 0:
+            cached = self.cache.nearest(q_start, q_goal, problem)
+        if cached is not None:
+            bracket = self._cached_bracket(attempt, cached, bound_step)
+            if bracket is _TIME_LIMIT:
+                return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
+            best, high, low = bracket
+        if best is None and self.options.safe_upper_bracket:
             safe = self._safe_upper_t_step(problem, q_start, q_goal, bound / horizon, extra_points, deadline)
             if safe is not None:
                 best = attempt(safe, self._initial_guess(q_start, q_goal, safe), initial=True)
@@ -459,8 +525,7 @@ class TransportPlanner:
             if best.reason == _TIME_LIMIT:
                 return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
             return result(False, f"no feasible trajectory even at t_step = {high} s: {best.reason}")
-        best_t, low = high, target
-        bound_step = bound / horizon
+        best_t = high
         timed_out = False
         while high - low >= settings.t_step_tolerance:
             mid = 0.5 * (low + high)
@@ -496,6 +561,8 @@ class TransportPlanner:
         polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
         if polished is not None:
             best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
+        if self.cache is not None:
+            self.cache.add(q_start, q_goal, problem, best_t, best.u)
         return result(
             True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best,
             time_optimal=True, infeasible_below=infeasible_below,
@@ -523,6 +590,17 @@ class TransportPlanner:
         duration = t_step * self.settings.horizon
         times = np.append(np.arange(0.0, duration, 1.0 / rate), duration)
         grid = _Grid(self.settings.horizon, t_step)
+        if self.options.fast_verification:
+            # The piecewise cubic from the waypoint states: the same motion as grid.at(...) @ u.
+            positions, velocities, accelerations = q_start + grid.pos @ u, grid.vel @ u, grid.acc @ u
+            steps = times / t_step
+            index = np.minimum(np.floor(steps).astype(int), self.settings.horizon - 1)
+            tau = ((steps - index) * t_step)[:, None]
+            a0 = accelerations[index]
+            jerk = (accelerations[index + 1] - a0) / t_step
+            v0 = velocities[index]
+            q = positions[index] + tau * (v0 + tau * (a0 / 2 + tau * jerk / 6))
+            return times, q, v0 + tau * (a0 + tau * jerk / 2), a0 + tau * jerk
         eq, ev, ea = grid.at(times / t_step)
         return times, q_start + eq @ u, ev @ u, ea @ u
 
@@ -542,6 +620,40 @@ class TransportPlanner:
         if otg.calculate(params, trajectory) not in (ruckig.Result.Working, ruckig.Result.Finished):
             return 0.0
         return float(max(trajectory.independent_min_durations))
+
+    def _cached_bracket(self, attempt, cached: "_CachedPlan", bound_step: float):
+        """(best feasible outcome or None, its t_step, the longest t_step found infeasible) around a similar
+        earlier plan's t_step: up from t_c (1 + d) until feasible, then down from t_c (1 - d) until infeasible,
+        the step doubling each time. _TIME_LIMIT if the deadline passed."""
+        settings, delta = self.settings, self.options.cache_bracket
+        low, best, high = 0.0, None, settings.initial_t_step
+        step = delta
+        while True:  # upwards: the first feasible t_step
+            t_step = cached.t_step * (1.0 + step)
+            if t_step >= settings.initial_t_step:
+                return None, settings.initial_t_step, low
+            outcome = attempt(t_step, cached.u * (cached.t_step / t_step) ** 2, initial=True)
+            if outcome.reason == _TIME_LIMIT:
+                return _TIME_LIMIT
+            if outcome.feasible:
+                best, high = outcome, t_step
+                break
+            low = t_step
+            step *= 2.0
+        if low > 0.0:
+            return best, high, low
+        step = delta
+        while True:  # downwards: the first infeasible t_step
+            t_step = cached.t_step * (1.0 - step)
+            if t_step <= bound_step or step >= 0.5:
+                return best, high, 0.0
+            outcome = attempt(t_step, best.u * (high / t_step) ** 2)
+            if outcome.reason == _TIME_LIMIT:
+                return best, high, 0.0  # the bisection below ends at once and returns best (anytime)
+            if not outcome.feasible:
+                return best, high, t_step
+            best, high = outcome, t_step
+            step *= 2.0
 
     def _safe_upper_t_step(self, problem, q_start, q_goal, bound_step, extra_points, deadline) -> float | None:
         """The shortest t_step of a geometric scan up from the joint-limit bound at which the projected
@@ -600,7 +712,12 @@ class TransportPlanner:
             # With 'none' the Coulomb margin is still reported (it says how far the motion slips).
             centroids = np.array([o.centroid for o in problem.objects], dtype=float)
             mu_s = np.array([o.mu_s for o in problem.objects], dtype=float)
-            margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, problem.friction)
+            if self.options.fast_verification and batched_kinematics.supported(self.robot):
+                kin = batched_kinematics.batched_values(self.robot, q, qd, qdd, centroids)
+                s, tangential_sq, mu, _ = contact_terms(kin, mu_s, problem.friction)
+                margins, normals = mu * s - np.sqrt(tangential_sq), s
+            else:
+                margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, problem.friction)
             margin_min, normal_min = float(margins.min()), float(normals.min())
             if problem.friction is not None:
                 bad |= np.any(margins < 0.0, axis=1) | np.any(normals < self.settings.lift_off_epsilon, axis=1)
@@ -1051,7 +1168,7 @@ only_projection = _only(project_initial_guess=True)
 only_point_maps = _only(cached_point_maps=True)
 only_safe_bracket = _only(safe_upper_bracket=True)
 only_lean_rows = _only(lean_friction_rows=True)
-engineering = _only(qp_max_iter=100, cached_point_maps=True, lean_friction_rows=True)
+engineering = _only(qp_max_iter=100, cached_point_maps=True, lean_friction_rows=True, fast_verification=True)
 only_equilibration_1 = _only({"qp_equilibration_iterations": 1})
 only_equilibration_2 = _only({"qp_equilibration_iterations": 2})
 only_working_band_03 = _only({"working_band": 0.3})
@@ -1062,8 +1179,12 @@ perturbed_start_up = _only({"initial_t_step": 0.2501})
 perturbed_start_down = _only({"initial_t_step": 0.2499})
 tighter_qp_tolerance = _only({"qp_eps_abs": 1e-6})
 
-_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True}
+_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True, "fast_verification": True}
+only_fast_verification = _only(fast_verification=True)
 engineering_tight_qp = _only({"qp_eps_abs": 1e-6}, **_ENGINEERING)
 engineering_safe_bracket = _only(safe_upper_bracket=True, **_ENGINEERING)
 engineering_safe_tight = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, **_ENGINEERING)
 engineering_all = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, project_initial_guess=True, **_ENGINEERING)
+
+engineering_cache = _only(solution_cache=True, **_ENGINEERING)
+engineering_tight_cache = _only({"qp_eps_abs": 1e-6}, solution_cache=True, **_ENGINEERING)
