@@ -172,29 +172,40 @@ class PlannerSettings:
 class FastOptions:
     """The prototype's changes, each switchable to measure its effect (research only; not settings).
 
-    qp_max_iter: ProxSuite's iteration cap; every QP that converged on the benchmark took < 100
-    iterations, and every one that reached 100 ran on to the cap of 1000 and failed.
+    The defaults are the changes that keep the search's decisions: on the benchmark's 43
+    time-optimal tasks they return the durations of the planner on main, bit for bit.
+
+    qp_max_iter: ProxSuite's iteration cap; every QP that converged on the benchmark took at most
+    55 iterations (17 outer), and every one that reached 100 ran on to the cap of 1000 and failed.
+    cached_point_maps: the state maps of the constraint points at t_step = 1 s are cached per
+    point set and scaled (positions t^2, velocities t), instead of rebuilt at every t_step.
+    lean_friction_rows: the friction rows, their Jacobians and the line search's values by
+    research.planning.friction_rows (in the tray's axes; equal to friction.py's to ~1e-15).
+    fast_verification: the 500 Hz check samples the piecewise cubic from the waypoint states and
+    evaluates the kinematics by research.planning.batched_kinematics (component-major arrays).
+    split_rows: the linear rows are not copied into every linearisation's row matrix, and w_goal's
+    share of a row is computed for the working rows only.
+
+    Off by default, because they change the search's path and with it the durations (by up to
+    +-10 % per task, as much as the planner on main moves under a 0.04 % change of initial_t_step):
     project_initial_guess: the minimum-jerk guess is projected onto the goal and rest rows
     (w = w_goal + Z Z' (w - w_goal)), so that a guess already feasible needs no QP.
     safe_upper_bracket: the search starts at the shortest t_step (a geometric scan from the
-    joint-limit bound) at which the projected guess meets every constraint at the constraint
-    points, instead of at initial_t_step; initial_t_step stays the fallback.
-    fast_verification: the 500 Hz check samples the piecewise cubic from the waypoint states and
-    evaluates the kinematics by research.planning.batched_kinematics (component-major arrays).
-    lean_friction_rows: the friction rows, their Jacobians and the line search's values by
-    research.planning.friction_rows (in the tray's axes; equal to friction.py's to ~1e-15).
-    cached_point_maps: the state maps of the constraint points at t_step = 1 s are cached per
-    point set and scaled (positions t^2, velocities t), instead of rebuilt at every t_step.
+    joint-limit bound, factor safe_scan_factor) at which the projected guess meets every constraint
+    at the constraint points, instead of at initial_t_step; initial_t_step stays the fallback.
+    solution_cache: a SolutionCache of earlier time-optimal plans; a similar request's search starts
+    from the nearest one's t_step (bracket cache_bracket wide, doubling) and its solution.
     """
 
     qp_max_iter: int = 100
-    project_initial_guess: bool = True
+    project_initial_guess: bool = False
     safe_upper_bracket: bool = False
     safe_scan_factor: float = 1.25
     cached_point_maps: bool = True
     lean_friction_rows: bool = True
     solution_cache: bool = False
     fast_verification: bool = True
+    split_rows: bool = True
     cache_bracket: float = 0.02
 
 
@@ -249,7 +260,7 @@ class SolutionCache:
 
 BASELINE_OPTIONS = FastOptions(qp_max_iter=1000, project_initial_guess=False, safe_upper_bracket=False,
                                cached_point_maps=False, lean_friction_rows=False,
-                               fast_verification=False)
+                               fast_verification=False, split_rows=False)
 
 
 @dataclasses.dataclass
@@ -731,6 +742,21 @@ class TransportPlanner:
         return False, margin_min, normal_min, times[worst] / t_step
 
 
+class _SplitRows:
+    """The QP rows as two blocks, the linear ones (kept per point set) and the nonlinear ones (per
+    linearisation), standing for their vertical stack in `rows @ x` and `rows[mask]`."""
+
+    def __init__(self, linear: np.ndarray, nonlinear: np.ndarray):
+        self.linear, self.nonlinear = linear, nonlinear
+        self.n_linear = len(linear)
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.linear @ x, self.nonlinear @ x])
+
+    def __getitem__(self, mask: np.ndarray) -> np.ndarray:
+        return np.vstack([self.linear[mask[: self.n_linear]], self.nonlinear[mask[self.n_linear :]]])
+
+
 class _FixedStepSQP:
     """The SQP at one t_step: linearise, solve one warm-started QP, accept or shrink the step.
 
@@ -904,23 +930,34 @@ class _FixedStepSQP:
             ]
         n_per_kind = kinds[0][0].size if kinds else 0
         n_rows = n_linear + 2 * n_per_kind + 1
-        matrix = np.zeros((n_rows, self.n_u + 1))
-        matrix[:n_linear] = self.linear_matrix
-        matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
+        split = self.planner.options.split_rows
+        if split:
+            # The linear rows are not copied: the matrix holds the nonlinear rows and sigma >= 0.
+            nonlinear = np.zeros((n_rows - n_linear, self.n_u + 1))
+            nonlinear[:, self.n_u] = 1.0
+            matrix, first = nonlinear, 0
+        else:
+            matrix = np.zeros((n_rows, self.n_u + 1))
+            matrix[:n_linear] = self.linear_matrix
+            matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
+            first = n_linear
         low = np.empty(n_rows)
         low[:n_linear] = self.linear_low
         low[-1] = 0.0
         for kind, (value, derivative, target) in enumerate(kinds):
             start = n_linear + kind * n_per_kind
+            row = first + kind * n_per_kind
             # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
             jacobian = (self.state_maps[:, None] @ derivative).reshape(-1, self.n_u)
-            matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
+            matrix[row : row + n_per_kind, : self.n_u] = jacobian * self.scale
             low[start : start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
         high = low + _ONE_SIDED
         high[:n_linear] = self.linear_high
         unit = np.full(n_rows, settings.friction_band_unit)
         unit[:n_linear] = self.linear_unit
         unit[-1] = 1.0
+        if split:
+            matrix = _SplitRows(self.linear_matrix, matrix)
         return matrix, low, high, unit
 
     # The QP on a working set of rows -----------------------------------------------------------
@@ -953,7 +990,8 @@ class _FixedStepSQP:
         slack = np.minimum(activity - low, high - activity) / unit
         working = (slack < self.settings.working_band) | (z_full != 0.0)
         working[-1] = True  # sigma >= 0
-        offset = rows[:, :n_u] @ self.w_goal  # what w_goal contributes to each row
+        # What w_goal contributes to each row (split rows: to the selected rows only).
+        offset = None if isinstance(rows, _SplitRows) else rows[:, :n_u] @ self.w_goal
         solves = 0
         for _ in range(6):
             if time.perf_counter() > self.deadline:
@@ -967,7 +1005,9 @@ class _FixedStepSQP:
             qp.settings.eps_abs = self.settings.qp_eps_abs
             qp.settings.max_iter = self.planner.options.qp_max_iter
             qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
-            qp.init(hessian, gradient, None, None, reduced_rows, low[working] - offset[working], high[working] - offset[working])
+            selected_offset = selected[:, :n_u] @ self.w_goal if offset is None else offset[working]
+            qp.init(hessian, gradient, None, None, reduced_rows, low[working] - selected_offset,
+                    high[working] - selected_offset)
             if cold:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
                 qp.solve()
@@ -1149,10 +1189,10 @@ def make_planner(robot, **changes) -> TransportPlanner:
     return TransportPlanner(robot, PlannerSettings(), dataclasses.replace(FastOptions(), **changes))
 
 
+# Factories for bench_planner_general.py --planner research.planning.planner_fast:NAME -------------------
 def baseline(robot) -> TransportPlanner:
-    """The prototype with every change off: the planner as on main."""
+    """The prototype with every change off: the planner as on main (same durations, bit for bit)."""
     return TransportPlanner(robot, PlannerSettings(), BASELINE_OPTIONS)
-
 
 
 def _only(settings_changes=None, **changes):
@@ -1163,12 +1203,14 @@ def _only(settings_changes=None, **changes):
     return factory
 
 
+# Each change alone.
 only_qp_cap = _only(qp_max_iter=100)
-only_projection = _only(project_initial_guess=True)
 only_point_maps = _only(cached_point_maps=True)
-only_safe_bracket = _only(safe_upper_bracket=True)
 only_lean_rows = _only(lean_friction_rows=True)
-engineering = _only(qp_max_iter=100, cached_point_maps=True, lean_friction_rows=True, fast_verification=True)
+only_fast_verification = _only(fast_verification=True)
+only_split_rows = _only(split_rows=True)
+only_projection = _only(project_initial_guess=True)
+only_safe_bracket = _only(safe_upper_bracket=True)
 only_equilibration_1 = _only({"qp_equilibration_iterations": 1})
 only_equilibration_2 = _only({"qp_equilibration_iterations": 2})
 only_working_band_03 = _only({"working_band": 0.3})
@@ -1179,12 +1221,14 @@ perturbed_start_up = _only({"initial_t_step": 0.2501})
 perturbed_start_down = _only({"initial_t_step": 0.2499})
 tighter_qp_tolerance = _only({"qp_eps_abs": 1e-6})
 
-_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True, "fast_verification": True}
-only_fast_verification = _only(fast_verification=True)
+# The changes that keep the search's decisions (same durations), and combinations with those that do not.
+_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True, "fast_verification": True,
+                "split_rows": True}
+engineering = _only(**_ENGINEERING)
+engineering_without_split = _only(**{**_ENGINEERING, "split_rows": False})
 engineering_tight_qp = _only({"qp_eps_abs": 1e-6}, **_ENGINEERING)
 engineering_safe_bracket = _only(safe_upper_bracket=True, **_ENGINEERING)
 engineering_safe_tight = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, **_ENGINEERING)
 engineering_all = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, project_initial_guess=True, **_ENGINEERING)
-
 engineering_cache = _only(solution_cache=True, **_ENGINEERING)
 engineering_tight_cache = _only({"qp_eps_abs": 1e-6}, solution_cache=True, **_ENGINEERING)
