@@ -20,7 +20,8 @@ iterations and search steps, the duration against TOPP-RA's and against the leve
 2 sqrt(d / (mu_min g)), and an independent check of what the controller executes (the JTC's
 quintic through the returned points from the start at rest, sampled at 500 Hz: exact Coulomb
 margin and a.n of every object, joint position / velocity / acceleration limits with
-`trajectory.check_motion`, acceleration and jerk to 1e-4 of their limits, endpoints against the requested poses, tray tilt at both ends).
+`trajectory.check_motion`, acceleration and jerk to 1e-4 of their limits, endpoints against the
+requested poses, tray tilt at both ends).
 The load average is recorded per task. BLAS runs on one thread, as in planner_node.
 
 Summary per planner over the time-optimal general tasks: median / p90 / p95 / max of the
@@ -448,7 +449,8 @@ def summarise(records: list[dict], planners: list[str]) -> dict:
 def git_head() -> dict:
     def run(*args):
         try:
-            return subprocess.run(["git", "-C", str(REPO), *args], capture_output=True, text=True, timeout=10).stdout.strip()
+            done = subprocess.run(["git", "-C", str(REPO), *args], capture_output=True, text=True, timeout=10)
+            return done.stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
 
@@ -655,7 +657,8 @@ def _line(record: dict) -> str:
     for name, entry in record["planners"].items():
         s = entry["solves"][-1]
         parts.append(f"  [{name.split('.')[-1]}] {entry['duration_s'] or float('nan'):.4f} s "
-                     f"{entry['wall_median_s']:.3f} s wall ({entry['wall_median_s'] / record['toppra']['wall_median_s']:.0f}x) "
+                     f"{entry['wall_median_s']:.3f} s wall "
+                     f"({entry['wall_median_s'] / record['toppra']['wall_median_s']:.0f}x) "
                      f"qp={s['qp_solves']} it={s['sqp_iterations']} steps={s['search_steps']} "
                      f"viol={s['check']['violations'] if s['check'] else '-'}"
                      f"{'' if s['success'] else ' FAIL ' + s['message'][:60]}")

@@ -95,8 +95,9 @@ def main(argv=None) -> dict:
         rows.append(row)
         c, w = row["cold"], row["cached"]
         print(f"{task.name:28s} cold {c['duration_s']:.4f} s {1e3 * c['cpu_s']:5.0f} ms q{c['qp_solves']:3d} "
-              f"s{c['search_steps']:2d} | cached {w['duration_s']:.4f} s ({100 * (w['duration_s'] / c['duration_s'] - 1):+.2f} %) "
-              f"{1e3 * w['cpu_s']:5.0f} ms q{w['qp_solves']:3d} s{w['search_steps']:2d} viol {w['violations']}", flush=True)
+              f"s{c['search_steps']:2d} | cached {w['duration_s']:.4f} s "
+              f"({100 * (w['duration_s'] / c['duration_s'] - 1):+.2f} %) {1e3 * w['cpu_s']:5.0f} ms "
+              f"q{w['qp_solves']:3d} s{w['search_steps']:2d} viol {w['violations']}", flush=True)
     summary = {}
     for kind in ("", "_neighbour", "_again", "paper_"):
         chosen = [r for r in rows if (r["name"].startswith("paper_") if kind == "paper_" else

@@ -8,7 +8,15 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
+
+def _cell(record: dict, name: str, base: str) -> str:
+    entry = record["planners"][name]
+    solve = entry["solves"][-1]
+    duration, reference = entry["duration_s"], record["planners"][base]["duration_s"]
+    change = (duration / reference - 1) * 100 if duration and reference else float("nan")
+    flag = "" if solve["check"] is None or solve["check"]["violations"] == 0 else " VIOL"
+    return (f"{duration or float('nan'):.4f} {change:+5.2f}% {1e3 * entry['cpu_median_s']:6.0f}ms "
+            f"q{solve['qp_solves']:3d} s{solve['search_steps']:2d}{flag}")
 
 
 def main(path: str, per_task: bool) -> None:
@@ -19,15 +27,8 @@ def main(path: str, per_task: bool) -> None:
     if per_task:
         print(f"{'task':34s} {'topp ms':>7s} " + " ".join(f"{s[:22]:>40s}" for s in short))
         for r in report["tasks"]:
-            cells = []
-            for n in names:
-                e = r["planners"][n]
-                s = e["solves"][-1]
-                d = e["duration_s"]
-                change = (d / r["planners"][base]["duration_s"] - 1) * 100 if d and r["planners"][base]["duration_s"] else float("nan")
-                cells.append(f"{d or float('nan'):.4f} {change:+5.2f}% {1e3 * e['cpu_median_s']:6.0f}ms q{s['qp_solves']:3d} s{s['search_steps']:2d}"
-                             f"{'' if s['check'] is None or s['check']['violations'] == 0 else ' VIOL'}")
-            print(f"{r['name']:34s} {1e3 * r['toppra']['cpu_median_s']:7.1f} " + " ".join(f"{c:>40s}" for c in cells))
+            cells = " ".join(f"{_cell(r, n, base):>40s}" for n in names)
+            print(f"{r['name']:34s} {1e3 * r['toppra']['cpu_median_s']:7.1f} {cells}")
     print("load", report["load_average_1_5_15_min"], "repeats", report["repeats"])
     for group in ("general_time_optimal", "paper_time_optimal", "fixed_duration"):
         print(group)
@@ -36,11 +37,14 @@ def main(path: str, per_task: bool) -> None:
             if not g:
                 continue
             change = g["duration_change_vs_baseline"]
-            print(f"  {s[:28]:28s} wall med {g['wall_s']['median']:.3f} p95 {g['wall_s']['p95']:.3f} max {g['wall_s']['max']:.3f} "
-                  f"cpu med {g['cpu_median_s']:.3f} | ratio med {g['ratio_to_toppra']['median']:5.1f} p95 {g['ratio_to_toppra']['p95']:5.1f} "
-                  f"cpu-ratio {g['cpu_ratio_to_toppra_median']:5.1f} p95/med {g['p95_over_median_wall']:.2f} | QPs {g['qp_solves_median']:.0f} "
-                  f"steps {g['search_steps_median']:.0f} | dur vs base max {100 * (change['max'] or 0):+.2f}% min {100 * (change['min'] or 0):+.2f}% "
-                  f">0.5%: {change['over_0.5_percent']} | viol {g['violations']} fail {g['failures']} notopt {g['not_time_optimal']}")
+            print(f"  {s[:28]:28s} wall med {g['wall_s']['median']:.3f} p95 {g['wall_s']['p95']:.3f} "
+                  f"max {g['wall_s']['max']:.3f} cpu med {g['cpu_median_s']:.3f} | "
+                  f"ratio med {g['ratio_to_toppra']['median']:5.1f} p95 {g['ratio_to_toppra']['p95']:5.1f} "
+                  f"cpu-ratio {g['cpu_ratio_to_toppra_median']:5.1f} p95/med {g['p95_over_median_wall']:.2f} | "
+                  f"QPs {g['qp_solves_median']:.0f} steps {g['search_steps_median']:.0f} | "
+                  f"dur vs base max {100 * (change['max'] or 0):+.2f}% min {100 * (change['min'] or 0):+.2f}% "
+                  f">0.5%: {change['over_0.5_percent']} | viol {g['violations']} fail {g['failures']} "
+                  f"notopt {g['not_time_optimal']}")
 
 
 if __name__ == "__main__":

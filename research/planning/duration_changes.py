@@ -22,10 +22,13 @@ def main(path: str) -> None:
                 changes.append(100 * (new["duration_s"] / base["duration_s"] - 1))
                 cpu.append(new["cpu_median_s"] / base["cpu_median_s"])
         changes = np.array(changes)
-        print(f"{name.split(':')[-1]:28s} duration change %: median {np.median(changes):+.2f} mean {changes.mean():+.2f} "
+        total = (sum(r["planners"][name]["cpu_median_s"] for r in report["tasks"])
+                 / sum(r["planners"][names[0]]["cpu_median_s"] for r in report["tasks"]))
+        print(f"{name.split(':')[-1]:28s} duration change %: median {np.median(changes):+.2f} "
+              f"mean {changes.mean():+.2f} "
               f"min {changes.min():+.2f} max {changes.max():+.2f}; > +0.5 %: {(changes > 0.5).sum()}, "
               f"< -0.5 %: {(changes < -0.5).sum()} of {len(changes)}; CPU / baseline: median {np.median(cpu):.2f}, "
-              f"total {sum(r['planners'][name]['cpu_median_s'] for r in report['tasks']) / sum(r['planners'][names[0]]['cpu_median_s'] for r in report['tasks']):.2f}")
+              f"total {total:.2f}")
 
 
 if __name__ == "__main__":

@@ -224,8 +224,8 @@ class SolutionCache:
 
     A workcell repeats similar transports: the nearest cached plan (same friction model; distance: the
     largest joint change of start and goal, rad, plus 2 |ln(mu_min / mu_min')|; at most max_distance)
-    gives the next search its bracket and warm start. Only speed depends on it: every returned trajectory is still solved and verified
-    for its own request.
+    gives the next search its bracket and warm start. Only speed and the search's path depend on it:
+    every returned trajectory is still solved and verified for its own request.
     """
 
     def __init__(self, size: int = 32, max_distance: float = 0.5):

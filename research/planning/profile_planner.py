@@ -127,7 +127,7 @@ class ExclusiveTimers:
         return timed
 
 
-def instrument(module, timers: ExclusiveTimers):
+def instrument(module, timers: ExclusiveTimers, time_pinocchio: bool = True):
     """Wrap the planner's methods, ProxSuite's QP and the friction module's Pinocchio calls; returns undo."""
     import types
 
@@ -184,12 +184,13 @@ def instrument(module, timers: ExclusiveTimers):
     class TimedPin:
         def __getattr__(self, name):
             value = getattr(real_pin, name)
-            return timers.wrap(value, "Pinocchio: kinematics and derivatives") if callable(value) and not isinstance(value, type) else value
+            if callable(value) and not isinstance(value, type):
+                return timers.wrap(value, "Pinocchio: kinematics and derivatives")
+            return value
 
-    undo.append((friction_module, "pin", real_pin))
-    friction_module.pin = TimedPin()
-    for owner, name, original in undo:
-        pass
+    if time_pinocchio:  # a million wrapped calls: adds its own overhead to the categories above them
+        undo.append((friction_module, "pin", real_pin))
+        friction_module.pin = TimedPin()
 
     def restore():
         for owner, name, original in reversed(undo):
@@ -206,6 +207,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--paper", action="store_true", help="profile the paper's tasks instead")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--top", type=int, default=25)
+    parser.add_argument("--time-pinocchio", action="store_true",
+                        help="also time friction.py's Pinocchio calls (adds wrapper overhead)")
     parser.add_argument("--cprofile", action="store_true", help="cProfile categories instead of the timers")
     args = parser.parse_args(argv)
     threadpoolctl.threadpool_limits(1, user_api="blas")
@@ -232,7 +235,7 @@ def main(argv=None) -> dict:
 
     module._FixedStepSQP.run = timed_run
     timers = ExclusiveTimers()
-    restore = instrument(module, timers) if not args.cprofile else (lambda: None)
+    restore = instrument(module, timers, args.time_pinocchio) if not args.cprofile else (lambda: None)
     profiler = cProfile.Profile()
     wall = time.perf_counter()
     plans = []
