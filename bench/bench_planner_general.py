@@ -525,10 +525,7 @@ def main(argv=None) -> dict:
     records = []
     fixed_wanted = args.fixed_duration_tasks
     try:
-        variants = []
         for task in tasks:
-            variants.append(task)
-        for task in variants:
             problem = build_problem(task.request(), robot, None, np.array(task.ik_seed), {}, None)
             line = level_line_configurations(robot, task, problem.q_start)
             load_before = os.getloadavg()
