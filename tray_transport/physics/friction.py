@@ -117,7 +117,7 @@ def friction_constraints(
 
     # Partial derivatives of c with respect to s, |a|^2 and mu, piece by piece.
     cone = cone_function(s, tangential_sq, mu)
-    inside = _inside_cone(s, tangential_sq, mu)
+    inside = inside_cone(s, tangential_sq, mu)
     s_safe = np.where(inside, s, 1.0)
     tangential = np.sqrt(tangential_sq)
     t_safe = np.where(inside, 1.0, np.maximum(tangential, 1e-12))
@@ -152,13 +152,14 @@ def friction_constraints(
     )
 
 
-def _inside_cone(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> np.ndarray:
+def inside_cone(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Where the inner piece of the cone function holds: s > 0 and ||t|| <= mu s."""
     return (s > 0.0) & (tangential_sq <= (mu * s) ** 2)
 
 
 def cone_function(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """The C^1 cone function c (m/s^2) from s = a . n, ||t||^2 and mu; c >= 0 iff in the cone."""
-    inside = _inside_cone(s, tangential_sq, mu)
+    inside = inside_cone(s, tangential_sq, mu)
     s_safe = np.where(inside, s, 1.0)
     inner = (mu**2 * s_safe**2 - tangential_sq) / (2.0 * mu * s_safe)
     return np.where(inside, inner, mu * s - np.sqrt(tangential_sq))

@@ -49,7 +49,7 @@ def skew(w: np.ndarray) -> np.ndarray:
 _BATCHED_MIN_POINTS = 150  # below this the per-point Pinocchio loop is faster (0.3 ms at 63 points)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (3), broadcast; cheaper than np.cross on small arrays."""
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
@@ -65,42 +65,72 @@ def _is_serial_z_chain(model) -> bool:
     )
 
 
+def _cross_columns(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for component-major arrays (3, ...)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _rotate(rotation: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """rotation (3, 3, N) times a constant vector (3,), its zero entries skipped: (3, N)."""
+    out = None
+    for k in range(3):
+        if vector[k] != 0.0:
+            term = rotation[:, k] * vector[k]
+            out = term if out is None else out + term
+    return np.zeros(rotation.shape[::2]) if out is None else out
+
+
+def _times_constant(rotation: np.ndarray, constant: np.ndarray) -> np.ndarray:
+    """rotation (3, 3, N) @ constant (3, 3), zero entries skipped: (3, 3, N)."""
+    out = np.empty_like(rotation)
+    for column in range(3):
+        out[:, column] = _rotate(rotation, constant[:, column])
+    return out
+
+
 def _batched_values(robot: TrayRobot, q, qd, qdd, centroids) -> InertialKinematics:
     """inertial_kinematics without derivatives, all N states at once (serial z-axis chains only).
 
     The forward pass in base_link axes with classical quantities: for each joint, its origin,
     rotation, angular velocity and acceleration, and the velocity and acceleration of its origin;
-    then those of every centroid. 2.4x faster than the per-point loop for 2000 points.
+    then those of every centroid. Arrays are component-major (vectors (3, N), rotations
+    (3, 3, N)), so every operation runs on contiguous rows of N, and constant placements are
+    applied entry by entry, skipping exact zeros (the UR placements are signed permutations).
     """
     model = robot.model
     n_points = q.shape[0]
-    rotation = np.broadcast_to(np.eye(3), (n_points, 3, 3))
-    omega, alpha, velocity, acceleration = (np.zeros((n_points, 3)) for _ in range(4))
+    q_t, qd_t, qdd_t = q.T, qd.T, qdd.T
+    rotation = np.zeros((3, 3, n_points))
+    rotation[0, 0] = rotation[1, 1] = rotation[2, 2] = 1.0
+    omega, alpha, velocity, acceleration = (np.zeros((3, n_points)) for _ in range(4))
     for j in range(1, model.njoints):
         placement = model.jointPlacements[j]
-        lever = rotation @ placement.translation  # parent joint origin -> this joint's origin
-        acceleration = acceleration + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
-        velocity = velocity + _cross(omega, lever)
-        fixed = rotation @ placement.rotation
-        cos, sin = np.cos(q[:, j - 1, None]), np.sin(q[:, j - 1, None])
-        rotation = np.empty((n_points, 3, 3))
-        rotation[:, :, 0] = cos * fixed[:, :, 0] + sin * fixed[:, :, 1]
-        rotation[:, :, 1] = cos * fixed[:, :, 1] - sin * fixed[:, :, 0]
-        rotation[:, :, 2] = axis = fixed[:, :, 2]
-        spin = axis * qd[:, j - 1, None]
-        alpha = alpha + axis * qdd[:, j - 1, None] + _cross(omega, spin)
+        lever = _rotate(rotation, placement.translation)  # parent joint origin -> this joint's origin
+        omega_lever = _cross_columns(omega, lever)
+        acceleration = acceleration + _cross_columns(alpha, lever) + _cross_columns(omega, omega_lever)
+        velocity = velocity + omega_lever
+        fixed = _times_constant(rotation, placement.rotation)
+        cos, sin = np.cos(q_t[j - 1]), np.sin(q_t[j - 1])
+        rotation = np.empty_like(fixed)
+        rotation[:, 0] = cos * fixed[:, 0] + sin * fixed[:, 1]
+        rotation[:, 1] = cos * fixed[:, 1] - sin * fixed[:, 0]
+        rotation[:, 2] = axis = fixed[:, 2]
+        spin = axis * qd_t[j - 1]
+        alpha = alpha + axis * qdd_t[j - 1] + _cross_columns(omega, spin)
         omega = omega + spin
     tray = model.frames[robot.tray_frame].placement
-    tray_rotation = rotation @ tray.rotation
-    # Last joint's origin -> each centroid, (N, m, 3).
-    lever = (rotation @ tray.translation)[:, None, :] + np.einsum("nij,mj->nmi", tray_rotation, centroids)
+    tray_rotation = _times_constant(rotation, tray.rotation)
+    tray_offset = _rotate(rotation, tray.translation)
+    # Last joint's origin -> each centroid: (3, m, N).
+    lever = tray_offset[:, None, :] + np.einsum("ijn,mj->imn", tray_rotation, centroids)
     omega, alpha = omega[:, None, :], alpha[:, None, :]
-    point_velocity = velocity[:, None, :] + _cross(omega, lever)
-    point_acceleration = acceleration[:, None, :] + _cross(alpha, lever) + _cross(omega, _cross(omega, lever))
+    omega_lever = _cross_columns(omega, lever)
+    point_velocity = velocity[:, None, :] + omega_lever
+    point_acceleration = acceleration[:, None, :] + _cross_columns(alpha, lever) + _cross_columns(omega, omega_lever)
     return InertialKinematics(
-        acceleration=point_acceleration - model.gravity.linear,
-        velocity=point_velocity,
-        normal=tray_rotation[:, :, 2].copy(),
+        acceleration=np.moveaxis(point_acceleration, 0, -1).transpose(1, 0, 2) - model.gravity.linear,
+        velocity=np.moveaxis(point_velocity, 0, -1).transpose(1, 0, 2),
+        normal=tray_rotation[:, 2].T.copy(),
     )
 
 
