@@ -9,7 +9,6 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import sample, validate
 from tray_transport.physics.friction import FrictionModel, friction_margin
-from tray_transport.physics.inertial import inertial_kinematics
 from tray_transport.planning import TransportPlanner, TransportProblem
 
 START, GOAL = (0.75, 0.30, 0.20), (0.15, 0.80, 0.20)
@@ -138,18 +137,3 @@ def test_impossible_duration_and_bad_states_fail_clearly(planner, endpoints):
     assert not outside.success and "joint limits" in outside.message
     negative = planner.plan(TransportProblem(*endpoints, [CUBE], duration=-1.0))
     assert not negative.success and "duration" in negative.message
-
-
-def test_batched_check_kinematics_match_the_per_point_loop(robot):
-    """The 500 Hz check's one-pass forward kinematics (150+ states) equals Pinocchio's per-state loop."""
-    rng = np.random.default_rng(3)
-    q, qd, qdd = rng.normal(size=(3, 200, 6)) * np.array([[1.0], [3.0], [10.0]])[:, :, None]
-    centroids = np.array([[0.0, 0.0, 0.025], [0.08, 0.0, 0.025], [0.0, -0.08, 0.025]])
-    batched = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)
-    looped = [
-        inertial_kinematics(robot, q[i : i + 1], qd[i : i + 1], qdd[i : i + 1], centroids, derivatives=False)
-        for i in range(len(q))
-    ]
-    np.testing.assert_allclose(batched.acceleration, np.concatenate([k.acceleration for k in looped]), atol=1e-10)
-    np.testing.assert_allclose(batched.velocity, np.concatenate([k.velocity for k in looped]), atol=1e-10)
-    np.testing.assert_allclose(batched.normal, np.concatenate([k.normal for k in looped]), atol=1e-12)

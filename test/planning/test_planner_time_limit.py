@@ -220,8 +220,8 @@ def virtual_clock(monkeypatch):
             )
         ),
     )
-    linearisation = charged("linearisation", constraints_module.friction_constraints)
-    monkeypatch.setattr(constraints_module, "friction_constraints", linearisation)
+    linearisation = charged("linearisation", constraints_module.friction_rows)
+    monkeypatch.setattr(constraints_module, "friction_rows", linearisation)
     monkeypatch.setattr(verification_module, "friction_margin", charged("check", verification_module.friction_margin))
     return clock
 

@@ -8,7 +8,8 @@ from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import sample
 from tray_transport.physics.friction import FrictionModel, friction_margin
 from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem
-from tray_transport.planning.verification import Verification
+from tray_transport.planning.grid import Grid
+from tray_transport.planning.verification import Verification, sample_motion
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +68,15 @@ def test_a_velocity_beyond_the_limit_fails_the_check_without_objects(planned):
     assert np.abs(qd).max() > robot.velocity_limit.max()  # the independent reason it must fail
     check = Verification(robot, settings, free, problem.q_start)(u_fast, t_fast)
     assert not check.ok and check.min_margin == np.inf
+
+
+def test_the_samples_are_the_grid_maps_at_the_sample_times():
+    """The waypoint cubic the check samples is the planner's affine state maps at those times."""
+    u = np.random.default_rng(2).normal(size=(31, 6))
+    q_start = np.array([0.5, -2.0, -1.0, -1.0, -1.5, -2.0])
+    times, q, qd, qdd = sample_motion(32, q_start, u, 0.031, 500.0)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(32 * 0.031) and np.all(np.diff(times) > 0)
+    eq, ev, ea = Grid(32, 0.031).at(times / 0.031)
+    np.testing.assert_allclose(q, q_start + eq @ u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qd, ev @ u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qdd, ea @ u, rtol=0, atol=1e-12)

@@ -15,8 +15,7 @@ import dataclasses
 import numpy as np
 
 from tray_transport.model.robot import TrayRobot
-from tray_transport.physics.friction import cone_function, contact_terms, friction_constraints
-from tray_transport.physics.inertial import inertial_kinematics
+from tray_transport.physics.tray_axes import friction_rows, friction_values
 from tray_transport.planning.grid import Grid, UnitStep
 from tray_transport.planning.problem import TransportProblem
 from tray_transport.planning.settings import PlannerSettings
@@ -51,12 +50,30 @@ class JointLimits:
 
 @dataclasses.dataclass
 class QPRows:
-    """Inequality rows low <= matrix @ (w, sigma) <= high; `unit` measures each row's slack."""
+    """Inequality rows low <= [linear; nonlinear] @ (w, sigma) <= high; `unit` measures each row's slack.
 
-    matrix: np.ndarray  # (R, K n + 1)
-    low: np.ndarray
+    The linear rows (one point set's, shared by its linearisations) are held, not copied.
+    """
+
+    linear: np.ndarray  # (L, K n + 1)
+    nonlinear: np.ndarray  # (R - L, K n + 1): the linearised friction and lift-off rows, then sigma >= 0
+    low: np.ndarray  # (R,)
     high: np.ndarray
     unit: np.ndarray
+
+    def activity(self, x: np.ndarray) -> np.ndarray:
+        """Every row times x (R,)."""
+        return np.concatenate([self.linear @ x, self.nonlinear @ x])
+
+    def select(self, mask: np.ndarray) -> np.ndarray:
+        """The rows where mask (R,) holds."""
+        n_linear = len(self.linear)
+        return np.vstack([self.linear[mask[:n_linear]], self.nonlinear[mask[n_linear:]]])
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """All rows (R, K n + 1), stacked."""
+        return np.vstack([self.linear, self.nonlinear])
 
 
 class StepConstraints:
@@ -90,7 +107,7 @@ class StepConstraints:
         points = np.unique(np.concatenate([self.base_points, extra_points]))
         self.points = points[(points > 0.0) & (points < self.horizon)]
         count = len(self.points)
-        self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
+        self.eq_map, self.ev_map, self.ea_map = self.grid.at_cached(self.points)
         limits = self.limits
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
@@ -132,9 +149,7 @@ class StepConstraints:
         """(cone h, normal s) at the points, each (P, m) in m/s^2; None without objects."""
         if not self.objects:
             return None
-        kin = inertial_kinematics(self.robot, *self.states(u), self.centroids, derivatives=False)
-        s, tangential_sq, mu, _ = contact_terms(kin, self.mu_s, self.problem.friction)
-        return cone_function(s, tangential_sq, mu), s
+        return friction_values(self.robot, *self.states(u), self.centroids, self.mu_s, self.problem.friction)
 
     def violation(self, values) -> float:
         """The largest friction or lift-off violation (m/s^2) of `values`, 0 if none."""
@@ -163,35 +178,26 @@ class StepConstraints:
         n_linear = len(self.linear_low)
         kinds = []
         if self.objects:
-            kin = inertial_kinematics(self.robot, *self.states(u), self.centroids)
-            cons = friction_constraints(kin, self.mu_s, self.problem.friction)
+            rows = friction_rows(self.robot, *self.states(u), self.centroids, self.mu_s, self.problem.friction)
             kinds = [
-                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
-                (
-                    cons.normal_acceleration,
-                    cons.normal_dq,
-                    cons.normal_dqd,
-                    cons.normal_dqdd,
-                    settings.lift_off_epsilon,
-                ),
+                (rows.cone, rows.cone_jacobian, settings.friction_buffer),
+                (rows.normal, rows.normal_jacobian, settings.lift_off_epsilon),
             ]
         n_per_kind = kinds[0][0].size if kinds else 0
-        n_rows = n_linear + 2 * n_per_kind + 1
-        matrix = np.zeros((n_rows, self.n_u + 1))
-        matrix[:n_linear] = self.linear_matrix
-        matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
-        low = np.empty(n_rows)
+        nonlinear = np.zeros((2 * n_per_kind + 1, self.n_u + 1))
+        nonlinear[:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row; the last is sigma >= 0
+        low = np.empty(n_linear + len(nonlinear))
         low[:n_linear] = self.linear_low
         low[-1] = 0.0
-        for kind, (value, d_q, d_qd, d_qdd, target) in enumerate(kinds):
-            start = n_linear + kind * n_per_kind
+        for kind, (value, derivative, target) in enumerate(kinds):
+            start = kind * n_per_kind
             # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
-            jacobian = (self.state_maps[:, None] @ np.stack([d_q, d_qd, d_qdd], axis=2)).reshape(-1, self.n_u)
-            matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
-            low[start : start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
+            jacobian = (self.state_maps[:, None] @ derivative).reshape(-1, self.n_u)
+            nonlinear[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
+            low[n_linear + start : n_linear + start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
         high = low + ONE_SIDED
         high[:n_linear] = self.linear_high
-        unit = np.full(n_rows, settings.friction_band_unit)
+        unit = np.full(len(low), settings.friction_band_unit)
         unit[:n_linear] = self.linear_unit
         unit[-1] = 1.0
-        return QPRows(matrix, low, high, unit)
+        return QPRows(self.linear_matrix, nonlinear, low, high, unit)

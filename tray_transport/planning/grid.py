@@ -76,6 +76,20 @@ class Grid:
         """(q, qd, qdd) at the H+1 waypoints for the free accelerations u (K, 6)."""
         return q_start + self.pos @ u, self.vel @ u, self.acc @ u
 
+    def at_cached(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`at(s)` from the maps at t_step = 1 s, cached per point set, scaled by t^2, t and 1."""
+        unit_q, unit_v, unit_a = _unit_point_maps(self.horizon, np.asarray(s, dtype=float).tobytes())
+        return self.t**2 * unit_q, self.t * unit_v, unit_a
+
+
+@functools.lru_cache(maxsize=64)
+def _unit_point_maps(horizon: int, points: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid(horizon, 1).at(points) (read-only): a search's t_steps share their constraint points."""
+    maps = Grid(horizon, 1.0).at(np.frombuffer(points, dtype=float))
+    for array in maps:
+        array.flags.writeable = False
+    return maps
+
 
 @dataclasses.dataclass(frozen=True)
 class UnitStep:

@@ -109,7 +109,12 @@ class PlannerSettings:
     # The QPs.
     qp_eps_abs: float = _setting(1e-5, "ProxSuite's absolute tolerance (rows carry 1e-3 margins)", "", 1e-12, 1e-2)
     qp_max_iterations: int = _setting(
-        1000, "ProxSuite's iteration limit per QP (a QP that reaches it counts as failed)", "", 1, 100000
+        100,
+        "ProxSuite's iteration limit per QP, a failed QP when reached (converged QPs take <= 55; those that reach "
+        "100 run on to 1000 and fail all the same)",
+        "",
+        1,
+        100000,
     )
     qp_equilibration_iterations: int = _setting(
         5, "ProxSuite's Ruiz equilibration passes per QP (1 and 10 made some unconstrained QPs 3x slower)", "", 0, 100

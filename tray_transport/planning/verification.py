@@ -26,12 +26,21 @@ VELOCITY_TOLERANCE = 1e-9  # rad/s: rounding of a sample exactly at the (margine
 
 
 def sample_motion(horizon: int, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float):
-    """The executed motion (times, q, qd, qdd) at `rate` Hz from 0 to the end, for free accelerations u (K, 6)."""
+    """The executed motion (times, q, qd, qdd) at `rate` Hz from 0 to the end, for free accelerations u (K, 6).
+
+    The constant-jerk cubic of each step from the waypoint states: the same motion as
+    Grid.at(times / t_step) @ u, without its (samples x K) maps.
+    """
     duration = t_step * horizon
     times = np.append(np.arange(0.0, duration, 1.0 / rate), duration)
-    grid = Grid(horizon, t_step)
-    eq, ev, ea = grid.at(times / t_step)
-    return times, q_start + eq @ u, ev @ u, ea @ u
+    positions, velocities, accelerations = Grid(horizon, t_step).states(q_start, u)
+    steps = times / t_step
+    index = np.minimum(np.floor(steps).astype(int), horizon - 1)
+    tau = ((steps - index) * t_step)[:, None]
+    a0, v0 = accelerations[index], velocities[index]
+    jerk = (accelerations[index + 1] - a0) / t_step
+    q = positions[index] + tau * (v0 + tau * (a0 / 2 + tau * jerk / 6))
+    return times, q, v0 + tau * (a0 + tau * jerk / 2), a0 + tau * jerk
 
 
 @dataclasses.dataclass

@@ -81,7 +81,7 @@ class WorkingSetQP:
     def solve(self, objective: ReducedObjective, rows: QPRows, start: np.ndarray, deadline: Deadline) -> QPSolution:
         """The QP's solution in (w, sigma); `start` (w, sigma) is its initial guess when no iterate is kept."""
         settings = self.settings
-        low, high, unit, matrix = rows.low, rows.high, rows.unit, rows.matrix
+        low, high, unit = rows.low, rows.high, rows.unit
         basis, w_goal = objective.basis, objective.w_goal
         n_u, n_reduced = basis.shape
         if self.iterate is None or len(self.iterate[1]) != len(low):
@@ -92,17 +92,17 @@ class WorkingSetQP:
         else:
             cold = False
         x_guess, z_full = self.iterate
-        activity = matrix @ x_guess
+        activity = rows.activity(x_guess)
         slack = np.minimum(activity - low, high - activity) / unit
         working = (slack < settings.working_band) | (z_full != 0.0)
         working[-1] = True  # sigma >= 0
-        offset = matrix[:, :n_u] @ w_goal  # what w_goal contributes to each row
         solves = 0
         for _ in range(settings.working_set_rounds):
             if deadline.passed():
                 self.iterate = None
                 return QPSolution(TIMED_OUT, None, None, solves)
-            selected = matrix[working]
+            selected = rows.select(working)
+            offset = selected[:, :n_u] @ w_goal  # what w_goal contributes to each selected row
             reduced_rows = np.empty((len(selected), n_reduced + 1))
             reduced_rows[:, :n_reduced] = selected[:, :n_u] @ basis
             reduced_rows[:, n_reduced] = selected[:, n_u]
@@ -116,8 +116,8 @@ class WorkingSetQP:
                 None,
                 None,
                 reduced_rows,
-                low[working] - offset[working],
-                high[working] - offset[working],
+                low[working] - offset,
+                high[working] - offset,
             )
             if cold:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
@@ -131,7 +131,7 @@ class WorkingSetQP:
                 self.iterate = None
                 return QPSolution(status, None, None, solves)
             x = np.append(w_goal + basis @ qp.results.x[:n_reduced], qp.results.x[n_reduced])
-            activity = matrix @ x
+            activity = rows.activity(x)
             violated = (
                 (activity < low - VIOLATION_TOLERANCE * unit) | (activity > high + VIOLATION_TOLERANCE * unit)
             ) & ~working
