@@ -36,6 +36,7 @@ Writes bench/results/planner_general.json (--quick: planner_general_quick.json; 
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import importlib
 import importlib.util
@@ -58,18 +59,13 @@ import toppra  # noqa: E402
 import toppra.algorithm  # noqa: E402
 import toppra.constraint  # noqa: E402
 
-from tray_transport.description import PAPER_START_POSITIONS  # noqa: E402
-from tray_transport.friction import (  # noqa: E402
-    STANDARD_GRAVITY,
-    FrictionModel,
-    TransportedObject,
-    friction_margin,
-    inertial_kinematics,
-)
-from tray_transport.robot import FRAMES, TrayRobot, level_tray_pose, pose_from_base  # noqa: E402
-from tray_transport.trajectory import TrajectoryRejected, check_motion, sample, validate  # noqa: E402
-from tray_transport.transport_request import RequestError, TransportRequest, build_problem  # noqa: E402
-from tray_transport.ur_ik import UnreachablePose  # noqa: E402
+from tray_transport.model.description import PAPER_START_POSITIONS  # noqa: E402
+from tray_transport.model.objects import TransportedObject  # noqa: E402
+from tray_transport.model.robot import FRAMES, TrayRobot, UnreachablePose, level_tray_pose, pose_from_base  # noqa: E402
+from tray_transport.model.trajectory import TrajectoryRejected, check_motion, sample, validate  # noqa: E402
+from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel, contact_terms  # noqa: E402
+from tray_transport.physics.inertial import inertial_kinematics  # noqa: E402
+from tray_transport.planning.request import RequestError, TransportRequest, build_problem  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
@@ -83,6 +79,10 @@ CHECK_RATE = 500.0  # Hz
 # The planner meets its acceleration and jerk rows to its QP's tolerance (1e-5 of the limit in its
 # scaled variables): those limits are checked to 1e-4 of the limit, positions and velocities exactly.
 LIMIT_TOLERANCE = 1e-4
+# TOPP-RA's variants: "toppra" with every object's cone; "toppra_single_cone" with one (single_cone), as the
+# issue measured it on the paper's cube (about 0.024 s): the targets' reference.
+TOPPRA_VARIANTS = ("toppra", "toppra_single_cone")
+CHECK_CHUNK = 100  # states per Pinocchio pass of the independent check (physics.inertial batches 150 and more)
 NEAR_BASE = 0.25  # m: a line passing closer than this to the base z axis counts as near the base
 
 
@@ -124,7 +124,6 @@ class Task:
         )
 
     def describe(self) -> dict:
-        horizontal = self.goal[:2] - self.start[:2]
         return {
             "name": self.name,
             "kind": self.kind,
@@ -134,9 +133,7 @@ class Task:
             "frames": [self.start_frame, self.goal_frame],
             "distance_m": round(self.distance, 4),
             "line_min_distance_to_base_axis_m": round(line_distance_to_axis(self.start, self.goal), 4),
-            "objects": [
-                {"centroid_m": list(np.round(o.centroid, 4)), "mu_s": round(o.mu_s, 3)} for o in self.objects
-            ],
+            "objects": [{"centroid_m": list(np.round(o.centroid, 4)), "mu_s": round(o.mu_s, 3)} for o in self.objects],
             "friction": self.friction,
             "duration_s": round(self.duration, 4),
         }
@@ -210,8 +207,17 @@ def general_tasks(robot: TrayRobot, count: int, seed: int, near_base_share: floa
         reason = None
         if not (0.25 <= distance <= 1.0 and 0.05 <= start[2] <= 0.5 and 0.05 <= goal[2] <= 0.5):
             reason = "outside the task ranges"
-        task = Task(f"general{len(tasks):02d}", "near_base" if near_base else "general", start, goal,
-                    float(start_yaw), float(goal_yaw), str(frames[0]), str(frames[1]), objects)
+        task = Task(
+            f"general{len(tasks):02d}",
+            "near_base" if near_base else "general",
+            start,
+            goal,
+            float(start_yaw),
+            float(goal_yaw),
+            str(frames[0]),
+            str(frames[1]),
+            objects,
+        )
         if reason is None:
             reason = _turned_down(robot, task)
         if reason is None:
@@ -242,18 +248,33 @@ def _turned_down(robot: TrayRobot, task: Task) -> str | None:
 
 def paper_tasks() -> list[Task]:
     return [
-        Task(f"paper_cube_mu{mu_s:.2f}", "paper", PAPER_START, PAPER_GOAL, 0.0, 0.0, "base", "base",
-             [TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)],
-             ik_seed=(0.55, -2.75, -1.07, -0.88, -1.57, -2.1))
+        Task(
+            f"paper_cube_mu{mu_s:.2f}",
+            "paper",
+            PAPER_START,
+            PAPER_GOAL,
+            0.0,
+            0.0,
+            "base",
+            "base",
+            [TransportedObject("cube", (0.0, 0.0, 0.025), mu_s)],
+            ik_seed=(0.55, -2.75, -1.07, -0.88, -1.57, -2.1),
+        )
         for mu_s in PAPER_MU_S
     ]
 
 
 # TOPP-RA on the level line ------------------------------------------------------------------
+def single_cone(objects: list[TransportedObject]) -> list[TransportedObject]:
+    """The object TOPP-RA's single-cone variant keeps: the smallest mu_s (the first of equals)."""
+    return [min(objects, key=lambda o: o.mu_s)]
+
+
 def toppra_level_line(robot: TrayRobot, settings, line: np.ndarray, objects) -> dict:
     """TOPP-RA along the level line's IK chain: joint limits, each object's cone as a 16-gon, a.n >= 0.
 
-    Timed: constructing the instance and computing the trajectory (the IK chain is given).
+    Timed: constructing the instance and computing the trajectory (the IK chain is given). With
+    single_cone(objects), one friction constraint as in the issue's measurement (the paper's cube).
     """
     grid = np.linspace(0.0, 1.0, GRID_POINTS)
     path = toppra.SplineInterpolator(grid, line)
@@ -283,19 +304,50 @@ def toppra_level_line(robot: TrayRobot, settings, line: np.ndarray, objects) -> 
         inertial_acceleration, lambda q: rows, lambda q: np.zeros(len(rows)), dof=n
     )
     wall, cpu = time.perf_counter(), time.process_time()
-    instance = toppra.algorithm.TOPPRA([velocity, acceleration, friction], path, gridpoints=grid,
-                                       solver_wrapper="seidel")
+    instance = toppra.algorithm.TOPPRA(
+        [velocity, acceleration, friction], path, gridpoints=grid, solver_wrapper="seidel"
+    )
     trajectory = instance.compute_trajectory(0.0, 0.0)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     result = {"success": trajectory is not None, "wall_s": wall, "cpu_s": cpu}
     if trajectory is None:
         return result
     times = np.append(np.arange(0.0, trajectory.duration, 1.0 / CHECK_RATE), trajectory.duration)
-    margins, _ = friction_margin(robot, trajectory(times), trajectory(times, 1), trajectory(times, 2), centroids,
-                                 [o.mu_s for o in objects], FrictionModel.coulomb())
-    result.update(duration_s=float(trajectory.duration), min_margin_500hz=float(margins.min()),
-                  friction_violations_500hz=int(np.sum(margins < 0.0)))
+    margins, _ = pinocchio_margins(
+        robot, trajectory(times), trajectory(times, 1), trajectory(times, 2), centroids, [o.mu_s for o in objects]
+    )
+    result.update(
+        duration_s=float(trajectory.duration),
+        min_margin_500hz=float(margins.min()),
+        friction_violations_500hz=int(np.sum(margins < 0.0)),
+    )
     return result
+
+
+def pinocchio_margins(robot: TrayRobot, q, qd, qdd, centroids, mu_s) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Coulomb margin mu s - ||t|| and a.n (N, m), m/s^2, from Pinocchio state by state.
+
+    Independent of the planner's own 500 Hz check, which evaluates its samples with the batched
+    forward pass of physics.inertial: here every state goes through Pinocchio's forward kinematics
+    (inertial_kinematics on chunks below its batching threshold).
+    """
+    chunks = [
+        inertial_kinematics(
+            robot,
+            q[i : i + CHECK_CHUNK],
+            qd[i : i + CHECK_CHUNK],
+            qdd[i : i + CHECK_CHUNK],
+            centroids,
+            derivatives=False,
+        )
+        for i in range(0, len(q), CHECK_CHUNK)
+    ]
+    margins, normals = [], []
+    for kin in chunks:
+        s, tangential_sq, mu, _ = contact_terms(kin, mu_s, FrictionModel.coulomb())
+        margins.append(mu * s - np.sqrt(tangential_sq))
+        normals.append(s)
+    return np.concatenate(margins), np.concatenate(normals)
 
 
 def level_tray_bound(task: Task) -> float:
@@ -317,8 +369,7 @@ def independent_check(robot: TrayRobot, settings, task: Task, problem, plan) -> 
     report = {"samples_500hz": int(len(times))}
     if task.objects:
         centroids = np.array([o.centroid for o in task.objects])
-        margins, normals = friction_margin(robot, q, qd, qdd, centroids, [o.mu_s for o in task.objects],
-                                           FrictionModel.coulomb())
+        margins, normals = pinocchio_margins(robot, q, qd, qdd, centroids, [o.mu_s for o in task.objects])
         report.update(
             friction_violations=int(np.sum(margins < 0.0)) if task.friction != "none" else None,
             lift_off_violations=int(np.sum(normals <= 0.0)) if task.friction != "none" else None,
@@ -327,8 +378,13 @@ def independent_check(robot: TrayRobot, settings, task: Task, problem, plan) -> 
         )
     try:
         validate(executed, robot.joint_names)
-        check_motion(executed, robot.lower, robot.upper, robot.velocity_limit * settings.velocity_scale,
-                     np.full(len(robot.joint_names), settings.acceleration_limit * (1.0 + LIMIT_TOLERANCE)))
+        check_motion(
+            executed,
+            robot.lower,
+            robot.upper,
+            robot.velocity_limit * settings.velocity_scale,
+            np.full(len(robot.joint_names), settings.acceleration_limit * (1.0 + LIMIT_TOLERANCE)),
+        )
         report["joint_limits"] = "ok"
     except TrajectoryRejected as error:
         report["joint_limits"] = str(error)
@@ -343,16 +399,20 @@ def independent_check(robot: TrayRobot, settings, task: Task, problem, plan) -> 
     report["end_position_error_m"] = max(e[0] for e in end_errors)
     report["end_rotation_error"] = max(e[1] for e in end_errors)
     report["end_velocity_max"] = float(np.abs(qd[-1]).max())
-    report["violations"] = (report.get("friction_violations") or 0) + (report.get("lift_off_violations") or 0) + int(
-        report["joint_limits"] != "ok") + int(report["max_jerk_over_limit"] > 1.0 + LIMIT_TOLERANCE) + int(
-        report["end_position_error_m"] > 1e-6 or report["end_rotation_error"] > 1e-6)
+    report["violations"] = (
+        (report.get("friction_violations") or 0)
+        + (report.get("lift_off_violations") or 0)
+        + int(report["joint_limits"] != "ok")
+        + int(report["max_jerk_over_limit"] > 1.0 + LIMIT_TOLERANCE)
+        + int(report["end_position_error_m"] > 1e-6 or report["end_rotation_error"] > 1e-6)
+    )
     return report
 
 
 # Running ----------------------------------------------------------------------------------------
 def load_planner_module(spec: str):
     """A planner module by dotted name or by file path (MODULE[:FACTORY]); it provides TransportPlanner."""
-    spec = spec.split(":")[0]
+    spec = spec.split("@")[0].split(":")[0]
     if spec.endswith(".py"):
         path = Path(spec).resolve()
         module_spec = importlib.util.spec_from_file_location(f"bench_planner_{path.stem}", path)
@@ -364,11 +424,20 @@ def load_planner_module(spec: str):
 
 
 def make_planner(spec: str, robot: TrayRobot):
-    """MODULE: MODULE.TransportPlanner(robot, MODULE.PlannerSettings()); MODULE:FACTORY: MODULE.FACTORY(robot)."""
+    """MODULE: MODULE.TransportPlanner(robot, MODULE.PlannerSettings()); MODULE:FACTORY: MODULE.FACTORY(robot).
+
+    MODULE@NAME=VALUE,...: with those PlannerSettings changed (VALUE a Python literal), e.g.
+    tray_transport.planning@initial_t_step=0.2501 (the noise floor of the durations).
+    """
+    spec, _, changes = spec.partition("@")
     module = load_planner_module(spec)
     if ":" in spec:
         return getattr(module, spec.split(":", 1)[1])(robot)
-    return module.TransportPlanner(robot, module.PlannerSettings())
+    overrides = {}
+    for change in filter(None, changes.split(",")):
+        name, _, value = change.partition("=")
+        overrides[name] = ast.literal_eval(value)
+    return module.TransportPlanner(robot, module.PlannerSettings(**overrides))
 
 
 def solve(planner, problem) -> tuple[object, float, float]:
@@ -405,8 +474,9 @@ def summarise(records: list[dict], planners: list[str]) -> dict:
                 continue
             walls = [r["planners"][name]["wall_median_s"] for r in chosen]
             cpus = [r["planners"][name]["cpu_median_s"] for r in chosen]
-            ratios = [r["planners"][name]["wall_median_s"] / r["toppra"]["wall_median_s"] for r in chosen]
-            cpu_ratios = [r["planners"][name]["cpu_median_s"] / r["toppra"]["cpu_median_s"] for r in chosen]
+            ratios = [r["planners"][name]["wall_median_s"] / r["toppra_single_cone"]["wall_median_s"] for r in chosen]
+            cpu_ratios = [r["planners"][name]["cpu_median_s"] / r["toppra_single_cone"]["cpu_median_s"] for r in chosen]
+            all_cone_ratios = [r["planners"][name]["wall_median_s"] / r["toppra"]["wall_median_s"] for r in chosen]
             solves = [s for r in chosen for s in r["planners"][name]["solves"]]
             changes = [
                 r["planners"][name]["duration_s"] / r["planners"][baseline]["duration_s"] - 1.0
@@ -415,32 +485,62 @@ def summarise(records: list[dict], planners: list[str]) -> dict:
             ]
             groups[group] = {
                 "tasks": len(chosen),
-                "wall_s": {"median": _percentile(walls, 50), "p90": _percentile(walls, 90),
-                           "p95": _percentile(walls, 95), "max": max(walls)},
+                "wall_s": {
+                    "median": _percentile(walls, 50),
+                    "p90": _percentile(walls, 90),
+                    "p95": _percentile(walls, 95),
+                    "max": max(walls),
+                },
                 "cpu_median_s": _percentile(cpus, 50),
-                "toppra_wall_median_s": _percentile([r["toppra"]["wall_median_s"] for r in chosen], 50),
-                "ratio_to_toppra": {"median": _percentile(ratios, 50), "p95": _percentile(ratios, 95),
-                                    "max": max(ratios)},
-                "cpu_ratio_to_toppra_median": _percentile(cpu_ratios, 50),
+                "toppra_single_cone_wall_median_s": _percentile(
+                    [r["toppra_single_cone"]["wall_median_s"] for r in chosen], 50
+                ),
+                "toppra_all_cones_wall_median_s": _percentile([r["toppra"]["wall_median_s"] for r in chosen], 50),
+                # The targets' ratio: to TOPP-RA with one friction cone (the issue's measurement).
+                "ratio_to_toppra_single_cone": {
+                    "median": _percentile(ratios, 50),
+                    "p95": _percentile(ratios, 95),
+                    "max": max(ratios),
+                },
+                "cpu_ratio_to_toppra_single_cone_median": _percentile(cpu_ratios, 50),
+                "ratio_to_toppra_all_cones": {
+                    "median": _percentile(all_cone_ratios, 50),
+                    "p95": _percentile(all_cone_ratios, 95),
+                    "max": max(all_cone_ratios),
+                },
                 "p95_over_median_wall": _percentile(walls, 95) / _percentile(walls, 50),
                 "qp_solves_median": _percentile([s["qp_solves"] for s in solves], 50),
                 "sqp_iterations_median": _percentile([s["sqp_iterations"] for s in solves], 50),
                 "search_steps_median": _percentile([s["search_steps"] for s in solves], 50),
                 "failures": sum(not s["success"] for s in solves),
                 "not_time_optimal": sum(s["success"] and not s["time_optimal"] for s in solves)
-                if group != "fixed_duration" else None,
+                if group != "fixed_duration"
+                else None,
                 "violations": sum(s["check"]["violations"] for s in solves if s["check"] is not None),
                 "duration_over_toppra_median": _percentile(
-                    [r["planners"][name]["duration_s"] / r["toppra"]["duration_s"] for r in chosen
-                     if r["planners"][name]["success"]], 50),
+                    [
+                        r["planners"][name]["duration_s"] / r["toppra"]["duration_s"]
+                        for r in chosen
+                        if r["planners"][name]["success"]
+                    ],
+                    50,
+                ),
                 "duration_change_vs_baseline": {
+                    "median": _percentile(changes, 50),
                     "max": max(changes) if changes else None,
                     "min": min(changes) if changes else None,
                     "over_0.5_percent": sum(c > 0.005 for c in changes),
                 },
                 "worst_margin_m_s2": min(
-                    (s["check"]["min_margin_m_s2"] for s in solves if s["check"] and "min_margin_m_s2" in s["check"]
-                     and s["check"]["friction_violations"] is not None), default=None),
+                    (
+                        s["check"]["min_margin_m_s2"]
+                        for s in solves
+                        if s["check"]
+                        and "min_margin_m_s2" in s["check"]
+                        and s["check"]["friction_violations"] is not None
+                    ),
+                    default=None,
+                ),
             }
         summary[name] = groups
     return summary
@@ -454,8 +554,11 @@ def git_head() -> dict:
         except (OSError, subprocess.SubprocessError):
             return ""
 
-    return {"head": run("rev-parse", "HEAD"), "branch": run("rev-parse", "--abbrev-ref", "HEAD"),
-            "dirty_files": run("status", "--porcelain").splitlines()}
+    return {
+        "head": run("rev-parse", "HEAD"),
+        "branch": run("rev-parse", "--abbrev-ref", "HEAD"),
+        "dirty_files": run("status", "--porcelain").splitlines(),
+    }
 
 
 def machine() -> dict:
@@ -484,23 +587,35 @@ def machine() -> dict:
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--planner", action="append", default=None,
-                        help="MODULE (dotted name or .py file; its TransportPlanner with its default PlannerSettings) "
-                             "or MODULE:FACTORY (FACTORY(robot) makes the planner); repeat to compare side by side, "
-                             "the first is the baseline (default tray_transport.planner)")
+    parser.add_argument(
+        "--planner",
+        action="append",
+        default=None,
+        help="MODULE (dotted name or .py file; its TransportPlanner with its default PlannerSettings) "
+        "or MODULE:FACTORY (FACTORY(robot) makes the planner); repeat to compare side by side, "
+        "the first is the baseline (default tray_transport.planning)",
+    )
     parser.add_argument("--tasks", type=int, default=40, help="general tasks (seeded)")
     parser.add_argument("--seed", type=int, default=18)
     parser.add_argument("--repeats", type=int, default=3, help="solves per task and solver, interleaved")
-    parser.add_argument("--fixed-duration-tasks", type=int, default=8,
-                        help="general tasks also planned at a fixed duration (plus the paper's cube at mu_s 0.21)")
+    parser.add_argument(
+        "--fixed-duration-tasks",
+        type=int,
+        default=8,
+        help="general tasks also planned at a fixed duration (plus the paper's cube at mu_s 0.21)",
+    )
     parser.add_argument("--quick", action="store_true", help="8 general tasks, 1 repeat, 2 fixed-duration variants")
-    parser.add_argument("--background-load", type=int, default=0,
-                        help="CPU-bound processes started beside the benchmark for its whole run")
+    parser.add_argument(
+        "--background-load",
+        type=int,
+        default=0,
+        help="CPU-bound processes started beside the benchmark for its whole run",
+    )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.quick:
         args.tasks, args.repeats, args.fixed_duration_tasks = 8, 1, 2
-    planner_specs = args.planner or ["tray_transport.planner"]
+    planner_specs = args.planner or ["tray_transport.planning"]
     out = args.out or RESULTS_DIR / ("planner_general_quick.json" if args.quick else "planner_general.json")
     threadpoolctl.threadpool_limits(1, user_api="blas")  # as planner_node
 
@@ -517,8 +632,9 @@ def main(argv=None) -> dict:
     load_at_start = [round(x, 2) for x in os.getloadavg()]
     if args.background_load:
         context = multiprocessing.get_context("spawn")
-        hogs = [context.Process(target=_burn, args=(started + 24 * 3600,), daemon=True)
-                for _ in range(args.background_load)]
+        hogs = [
+            context.Process(target=_burn, args=(started + 24 * 3600,), daemon=True) for _ in range(args.background_load)
+        ]
         for hog in hogs:
             hog.start()
 
@@ -533,13 +649,16 @@ def main(argv=None) -> dict:
             record["load_average_1min"] = [round(load_before[0], 2), round(os.getloadavg()[0], 2)]
             records.append(record)
             print(_line(record), flush=True)
-            fixed = (task.kind != "paper" and sum(r["duration_s"] > 0 and r["kind"] != "paper" for r in records)
-                     < fixed_wanted) or task.name == "paper_cube_mu0.21"
+            fixed = (
+                task.kind != "paper"
+                and sum(r["duration_s"] > 0 and r["kind"] != "paper" for r in records) < fixed_wanted
+            ) or task.name == "paper_cube_mu0.21"
             if fixed and record["toppra"]["success"]:
                 duration = round(FIXED_DURATION_FACTOR * record["toppra"]["duration_s"], 3)
-                for friction in (("coulomb", "none") if task.kind == "paper" else ("coulomb",)):
-                    variant = dataclasses.replace(task, name=f"{task.name}_fixed_{friction}", duration=duration,
-                                                  friction=friction)
+                for friction in ("coulomb", "none") if task.kind == "paper" else ("coulomb",):
+                    variant = dataclasses.replace(
+                        task, name=f"{task.name}_fixed_{friction}", duration=duration, friction=friction
+                    )
                     problem = build_problem(variant.request(), robot, None, np.array(variant.ik_seed), {}, None)
                     record = _run_task(robot, settings, planners, variant, problem, line, args.repeats)
                     record["load_average_1min"] = [round(os.getloadavg()[0], 2)] * 2
@@ -560,8 +679,12 @@ def main(argv=None) -> dict:
         "load_average_1_5_15_min": {"start": load_at_start, "end": [round(x, 2) for x in os.getloadavg()]},
         "planners": planner_specs,
         "baseline": planner_specs[0],
-        "task_generation": {"seed": args.seed, "tasks": args.tasks, "rejected_candidates": rejected,
-                            "seconds": round(generation, 1)},
+        "task_generation": {
+            "seed": args.seed,
+            "tasks": args.tasks,
+            "rejected_candidates": rejected,
+            "seconds": round(generation, 1),
+        },
         "settings": {f.name: getattr(settings, f.name) for f in dataclasses.fields(settings)},
         "repeats": args.repeats,
         "summary": summarise(records, planner_specs),
@@ -590,43 +713,49 @@ def _json_default(value):
 
 
 def _run_task(robot, settings, planners: dict, task: Task, problem, line, repeats: int) -> dict:
-    """TOPP-RA and every planner on one task, `repeats` times each in rotating order."""
-    solvers = ["toppra", *planners]
-    toppra_runs, runs = [], {name: [] for name in planners}
+    """TOPP-RA (every object's cone, and the single cone) and every planner on one task, `repeats` times
+    each in rotating order."""
+    solvers = [*TOPPRA_VARIANTS, *planners]
+    toppra_runs, runs = {name: [] for name in TOPPRA_VARIANTS}, {name: [] for name in planners}
     for repeat in range(repeats):
-        order = solvers[repeat % len(solvers):] + solvers[: repeat % len(solvers)]
+        order = solvers[repeat % len(solvers) :] + solvers[: repeat % len(solvers)]
         for name in order:
-            if name == "toppra":
-                toppra_runs.append(toppra_level_line(robot, settings, line, task.objects))
+            if name in TOPPRA_VARIANTS:
+                objects = task.objects if name == "toppra" else single_cone(task.objects)
+                toppra_runs[name].append(toppra_level_line(robot, settings, line, objects))
                 continue
             plan, wall, cpu = solve(planners[name], problem)
             check = independent_check(robot, settings, task, problem, plan) if plan.success else None
-            runs[name].append({
-                "success": bool(plan.success),
-                "message": plan.message,
-                "time_optimal": bool(plan.time_optimal),
-                "wall_s": wall,
-                "cpu_s": cpu,
-                "planning_time_s": plan.planning_time,
-                "duration_s": plan.duration if plan.success else None,
-                "duration_infeasible_below_s": plan.duration_infeasible_below,
-                "qp_solves": plan.qp_solves,
-                "sqp_iterations": plan.sqp_iterations,
-                "search_steps": plan.search_steps,
-                "check": check,
-            })
-    top = toppra_runs[-1]
+            runs[name].append(
+                {
+                    "success": bool(plan.success),
+                    "message": plan.message,
+                    "time_optimal": bool(plan.time_optimal),
+                    "wall_s": wall,
+                    "cpu_s": cpu,
+                    "planning_time_s": plan.planning_time,
+                    "duration_s": plan.duration if plan.success else None,
+                    "duration_infeasible_below_s": plan.duration_infeasible_below,
+                    "qp_solves": plan.qp_solves,
+                    "sqp_iterations": plan.sqp_iterations,
+                    "search_steps": plan.search_steps,
+                    "check": check,
+                }
+            )
     record = task.describe()
     record["level_tray_bound_s"] = level_tray_bound(task) if task.objects else None
-    record["toppra"] = {
-        "success": top["success"],
-        "duration_s": top.get("duration_s"),
-        "min_margin_500hz": top.get("min_margin_500hz"),
-        "friction_violations_500hz": top.get("friction_violations_500hz"),
-        "wall_median_s": float(np.median([r["wall_s"] for r in toppra_runs])),
-        "cpu_median_s": float(np.median([r["cpu_s"] for r in toppra_runs])),
-        "wall_s": [r["wall_s"] for r in toppra_runs],
-    }
+    for name, solves in toppra_runs.items():
+        top = solves[-1]
+        record[name] = {
+            "success": top["success"],
+            "duration_s": top.get("duration_s"),
+            "min_margin_500hz": top.get("min_margin_500hz"),
+            "friction_violations_500hz": top.get("friction_violations_500hz"),
+            "wall_median_s": float(np.median([r["wall_s"] for r in solves])),
+            "cpu_median_s": float(np.median([r["cpu_s"] for r in solves])),
+            "wall_s": [r["wall_s"] for r in solves],
+        }
+    top = toppra_runs["toppra"][-1]
     record["planners"] = {}
     for name, solves in runs.items():
         last = solves[-1]
@@ -648,17 +777,22 @@ def _run_task(robot, settings, planners: dict, task: Task, problem, line, repeat
 
 
 def _line(record: dict) -> str:
-    parts = [f"{record['name']:<34} d={record['distance_m']:.2f} m yaw={record['yaw_change_deg']:5.1f} "
-             f"n={len(record['objects'])} topp={record['toppra']['duration_s'] or float('nan'):.3f} s "
-             f"{1e3 * record['toppra']['wall_median_s']:5.1f} ms load={record['load_average_1min'][0]:.1f}"]
+    parts = [
+        f"{record['name']:<34} d={record['distance_m']:.2f} m yaw={record['yaw_change_deg']:5.1f} "
+        f"n={len(record['objects'])} topp={record['toppra']['duration_s'] or float('nan'):.3f} s "
+        f"{1e3 * record['toppra']['wall_median_s']:5.1f} ms (1 cone "
+        f"{1e3 * record['toppra_single_cone']['wall_median_s']:5.1f} ms) load={record['load_average_1min'][0]:.1f}"
+    ]
     for name, entry in record["planners"].items():
         s = entry["solves"][-1]
-        parts.append(f"  [{name.split('.')[-1]}] {entry['duration_s'] or float('nan'):.4f} s "
-                     f"{entry['wall_median_s']:.3f} s wall "
-                     f"({entry['wall_median_s'] / record['toppra']['wall_median_s']:.0f}x) "
-                     f"qp={s['qp_solves']} it={s['sqp_iterations']} steps={s['search_steps']} "
-                     f"viol={s['check']['violations'] if s['check'] else '-'}"
-                     f"{'' if s['success'] else ' FAIL ' + s['message'][:60]}")
+        parts.append(
+            f"  [{name.split('.')[-1]}] {entry['duration_s'] or float('nan'):.4f} s "
+            f"{entry['wall_median_s']:.3f} s wall "
+            f"({entry['wall_median_s'] / record['toppra_single_cone']['wall_median_s']:.0f}x) "
+            f"qp={s['qp_solves']} it={s['sqp_iterations']} steps={s['search_steps']} "
+            f"viol={s['check']['violations'] if s['check'] else '-'}"
+            f"{'' if s['success'] else ' FAIL ' + s['message'][:60]}"
+        )
     return "\n".join(parts)
 
 
