@@ -64,18 +64,19 @@ import numpy as np
 import proxsuite
 import ruckig
 
-from tray_transport.model.objects import TransportedObject
-from tray_transport.model.robot import TrayRobot
-from tray_transport.model.trajectory import JointTrajectoryData
-from tray_transport.physics.friction import (
+from tray_transport.friction import (
     LIFT_OFF_EPSILON,
     FrictionModel,
+    TransportedObject,
     cone_function,
     contact_terms,
     friction_constraints,
     friction_margin,
+    inertial_kinematics,
 )
-from tray_transport.physics.inertial import inertial_kinematics
+from research.planning import batched_kinematics, friction_rows
+from tray_transport.robot import TrayRobot
+from tray_transport.trajectory import JointTrajectoryData
 
 _TIME_LIMIT = "planning time limit reached"
 _TIMED_OUT = "timed out"  # the QP status of a QP not started because the deadline had passed
@@ -123,7 +124,9 @@ class PlannerSettings:
     max_sqp_iterations: int = _setting(
         15, "SQP iterations allowed at one t_step (25 finds up to 2 % shorter durations at 1.5-3x the time)", 1, 1000
     )
-    search_jerk_weight: float = _setting(1.0, "Jerk cost weight while searching t_step (0: feasibility only)", 0.0, 1e3)
+    search_jerk_weight: float = _setting(
+        1.0, "Jerk cost weight while searching t_step (0: feasibility only)", 0.0, 1e3
+    )
     polish_iterations: int = _setting(8, "Jerk-minimising SQP iterations at the final t_step", 0, 1000)
     line_search_fractions: tuple[float, ...] = _setting(
         (1.0, 0.5, 0.25, 0.125), "Fractions of the QP step the line search tries in turn, each in (0, 1]"
@@ -142,10 +145,8 @@ class PlannerSettings:
         500.0, "Rate of the final check of the executed motion, Hz (the controller's)", 50.0, 1e5
     )
     max_planning_time: float = _setting(
-        10.0,
-        "Planning time limit, s: then the best feasible trajectory found is returned, flagged not time-optimal",
-        1e-3,
-        3600.0,
+        10.0, "Planning time limit, s: then the best feasible trajectory found is returned, flagged not time-optimal",
+        1e-3, 3600.0,
     )
     qp_eps_abs: float = _setting(1e-5, "ProxSuite's absolute tolerance (rows carry 1e-3 margins)", 1e-12, 1e-2)
     qp_equilibration_iterations: int = _setting(
@@ -165,6 +166,101 @@ class PlannerSettings:
         self.line_search_fractions = tuple(float(f) for f in self.line_search_fractions)
         if not self.line_search_fractions or not all(0.0 < f <= 1.0 for f in self.line_search_fractions):
             raise ValueError(f"line_search_fractions must be fractions in (0, 1], got {self.line_search_fractions}")
+
+
+@dataclasses.dataclass(frozen=True)
+class FastOptions:
+    """The prototype's changes, each switchable to measure its effect (research only; not settings).
+
+    The defaults are the changes that keep the search's decisions: on the benchmark's 43
+    time-optimal tasks they return the durations of the planner on main, bit for bit.
+
+    qp_max_iter: ProxSuite's iteration cap; every QP that converged on the benchmark took at most
+    55 iterations (17 outer), and every one that reached 100 ran on to the cap of 1000 and failed.
+    cached_point_maps: the state maps of the constraint points at t_step = 1 s are cached per
+    point set and scaled (positions t^2, velocities t), instead of rebuilt at every t_step.
+    lean_friction_rows: the friction rows, their Jacobians and the line search's values by
+    research.planning.friction_rows (in the tray's axes; equal to friction.py's to ~1e-15).
+    fast_verification: the 500 Hz check samples the piecewise cubic from the waypoint states and
+    evaluates the kinematics by research.planning.batched_kinematics (component-major arrays).
+    split_rows: the linear rows are not copied into every linearisation's row matrix, and w_goal's
+    share of a row is computed for the working rows only.
+
+    Off by default, because they change the search's path and with it the durations (by up to
+    +-10 % per task, as much as the planner on main moves under a 0.04 % change of initial_t_step):
+    project_initial_guess: the minimum-jerk guess is projected onto the goal and rest rows
+    (w = w_goal + Z Z' (w - w_goal)), so that a guess already feasible needs no QP.
+    safe_upper_bracket: the search starts at the shortest t_step (a geometric scan from the
+    joint-limit bound, factor safe_scan_factor) at which the projected guess meets every constraint
+    at the constraint points, instead of at initial_t_step; initial_t_step stays the fallback.
+    solution_cache: a SolutionCache of earlier time-optimal plans; a similar request's search starts
+    from the nearest one's t_step (bracket cache_bracket wide, doubling) and its solution.
+    """
+
+    qp_max_iter: int = 100
+    project_initial_guess: bool = False
+    safe_upper_bracket: bool = False
+    safe_scan_factor: float = 1.25
+    cached_point_maps: bool = True
+    lean_friction_rows: bool = True
+    solution_cache: bool = False
+    fast_verification: bool = True
+    split_rows: bool = True
+    cache_bracket: float = 0.02
+
+
+@dataclasses.dataclass
+class _CachedPlan:
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    friction: str
+    mu_min: float
+    t_step: float
+    u: np.ndarray
+
+
+class SolutionCache:
+    """The last time-optimal plans (joint endpoints, t_step, free accelerations), for similar requests.
+
+    A workcell repeats similar transports: the nearest cached plan (same friction model; distance: the
+    largest joint change of start and goal, rad, plus 2 |ln(mu_min / mu_min')|; at most max_distance)
+    gives the next search its bracket and warm start. Only speed and the search's path depend on it:
+    every returned trajectory is still solved and verified for its own request.
+    """
+
+    def __init__(self, size: int = 32, max_distance: float = 0.5):
+        self.size, self.max_distance = size, max_distance
+        self.plans: list[_CachedPlan] = []
+
+    @staticmethod
+    def _key(problem) -> tuple[str, float]:
+        mu_min = min((o.mu_s for o in problem.objects), default=1.0)
+        return ("none" if problem.friction is None else problem.friction.name, mu_min)
+
+    def nearest(self, q_start, q_goal, problem) -> _CachedPlan | None:
+        friction, mu_min = self._key(problem)
+        best, best_distance = None, self.max_distance
+        for plan in reversed(self.plans):
+            if plan.friction != friction:
+                continue
+            distance = max(np.abs(plan.q_start - q_start).max(), np.abs(plan.q_goal - q_goal).max())
+            distance += 2.0 * abs(math.log(mu_min / plan.mu_min))
+            if distance <= best_distance:
+                best, best_distance = plan, distance
+        return best
+
+    def add(self, q_start, q_goal, problem, t_step: float, u: np.ndarray) -> None:
+        friction, mu_min = self._key(problem)
+        self.plans.append(_CachedPlan(q_start.copy(), q_goal.copy(), friction, mu_min, t_step, u.copy()))
+        del self.plans[: -self.size]
+
+    def clear(self) -> None:
+        self.plans.clear()
+
+
+BASELINE_OPTIONS = FastOptions(qp_max_iter=1000, project_initial_guess=False, safe_upper_bracket=False,
+                               cached_point_maps=False, lean_friction_rows=False,
+                               fast_verification=False, split_rows=False)
 
 
 @dataclasses.dataclass
@@ -312,22 +408,19 @@ class _UnitStep:
         positions = _per_joint(grid.pos[1:horizon], n) * scale
         reduced_positions = positions @ basis
         return cls(
-            goal_rows,
-            q_factor[:, : 2 * n],
-            r_factor[: 2 * n],
-            basis,
-            jerk_rows,
-            hessian_jerk,
-            positions.T @ positions,
-            basis.T @ hessian_jerk @ basis,
-            reduced_positions.T @ reduced_positions,
+            goal_rows, q_factor[:, : 2 * n], r_factor[: 2 * n], basis, jerk_rows, hessian_jerk, positions.T @ positions,
+            basis.T @ hessian_jerk @ basis, reduced_positions.T @ reduced_positions,
         )
 
 
 class TransportPlanner:
-    def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None):
+    def __init__(self, robot: TrayRobot | None = None, settings: PlannerSettings | None = None,
+                 options: FastOptions | None = None):
         self.robot = robot or TrayRobot()
         self.settings = settings or PlannerSettings()
+        self.options = options or FastOptions()
+        self._point_map_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.cache = SolutionCache() if self.options.solution_cache else None
         self.n_joints = len(self.robot.joint_names)
         self._multipliers = None  # inequality multipliers of the last QP solved
         self._unit_step_cache = None
@@ -366,23 +459,20 @@ class TransportPlanner:
         totals = {"iterations": 0, "qp_solves": 0, "steps": 0}
         horizon = settings.horizon
 
-        def attempt(t_step: float, warm: np.ndarray | None) -> _Outcome:
+        def attempt(t_step: float, warm: np.ndarray | None, initial: bool = False) -> _Outcome:
             if time.perf_counter() > deadline:
                 return _Outcome(False, None, _TIME_LIMIT, 0, 0)
-            outcome = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points).run(warm, deadline)
+            sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
+            if initial and self.options.project_initial_guess:
+                warm = sqp.project(warm)
+            outcome = sqp.run(warm, deadline)
             totals["iterations"] += outcome.iterations
             totals["qp_solves"] += outcome.qp_solves
             totals["steps"] += 1
             return outcome
 
-        def result(
-            success: bool,
-            message: str,
-            t_step=math.nan,
-            outcome: _Outcome | None = None,
-            time_optimal: bool = False,
-            infeasible_below: float = 0.0,
-        ) -> PlanResult:
+        def result(success: bool, message: str, t_step=math.nan, outcome: _Outcome | None = None,
+                   time_optimal: bool = False, infeasible_below: float = 0.0) -> PlanResult:
             plan = PlanResult(
                 success,
                 message,
@@ -416,18 +506,37 @@ class TransportPlanner:
             # The requested duration straight from the initial guess; near the fastest possible
             # duration that SQP may not find a feasible point, and the search below shrinks to
             # it from a feasible longer trajectory instead (the paper: "stop shrinking there").
-            outcome = attempt(target, self._initial_guess(q_start, q_goal, target))
+            outcome = attempt(target, self._initial_guess(q_start, q_goal, target), initial=True)
             if outcome.feasible or target >= settings.initial_t_step or outcome.reason == _TIME_LIMIT:
                 return self._requested(result, problem.duration, target, outcome, time_limit, bound)
 
         high = settings.initial_t_step
-        best = attempt(high, self._initial_guess(q_start, q_goal, high))
+        best = None
+        low = target
+        bound_step = bound / horizon
+        cached = None
+        if self.cache is not None and target == 0:
+            cached = self.cache.nearest(q_start, q_goal, problem)
+        if cached is not None:
+            bracket = self._cached_bracket(attempt, cached, bound_step)
+            if bracket is _TIME_LIMIT:
+                return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
+            best, high, low = bracket
+        if best is None and self.options.safe_upper_bracket:
+            safe = self._safe_upper_t_step(problem, q_start, q_goal, bound / horizon, extra_points, deadline)
+            if safe is not None:
+                best = attempt(safe, self._initial_guess(q_start, q_goal, safe), initial=True)
+                if best.feasible:
+                    high = safe
+                elif best.reason == _TIME_LIMIT:
+                    return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
+        if best is None or not best.feasible:
+            best = attempt(high, self._initial_guess(q_start, q_goal, high), initial=True)
         if not best.feasible:
             if best.reason == _TIME_LIMIT:
                 return result(False, f"{_TIME_LIMIT} ({time_limit:g} s) before any feasible trajectory was found")
             return result(False, f"no feasible trajectory even at t_step = {high} s: {best.reason}")
-        best_t, low = high, target
-        bound_step = bound / horizon
+        best_t = high
         timed_out = False
         while high - low >= settings.t_step_tolerance:
             mid = 0.5 * (low + high)
@@ -455,10 +564,7 @@ class TransportPlanner:
                 True,
                 f"not proven time-optimal: {_TIME_LIMIT} ({time_limit:g} s) before the search converged; the "
                 f"fastest lies in [{infeasible_below:.4f}, {best_t * horizon:.4f}] s",
-                best_t,
-                best,
-                time_optimal=False,
-                infeasible_below=infeasible_below,
+                best_t, best, time_optimal=False, infeasible_below=infeasible_below,
             )
         if target > 0:  # the requested duration itself, from the feasible trajectory just above it
             outcome = attempt(target, best.u * (best_t / target) ** 2)
@@ -466,13 +572,11 @@ class TransportPlanner:
         polished = _FixedStepSQP(self, problem, q_start, q_goal, best_t, extra_points).polish(best.u, deadline)
         if polished is not None:
             best = dataclasses.replace(best, u=polished[0], min_margin=polished[1], min_normal=polished[2])
+        if self.cache is not None:
+            self.cache.add(q_start, q_goal, problem, best_t, best.u)
         return result(
-            True,
-            f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step",
-            best_t,
-            best,
-            time_optimal=True,
-            infeasible_below=infeasible_below,
+            True, f"time-optimal within {settings.t_step_tolerance * 1e6:.0f} us per step", best_t, best,
+            time_optimal=True, infeasible_below=infeasible_below,
         )
 
     @staticmethod
@@ -497,6 +601,17 @@ class TransportPlanner:
         duration = t_step * self.settings.horizon
         times = np.append(np.arange(0.0, duration, 1.0 / rate), duration)
         grid = _Grid(self.settings.horizon, t_step)
+        if self.options.fast_verification:
+            # The piecewise cubic from the waypoint states: the same motion as grid.at(...) @ u.
+            positions, velocities, accelerations = q_start + grid.pos @ u, grid.vel @ u, grid.acc @ u
+            steps = times / t_step
+            index = np.minimum(np.floor(steps).astype(int), self.settings.horizon - 1)
+            tau = ((steps - index) * t_step)[:, None]
+            a0 = accelerations[index]
+            jerk = (accelerations[index + 1] - a0) / t_step
+            v0 = velocities[index]
+            q = positions[index] + tau * (v0 + tau * (a0 / 2 + tau * jerk / 6))
+            return times, q, v0 + tau * (a0 + tau * jerk / 2), a0 + tau * jerk
         eq, ev, ea = grid.at(times / t_step)
         return times, q_start + eq @ u, ev @ u, ea @ u
 
@@ -517,15 +632,73 @@ class TransportPlanner:
             return 0.0
         return float(max(trajectory.independent_min_durations))
 
+    def _cached_bracket(self, attempt, cached: "_CachedPlan", bound_step: float):
+        """(best feasible outcome or None, its t_step, the longest t_step found infeasible) around a similar
+        earlier plan's t_step: up from t_c (1 + d) until feasible, then down from t_c (1 - d) until infeasible,
+        the step doubling each time. _TIME_LIMIT if the deadline passed."""
+        settings, delta = self.settings, self.options.cache_bracket
+        low, best, high = 0.0, None, settings.initial_t_step
+        step = delta
+        while True:  # upwards: the first feasible t_step
+            t_step = cached.t_step * (1.0 + step)
+            if t_step >= settings.initial_t_step:
+                return None, settings.initial_t_step, low
+            outcome = attempt(t_step, cached.u * (cached.t_step / t_step) ** 2, initial=True)
+            if outcome.reason == _TIME_LIMIT:
+                return _TIME_LIMIT
+            if outcome.feasible:
+                best, high = outcome, t_step
+                break
+            low = t_step
+            step *= 2.0
+        if low > 0.0:
+            return best, high, low
+        step = delta
+        while True:  # downwards: the first infeasible t_step
+            t_step = cached.t_step * (1.0 - step)
+            if t_step <= bound_step or step >= 0.5:
+                return best, high, 0.0
+            outcome = attempt(t_step, best.u * (high / t_step) ** 2)
+            if outcome.reason == _TIME_LIMIT:
+                return best, high, 0.0  # the bisection below ends at once and returns best (anytime)
+            if not outcome.feasible:
+                return best, high, t_step
+            best, high = outcome, t_step
+            step *= 2.0
+
+    def _safe_upper_t_step(self, problem, q_start, q_goal, bound_step, extra_points, deadline) -> float | None:
+        """The shortest t_step of a geometric scan up from the joint-limit bound at which the projected
+        minimum-jerk guess meets every constraint at the constraint points; None if none up to initial_t_step."""
+        settings, factor = self.settings, self.options.safe_scan_factor
+        t_step = max(bound_step, 1e-3)
+        while t_step < settings.initial_t_step:
+            if time.perf_counter() > deadline:
+                return None
+            sqp = _FixedStepSQP(self, problem, q_start, q_goal, t_step, extra_points)
+            if sqp.guess_is_feasible(sqp.project(self._initial_guess(q_start, q_goal, t_step))):
+                return t_step
+            t_step *= factor
+        return None
+
+    def _unit_point_maps(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Eq, Ev, Ea) of `_Grid.at` at t_step = 1 s for these points (read-only, cached per point set)."""
+        key = points.tobytes()
+        maps = self._point_map_cache.get(key)
+        if maps is None:
+            if len(self._point_map_cache) > 64:
+                self._point_map_cache.clear()
+            maps = _Grid(self.settings.horizon, 1.0).at(points)
+            for array in maps:
+                array.flags.writeable = False
+            self._point_map_cache[key] = maps
+        return maps
+
     def _unit_step(self) -> _UnitStep:
         """The t_step-independent matrices of the SQP, cached per horizon and limits."""
         settings, n = self.settings, self.n_joints
         key = (settings.horizon, settings.acceleration_limit, settings.jerk_limit, n)
         if self._unit_step_cache is None or self._unit_step_cache[0] != key:
-            self._unit_step_cache = (
-                key,
-                _UnitStep.build(settings.horizon, n, settings.acceleration_limit, settings.jerk_limit),
-            )
+            self._unit_step_cache = (key, _UnitStep.build(settings.horizon, n, settings.acceleration_limit, settings.jerk_limit))
         return self._unit_step_cache[1]
 
     # One SQP at a fixed t_step ---------------------------------------------------------------
@@ -550,7 +723,12 @@ class TransportPlanner:
             # With 'none' the Coulomb margin is still reported (it says how far the motion slips).
             centroids = np.array([o.centroid for o in problem.objects], dtype=float)
             mu_s = np.array([o.mu_s for o in problem.objects], dtype=float)
-            margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, problem.friction)
+            if self.options.fast_verification and batched_kinematics.supported(self.robot):
+                kin = batched_kinematics.batched_values(self.robot, q, qd, qdd, centroids)
+                s, tangential_sq, mu, _ = contact_terms(kin, mu_s, problem.friction)
+                margins, normals = mu * s - np.sqrt(tangential_sq), s
+            else:
+                margins, normals = friction_margin(self.robot, q, qd, qdd, centroids, mu_s, problem.friction)
             margin_min, normal_min = float(margins.min()), float(normals.min())
             if problem.friction is not None:
                 bad |= np.any(margins < 0.0, axis=1) | np.any(normals < self.settings.lift_off_epsilon, axis=1)
@@ -562,6 +740,21 @@ class TransportPlanner:
         score = margins.min(axis=1) if margins is not None else np.zeros(len(times))
         worst = [run[np.argmin(score[run])] for run in runs]
         return False, margin_min, normal_min, times[worst] / t_step
+
+
+class _SplitRows:
+    """The QP rows as two blocks, the linear ones (kept per point set) and the nonlinear ones (per
+    linearisation), standing for their vertical stack in `rows @ x` and `rows[mask]`."""
+
+    def __init__(self, linear: np.ndarray, nonlinear: np.ndarray):
+        self.linear, self.nonlinear = linear, nonlinear
+        self.n_linear = len(linear)
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.linear @ x, self.nonlinear @ x])
+
+    def __getitem__(self, mask: np.ndarray) -> np.ndarray:
+        return np.vstack([self.linear[mask[: self.n_linear]], self.nonlinear[mask[self.n_linear :]]])
 
 
 class _FixedStepSQP:
@@ -611,9 +804,7 @@ class _FixedStepSQP:
         # every y, so each QP has 2n fewer variables, no equality rows, and the goal holds to
         # rounding whatever the QP's tolerance.
         self.null_basis = unit.null_basis
-        self.w_goal = unit.goal_q @ np.linalg.solve(
-            unit.goal_r.T, self.equality_rhs / np.repeat([t_step**2, t_step], n)
-        )
+        self.w_goal = unit.goal_q @ np.linalg.solve(unit.goal_r.T, self.equality_rhs / np.repeat([t_step**2, t_step], n))
         self.reduced_jerk = unit.reduced_hessian_jerk / t_step**2
         self.reduced_proximal = np.eye(unit.null_basis.shape[1]) + kappa * unit.reduced_position_gram
 
@@ -634,7 +825,11 @@ class _FixedStepSQP:
         points = np.unique(np.concatenate([self.base_points, self.extra_points]))
         self.points = points[(points > 0.0) & (points < self.horizon)]
         count = len(self.points)
-        self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
+        if self.planner.options.cached_point_maps:
+            unit_q, unit_v, unit_a = self.planner._unit_point_maps(self.points)
+            self.eq_map, self.ev_map, self.ea_map = self.t**2 * unit_q, self.t * unit_v, unit_a
+        else:
+            self.eq_map, self.ev_map, self.ea_map = self.grid.at(self.points)
         # Linear rows in w, with bounds and the unit their slack is measured in:
         # jerk, velocity, position (relative to q_start) and acceleration limits.
         self.state_maps = np.stack([self.eq_map, self.ev_map, self.ea_map], axis=2)  # (P, K, 3)
@@ -680,6 +875,8 @@ class _FixedStepSQP:
         """(cone h, normal s) at the points, each (P, m); None without objects."""
         if not self.objects:
             return None
+        if self.planner.options.lean_friction_rows:
+            return friction_rows.values(self.robot, *self._states(u), self.centroids, self.mu_s, self.problem.friction)
         kin = inertial_kinematics(self.robot, *self._states(u), self.centroids, derivatives=False)
         s, tangential_sq, mu, _ = contact_terms(kin, self.mu_s, self.problem.friction)
         return cone_function(s, tangential_sq, mu), s
@@ -715,38 +912,52 @@ class _FixedStepSQP:
         settings = self.settings
         n_linear = len(self.linear_low)
         kinds = []
-        if self.objects:
+        if self.objects and self.planner.options.lean_friction_rows:
+            cone, normal, d_cone, d_normal = friction_rows.rows(
+                self.robot, *self._states(u), self.centroids, self.mu_s, self.problem.friction
+            )
+            kinds = [(cone, d_cone, settings.friction_buffer), (normal, d_normal, settings.lift_off_epsilon)]
+        elif self.objects:
             kin = inertial_kinematics(self.robot, *self._states(u), self.centroids)
             cons = friction_constraints(kin, self.mu_s, self.problem.friction)
             kinds = [
-                (cons.cone, cons.cone_dq, cons.cone_dqd, cons.cone_dqdd, settings.friction_buffer),
+                (cons.cone, np.stack([cons.cone_dq, cons.cone_dqd, cons.cone_dqdd], axis=2), settings.friction_buffer),
                 (
                     cons.normal_acceleration,
-                    cons.normal_dq,
-                    cons.normal_dqd,
-                    cons.normal_dqdd,
+                    np.stack([cons.normal_dq, cons.normal_dqd, cons.normal_dqdd], axis=2),
                     settings.lift_off_epsilon,
                 ),
             ]
         n_per_kind = kinds[0][0].size if kinds else 0
         n_rows = n_linear + 2 * n_per_kind + 1
-        matrix = np.zeros((n_rows, self.n_u + 1))
-        matrix[:n_linear] = self.linear_matrix
-        matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
+        split = self.planner.options.split_rows
+        if split:
+            # The linear rows are not copied: the matrix holds the nonlinear rows and sigma >= 0.
+            nonlinear = np.zeros((n_rows - n_linear, self.n_u + 1))
+            nonlinear[:, self.n_u] = 1.0
+            matrix, first = nonlinear, 0
+        else:
+            matrix = np.zeros((n_rows, self.n_u + 1))
+            matrix[:n_linear] = self.linear_matrix
+            matrix[n_linear:, self.n_u] = 1.0  # the shared slack relaxes every nonlinear row
+            first = n_linear
         low = np.empty(n_rows)
         low[:n_linear] = self.linear_low
         low[-1] = 0.0
-        for kind, (value, d_q, d_qd, d_qdd, target) in enumerate(kinds):
+        for kind, (value, derivative, target) in enumerate(kinds):
             start = n_linear + kind * n_per_kind
+            row = first + kind * n_per_kind
             # Chain rule through the affine state maps: (P, 1, K, 3) @ (P, m, 3, 6) -> (P, m, K, 6).
-            jacobian = (self.state_maps[:, None] @ np.stack([d_q, d_qd, d_qdd], axis=2)).reshape(-1, self.n_u)
-            matrix[start : start + n_per_kind, : self.n_u] = jacobian * self.scale
+            jacobian = (self.state_maps[:, None] @ derivative).reshape(-1, self.n_u)
+            matrix[row : row + n_per_kind, : self.n_u] = jacobian * self.scale
             low[start : start + n_per_kind] = target - value.ravel() + jacobian @ u.ravel()
         high = low + _ONE_SIDED
         high[:n_linear] = self.linear_high
         unit = np.full(n_rows, settings.friction_band_unit)
         unit[:n_linear] = self.linear_unit
         unit[-1] = 1.0
+        if split:
+            matrix = _SplitRows(self.linear_matrix, matrix)
         return matrix, low, high, unit
 
     # The QP on a working set of rows -----------------------------------------------------------
@@ -779,7 +990,8 @@ class _FixedStepSQP:
         slack = np.minimum(activity - low, high - activity) / unit
         working = (slack < self.settings.working_band) | (z_full != 0.0)
         working[-1] = True  # sigma >= 0
-        offset = rows[:, :n_u] @ self.w_goal  # what w_goal contributes to each row
+        # What w_goal contributes to each row (split rows: to the selected rows only).
+        offset = None if isinstance(rows, _SplitRows) else rows[:, :n_u] @ self.w_goal
         solves = 0
         for _ in range(6):
             if time.perf_counter() > self.deadline:
@@ -791,17 +1003,11 @@ class _FixedStepSQP:
             reduced_rows[:, n_reduced] = selected[:, n_u]
             qp = proxsuite.proxqp.dense.QP(n_reduced + 1, 0, int(working.sum()), False)
             qp.settings.eps_abs = self.settings.qp_eps_abs
-            qp.settings.max_iter = 1000
+            qp.settings.max_iter = self.planner.options.qp_max_iter
             qp.settings.preconditioner_max_iter = self.settings.qp_equilibration_iterations
-            qp.init(
-                hessian,
-                gradient,
-                None,
-                None,
-                reduced_rows,
-                low[working] - offset[working],
-                high[working] - offset[working],
-            )
+            selected_offset = selected[:, :n_u] @ self.w_goal if offset is None else offset[working]
+            qp.init(hessian, gradient, None, None, reduced_rows, low[working] - selected_offset,
+                    high[working] - selected_offset)
             if cold:
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
                 qp.solve()
@@ -829,6 +1035,16 @@ class _FixedStepSQP:
 
     def _out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
+
+    def project(self, u: np.ndarray) -> np.ndarray:
+        """u (K, 6) moved onto the goal and rest rows: the nearest point in the scaled accelerations w."""
+        w = u.ravel() / self.scale
+        w = self.w_goal + self.null_basis @ (self.null_basis.T @ (w - self.w_goal))
+        return (w * self.scale).reshape(self.k, self.n)
+
+    def guess_is_feasible(self, u: np.ndarray) -> bool:
+        """Whether u meets every constraint at the constraint points (no 500 Hz check)."""
+        return self._violation(self._values(u)) == 0.0 and self._meets_joint_rows(u)
 
     def run(self, warm, deadline) -> _Outcome:
         """The SQP from `warm` (K, 6) until feasible and verified at 500 Hz, judged infeasible, or `deadline`."""
@@ -861,19 +1077,14 @@ class _FixedStepSQP:
                 if status is _TIMED_OUT:
                     return _Outcome(False, None, _TIME_LIMIT, iterations, qp_solves)
                 if status == proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE:
-                    return _Outcome(
-                        False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves
-                    )
+                    return _Outcome(False, None, "joint limits cannot reach the goal in this time", iterations, qp_solves)
                 if w_new is None:
                     proximal *= 10.0
                     continue
                 if sigma > settings.infeasible_slack_at_once * settings.friction_buffer:
                     return _Outcome(
-                        False,
-                        None,
-                        f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
-                        iterations,
-                        qp_solves,
+                        False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
+                        iterations, qp_solves,
                     )
                 # Backtracking along the QP step on the merit f + rho * violation. Every point
                 # of the segment satisfies the (linear) joint-space constraints if u does.
@@ -921,23 +1132,15 @@ class _FixedStepSQP:
                 continue
             history.append(current)
             if len(history) >= 5 and current > 0.9 * history[-5]:
-                return _Outcome(
-                    False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves
-                )
+                return _Outcome(False, None, f"constraint violation stalls at {current:.3g} m/s^2", iterations, qp_solves)
             # Even the linearised constraints cannot be met, iteration after iteration: the
             # slack the QP needs stays above the margin it was asked for.
             slack_history.append(sigma)
-            if (
-                len(slack_history) >= settings.infeasible_slack_iterations
-                and min(slack_history[-settings.infeasible_slack_iterations :])
-                > settings.infeasible_slack_buffers * settings.friction_buffer
-            ):
+            if len(slack_history) >= settings.infeasible_slack_iterations and min(
+                slack_history[-settings.infeasible_slack_iterations :]
+            ) > settings.infeasible_slack_buffers * settings.friction_buffer:
                 return _Outcome(
-                    False,
-                    None,
-                    f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2",
-                    iterations,
-                    qp_solves,
+                    False, None, f"the linearised friction constraints need a slack of {sigma:.3g} m/s^2", iterations, qp_solves
                 )
         return _Outcome(
             False, None, f"no feasible point in {settings.max_sqp_iterations} SQP iterations", iterations, qp_solves
@@ -979,3 +1182,53 @@ class _FixedStepSQP:
             self.problem, self.q_start, u, self.t, self.v_max, self.lower, self.upper
         )
         return (u, margin, normal) if ok else None
+
+
+def make_planner(robot, **changes) -> TransportPlanner:
+    """A prototype planner with these FastOptions changed (for bench --planner MODULE:FACTORY)."""
+    return TransportPlanner(robot, PlannerSettings(), dataclasses.replace(FastOptions(), **changes))
+
+
+# Factories for bench_planner_general.py --planner research.planning.planner_fast:NAME -------------------
+def baseline(robot) -> TransportPlanner:
+    """The prototype with every change off: the planner as on main (same durations, bit for bit)."""
+    return TransportPlanner(robot, PlannerSettings(), BASELINE_OPTIONS)
+
+
+def _only(settings_changes=None, **changes):
+    """A factory: the baseline with these FastOptions (and PlannerSettings) changed."""
+    def factory(robot):
+        settings = dataclasses.replace(PlannerSettings(), **(settings_changes or {}))
+        return TransportPlanner(robot, settings, dataclasses.replace(BASELINE_OPTIONS, **changes))
+    return factory
+
+
+# Each change alone.
+only_qp_cap = _only(qp_max_iter=100)
+only_point_maps = _only(cached_point_maps=True)
+only_lean_rows = _only(lean_friction_rows=True)
+only_fast_verification = _only(fast_verification=True)
+only_split_rows = _only(split_rows=True)
+only_projection = _only(project_initial_guess=True)
+only_safe_bracket = _only(safe_upper_bracket=True)
+only_equilibration_1 = _only({"qp_equilibration_iterations": 1})
+only_equilibration_2 = _only({"qp_equilibration_iterations": 2})
+only_working_band_03 = _only({"working_band": 0.3})
+
+# The current planner under perturbations that change nothing but rounding-level details of its path:
+# how far its own time-optimal durations move (the noise floor of any per-task duration comparison).
+perturbed_start_up = _only({"initial_t_step": 0.2501})
+perturbed_start_down = _only({"initial_t_step": 0.2499})
+tighter_qp_tolerance = _only({"qp_eps_abs": 1e-6})
+
+# The changes that keep the search's decisions (same durations), and combinations with those that do not.
+_ENGINEERING = {"qp_max_iter": 100, "cached_point_maps": True, "lean_friction_rows": True, "fast_verification": True,
+                "split_rows": True}
+engineering = _only(**_ENGINEERING)
+engineering_without_split = _only(**{**_ENGINEERING, "split_rows": False})
+engineering_tight_qp = _only({"qp_eps_abs": 1e-6}, **_ENGINEERING)
+engineering_safe_bracket = _only(safe_upper_bracket=True, **_ENGINEERING)
+engineering_safe_tight = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, **_ENGINEERING)
+engineering_all = _only({"qp_eps_abs": 1e-6}, safe_upper_bracket=True, project_initial_guess=True, **_ENGINEERING)
+engineering_cache = _only(solution_cache=True, **_ENGINEERING)
+engineering_tight_cache = _only({"qp_eps_abs": 1e-6}, solution_cache=True, **_ENGINEERING)
