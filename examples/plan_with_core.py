@@ -16,7 +16,7 @@ from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.friction import FrictionModel
-from tray_transport.planning.planner import TransportPlanner, TransportProblem
+from tray_transport.planning import TransportPlanner, TransportProblem
 
 
 def main() -> int:

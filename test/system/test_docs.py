@@ -164,11 +164,11 @@ def test_every_module_named_exists(page):
 
 def test_the_checks_see_what_they_check():
     """The parsers find what the pages hold (a check that finds nothing cannot fail)."""
-    assert "tray_transport/planning/planner.py" in {w for w, _ in repo_paths(REPO / "docs" / "planner.md")}
+    assert "tray_transport/planning/" in {w for w, _ in repo_paths(REPO / "docs" / "planner.md")}
     assert "ros/draining.py" in {w for w, _ in repo_paths(REPO / "bench" / "README.md")}
     assert "tray_transport.ros.qos.slip_events_publisher_qos" in module_names(REPO / "docs" / "reliability.md")
     assert "tray_transport.model.description" in module_names(REPO / "docs" / "architecture.md")
     assert "limits" in anchors(REPO / "docs" / "planner.md")
     assert github_slug("Collection: `tray-transport collect`") == "collection-tray-transport-collect"
     assert definition_missing("tray_transport.nodes.planner") == "no such module"
-    assert definition_missing("tray_transport.planning.planner.NoSuchPlanner")
+    assert definition_missing("tray_transport.planning.time_search.NoSuchPlanner")

@@ -31,7 +31,7 @@ from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAM
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel
-from tray_transport.planning.planner import PlannerSettings, TransportPlanner, TransportProblem
+from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem
 from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
 from tray_transport.ros.processes import node_environment

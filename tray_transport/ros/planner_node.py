@@ -1,11 +1,11 @@
 """planner_node: serves /plan_transport (tray_transport_interfaces/srv/PlanTransport).
 
 Plans the fastest trajectory that keeps every object on the tray from sliding, with the
-SQP of tray_transport.planning.planner. Listens to /joint_states (for "start from the current
+SQP of tray_transport.planning. Listens to /joint_states (for "start from the current
 state") and to /friction_model (transient local) for learned friction models, which take
 effect for the next request without a restart.
 
-Parameters: every field of tray_transport.planning.planner.PlannerSettings, declared from its
+Parameters: every field of tray_transport.planning.settings.PlannerSettings, declared from its
 metadata (description, range), plus the node's own below; config/planner.yaml overrides them.
 
 Friction models are checked by tray_transport.learning.friction_intake before they are taken (alpha
