@@ -8,21 +8,35 @@ import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from tray_transport.ros.parameters import BadParameters
+
+BAD_PARAMETERS_EXIT = 2  # the exit status of a node that cannot start with its parameters
+
 
 def run_node(
     make_node: Callable[[], Node], args=None, make_executor: Callable[[], Executor] = SingleThreadedExecutor
 ) -> None:
-    """Initialise rclpy, spin the node on its executor, and shut down cleanly on Ctrl-C."""
+    """Initialise rclpy, spin the node on its executor, and shut down cleanly on Ctrl-C.
+
+    A node that cannot start with its parameters (BadParameters) logs "bad parameters: <why>"
+    as fatal and the process exits with status 2.
+    """
     rclpy.init(args=args)
     node = None
+    bad = None
     try:
         node = make_node()
         executor = make_executor()
         executor.add_node(node)
         executor.spin()
+    except BadParameters as error:
+        bad = error
+        rclpy.logging.get_logger(getattr(make_node, "__name__", "node")).fatal(f"bad parameters: {error}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if bad is not None:
+        raise SystemExit(BAD_PARAMETERS_EXIT)
