@@ -251,7 +251,7 @@ def test_device_source_publishes_what_the_sound_device_heard(ros_node, pulse, tm
     ("params", "message"),
     [
         (["source:=bogus"], "source must be one of device, file, sim"),
-        (["chunk_frames:=4096"], r"chunk_frames must be in \[512, 2048\]"),
+        (["chunk_frames:=4096"], r"bad parameters: chunk_frames must be an integer in \[512, 2048\], got 4096"),
     ],
 )
 def test_bad_parameters_stop_the_node_with_the_reason(params, message):

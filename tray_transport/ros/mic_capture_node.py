@@ -1,4 +1,4 @@
-"""mic_capture_node: the contact microphone on /audio/contact_mic, from a sound device, a file or the simulator.
+"""mic_capture_node: the contact microphone on audio/contact_mic, from a sound device, a file or the simulator.
 
 Publishes tray_transport_interfaces/AudioChunk (float32 frames, interleaved; header.stamp = ROS
 time of the chunk's first frame; first_sample_index counted from capture start, so a gap
@@ -9,13 +9,18 @@ shows as a jump) with sensor-data QoS, or reliable with `reliable: true`. `sourc
   every `clock_sync_period`; see tray_transport.hearing.sources.DeviceSource); input overflows
   are counted and the frames they lost skipped in the index.
 - `file`: a WAV/FLAC file replayed at real speed from start-up (optionally looped).
-- `sim`: the simulator's /mock/contact_mic re-chunked to `chunk_frames`, indices and stamps
+- `sim`: the simulator's mock/contact_mic re-chunked to `chunk_frames`, indices and stamps
   kept; jumps in its first_sample_index are counted as dropped frames. Its chunks are checked
   as slip_detector_node checks its own (tray_transport.hearing.stream_check.AudioStreamCheck, with the
   configured `sample_rate` and `channels`): one of another rate or channel count, empty,
   not whole frames, non-finite, out of order or repeated is dropped with a rate-limited
   warning and counted (`refused_chunks`); an index jump of over MAX_AUDIO_GAP_S of audio, or
   stamps that start again after a silence, count as a restart, not as dropped frames.
+
+Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/audio/contact_mic,
+/cell1/mic_capture/record); /diagnostics is global, by ROS convention. The parameters are
+MicCaptureSettings (tray_transport.ros.parameters): frame_id, record_dir and record_segment_s
+are settable at run time, the source's and the publisher's are read-only with the reason.
 
 Counters (chunks, frames, overruns, dropped frames, restarts, refused chunks) go to /diagnostics
 (diagnostic_msgs/DiagnosticArray) and the log every `report_period`. `~/record`
@@ -32,13 +37,13 @@ folder is checked again when a recording starts.
 from __future__ import annotations
 
 import array
+import dataclasses
 import datetime
 import time
 from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
@@ -46,59 +51,134 @@ from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import AudioChunk
 
 from tray_transport.data.recording import RELIABLE_QOS, SENSOR_DATA_QOS, SegmentedRecorder, folder_under
-from tray_transport.hearing.sources import AudioBlock, DeviceSource, FileSource, Rechunker, check_chunk_frames
+from tray_transport.hearing.sources import (
+    CHUNK_FRAMES_MAX,
+    CHUNK_FRAMES_MIN,
+    AudioBlock,
+    DeviceSource,
+    FileSource,
+    Rechunker,
+)
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.runner import run_node
 
 SOURCES = ("device", "file", "sim")
 AUDIO_CHUNK_TYPE = "tray_transport_interfaces/msg/AudioChunk"
 
 
+AT_START = FIXED_AT_START
+
+
+@dataclasses.dataclass
+class MicCaptureSettings:
+    """mic_capture's parameters (config/mic_capture.yaml overrides the defaults)."""
+
+    source: str = setting(
+        "sim", 'Where the audio comes from: "device", "file" or "sim"', read_only=f"{AT_START} (the source is opened)"
+    )
+    chunk_frames: int = setting(
+        1024,
+        "Frames per published AudioChunk",
+        low=CHUNK_FRAMES_MIN,
+        high=CHUNK_FRAMES_MAX,
+        read_only=f"{AT_START} (the source is opened)",
+    )
+    audio_topic: str = setting(
+        "audio/contact_mic",
+        "Published AudioChunk topic (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the publisher is made)",
+    )
+    frame_id: str = setting("tray", "header.frame_id: the microphone's mounting frame")
+    reliable: bool = setting(
+        False,
+        "Publish with reliable QoS instead of sensor-data (best effort)",
+        read_only=f"{AT_START} (the publisher's QoS)",
+    )
+    device: str = setting(
+        "",
+        "device: PortAudio device name (or a unique part) or index; empty: default input",
+        read_only=f"{AT_START} (the source is opened)",
+    )
+    sample_rate: int = setting(
+        44100,
+        "device: sampling rate; sim: the rate its chunks must have",
+        unit="Hz",
+        low=1,
+        high=1_000_000,
+        read_only=f"{AT_START} (the source is opened)",
+    )
+    channels: int = setting(
+        1,
+        "device: channels to capture; sim: the channel count its chunks must have",
+        low=1,
+        high=64,
+        read_only=f"{AT_START} (the source is opened)",
+    )
+    clock_sync_period: float = setting(
+        1.0,
+        "device: time between measurements of the stream-to-ROS clock offset",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=f"{AT_START} (the timer is made)",
+    )
+    file_path: str = setting("", "file: the WAV/FLAC file to replay", read_only=f"{AT_START} (the source is opened)")
+    loop: bool = setting(
+        False, "file: start again at the end of the file", read_only=f"{AT_START} (the source is opened)"
+    )
+    sim_topic: str = setting(
+        "mock/contact_mic",
+        "sim: the simulator's AudioChunk topic (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the subscription is made)",
+    )
+    record_segment_s: float = setting(
+        10.0,
+        "Recordings are split into closed bags of this length (recordings started from then on)",
+        unit="s",
+        low=0.1,
+        high=86400.0,
+    )
+    report_period: float = setting(
+        5.0,
+        "Time between diagnostics reports and log lines",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=f"{AT_START} (the timer is made)",
+    )
+    record_dir: str = setting(
+        "~/.ros/tray_transport/recordings",
+        "~/record writes <record_dir>/contact_mic_<UTC time>/; its start-up value is the recordings root, and at "
+        "run time it may be set to that root or a folder under it (relative: from the root)",
+    )
+
+    def __post_init__(self):
+        if self.source not in SOURCES:
+            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+
+
 class MicCaptureNode(Node):
     def __init__(self):
         super().__init__("mic_capture")
-        param = self._parameter
-        self.source_kind = param("source", "sim", 'Where the audio comes from: "device", "file" or "sim"')
-        chunk_frames = param("chunk_frames", 1024, "Frames per published AudioChunk (512-2048)")
-        self.audio_topic = param("audio_topic", "/audio/contact_mic", "Published AudioChunk topic")
-        self.frame_id = param("frame_id", "tray", "header.frame_id: the microphone's mounting frame")
-        reliable = param("reliable", False, "Publish with reliable QoS instead of sensor-data (best effort)")
-        device = param("device", "", "device: PortAudio device name (or a unique part) or index; empty: default input")
-        sample_rate = param("sample_rate", 44100, "device: sampling rate; sim: the rate its chunks must have, Hz")
-        channels = param("channels", 1, "device: channels to capture; sim: the channel count its chunks must have")
-        clock_sync_period = param(
-            "clock_sync_period", 1.0, "device: s between measurements of the stream-to-ROS clock offset"
-        )
-        file_path = param("file_path", "", "file: the WAV/FLAC file to replay")
-        loop = param("loop", False, "file: start again at the end of the file")
-        sim_topic = param("sim_topic", "/mock/contact_mic", "sim: the simulator's AudioChunk topic")
-        self.record_segment_s = param("record_segment_s", 10.0, "Recordings are split into closed bags of this many s")
-        report_period = param("report_period", 5.0, "s between /diagnostics reports and log lines")
-        record_dir = self.declare_parameter(
-            "record_dir",
-            str(Path.home() / ".ros" / "tray_transport" / "recordings"),
-            ParameterDescriptor(
-                description="~/record writes <record_dir>/contact_mic_<UTC time>/; may be changed at "
-                "run time to a folder under its start-up value (relative: from there)"
-            ),
-        ).value
+        self.record_root: Path | None = None  # set below: record_dir's start-up value is the root itself
+        self.parameters = SettingsParameters(self, MicCaptureSettings, check=self._check_record_dir)
+        settings = self.parameters.settings
+        self.source_kind = settings.source
+        chunk_frames, reliable, device = settings.chunk_frames, settings.reliable, settings.device
+        sample_rate, channels, file_path = settings.sample_rate, settings.channels, settings.file_path
         # The recordings root: record_dir as given at start-up; run-time values must stay inside it.
-        self.record_root = Path(record_dir).expanduser().resolve()
-        try:
-            self._check(chunk_frames, sample_rate, channels, clock_sync_period, report_period)
-        except ValueError as error:
-            self.get_logger().fatal(f"bad parameters: {error}")
-            raise SystemExit(2) from error
+        self.record_root = Path(settings.record_dir).expanduser().resolve()
 
         self.qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE) if reliable else qos_profile_sensor_data
         self._bag_qos = RELIABLE_QOS if reliable else SENSOR_DATA_QOS
-        self._publisher = self.create_publisher(AudioChunk, self.audio_topic, self.qos)
+        self._publisher = self.create_publisher(AudioChunk, settings.audio_topic, self.qos)
+        # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(SetBool, "~/record", self._on_record)
         self.recorder: SegmentedRecorder | None = None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.chunks = self.frames = self.refused_chunks = 0
         self.device = self.file = self.rechunker = None
         try:
@@ -112,7 +192,7 @@ class MicCaptureNode(Node):
                     lambda: self.get_clock().now().nanoseconds,
                     on_block=self._wake.trigger,
                 )
-                self.create_timer(clock_sync_period, self.device.sync_clock)
+                self.create_timer(settings.clock_sync_period, self.device.sync_clock)
                 self.device.start()
                 self.hardware_id = self.device.device_name
             elif self.source_kind == "file":
@@ -120,7 +200,7 @@ class MicCaptureNode(Node):
                     raise ValueError("source 'file' needs file_path")
                 # The replay's clock starts at the first timer tick, once the node spins: started
                 # here, the time until then would come out as a burst of chunks.
-                self.file = FileSource(file_path, chunk_frames, loop=loop)
+                self.file = FileSource(file_path, chunk_frames, loop=settings.loop)
                 self._file_timer = self.create_timer(
                     chunk_frames / self.file.sample_rate / 4, self._publish_file_blocks
                 )
@@ -131,31 +211,28 @@ class MicCaptureNode(Node):
                 create_draining_subscription(
                     self,
                     AudioChunk,
-                    sim_topic,
+                    settings.sim_topic,
                     self._on_sim_chunk,
                     QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT),
                 )
-                self.hardware_id = sim_topic
+                self.hardware_id = self.resolve_topic_name(settings.sim_topic)
         except ValueError as error:
             self.get_logger().fatal(f"cannot open the {self.source_kind} source: {error}")
             raise SystemExit(2) from error
-        self.create_timer(report_period, self._report)
+        self.create_timer(settings.report_period, self._report)
         self.get_logger().info(
             f"mic capture up: {self.source_kind} ({self.hardware_id}) -> {self._publisher.topic_name}, "
             f"{chunk_frames} frames per chunk, {'reliable' if reliable else 'sensor-data'} QoS"
         )
 
-    def _parameter(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
-
-    def _check(self, chunk_frames, sample_rate, channels, clock_sync_period, report_period) -> None:
-        if self.source_kind not in SOURCES:
-            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {self.source_kind!r}")
-        check_chunk_frames(chunk_frames)
-        if sample_rate <= 0 or channels < 1:
-            raise ValueError(f"sample_rate must be > 0 and channels >= 1, got {sample_rate} and {channels}")
-        if min(clock_sync_period, report_period, self.record_segment_s) <= 0:
-            raise ValueError("clock_sync_period, report_period and record_segment_s must be > 0 s")
+    def _check_record_dir(self, settings: MicCaptureSettings) -> None:
+        """A run-time record_dir must resolve to the recordings root or a folder under it (ValueError)."""
+        if self.record_root is None:  # at start-up the value is the root
+            return
+        try:
+            folder_under(self.record_root, settings.record_dir)
+        except (ValueError, OSError, RuntimeError) as error:  # OSError, RuntimeError: a symlink loop
+            raise ValueError(f"record_dir refused: {error}") from None
 
     # Sources -----------------------------------------------------------------------------------
     def _publish_device_blocks(self) -> None:
@@ -188,7 +265,7 @@ class MicCaptureNode(Node):
     def _publish(self, block: AudioBlock) -> None:
         msg = AudioChunk()
         msg.header.stamp = nanoseconds_to_time(block.stamp_ns)
-        msg.header.frame_id = self.frame_id
+        msg.header.frame_id = self.parameters.settings.frame_id
         msg.sample_rate = block.sample_rate
         msg.channels = block.channels
         msg.first_sample_index = block.first_sample_index
@@ -229,16 +306,6 @@ class MicCaptureNode(Node):
         self._diagnostics.publish(report)
         self.get_logger().info(", ".join(f"{k} {v}" for k, v in values.items() if v != ""))
 
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
-        """A run-time record_dir must resolve to the recordings root or a folder under it."""
-        for parameter in parameters:
-            if parameter.name == "record_dir":
-                try:
-                    folder_under(self.record_root, parameter.value)
-                except (ValueError, OSError, RuntimeError) as error:  # OSError, RuntimeError: a symlink loop
-                    return SetParametersResult(successful=False, reason=f"record_dir refused: {error}")
-        return SetParametersResult(successful=True)
-
     def _on_record(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         if request.data:
             if self.recorder is not None:
@@ -246,12 +313,12 @@ class MicCaptureNode(Node):
                 return response
             stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S_%fZ")
             try:  # again: a folder under the root may have become a link out of it since it was set
-                folder = folder_under(self.record_root, self.get_parameter("record_dir").value) / f"contact_mic_{stamp}"
+                folder = folder_under(self.record_root, self.parameters.settings.record_dir) / f"contact_mic_{stamp}"
             except (ValueError, OSError, RuntimeError) as error:
                 response.success, response.message = False, f"not recording: {error}"
                 return response
             try:
-                self.recorder = SegmentedRecorder(folder, self.record_segment_s)
+                self.recorder = SegmentedRecorder(folder, self.parameters.settings.record_segment_s)
             except OSError as error:
                 response.success, response.message = False, f"cannot record to {folder}: {error}"
                 return response

@@ -1,10 +1,12 @@
 """mock_ur5e_driver_node: stands in for ur_robot_driver in tests and in the simulated workcell.
 
-Speaks the driver's topic interface: publishes sensor_msgs/JointState on /joint_states at the
+Speaks the driver's topic interface: publishes sensor_msgs/JointState on joint_states at the
 controller rate (500 Hz, stamped on the 2 ms controller grid; a cycle the machine was too busy
 for is skipped, not caught up) and executes trajectory_msgs/JointTrajectory received on
-/scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
+scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
+Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/joint_states,
+/cell1/mock/set_objects, ...); only /clock is global, by ROS convention.
 
 What is checked is the motion as executed, whoever sends it: from the arm's state (q, qd,
 qdd) at the instant the trajectory takes over, to its first point and along it, sampled at
@@ -17,7 +19,7 @@ point at or behind the takeover that is not where the arm is (a first point at
 time_from_start 0, a stamp in the past, a replacement stamped at the running motion's start)
 would be a jump and is refused. Messages over MAX_TRAJECTORY_BYTES are refused unread; the
 others are parsed (big ones in a child process: rclpy's deserialization holds the GIL, about
-20 us a point) and checked in a worker thread, so that /joint_states keeps its 500 Hz.
+20 us a point) and checked in a worker thread, so that joint_states keeps its 500 Hz.
 
 Fast mode (`fast_mode: true`) runs on simulated time: every 2 ms of wall time the driver
 advances the clock by `fast_mode_steps_per_tick` controller periods, as fast as the machine
@@ -27,9 +29,9 @@ per tick rather than one per state). The rate can be changed at run time: a clie
 needs the CPU for a while (the demo, while it plans) sets it to 1, real time.
 
 With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
-objects set through /mock/set_objects slide under the tray physics, a synthetic contact
-microphone streams AudioChunk on `audio_topic` (stamped on the /joint_states clock), and the
-ground truth is published under /mock/ (object_truth, slip_onsets).
+objects set through mock/set_objects slide under the tray physics, a synthetic contact
+microphone streams AudioChunk on `audio_topic` (stamped on the joint_states clock), and the
+ground truth is published under mock/ (object_truth, slip_onsets).
 
 Friction check (`reject_friction_violations`, default true, read-only: set at start-up): a
 trajectory whose executed motion, sampled at 500 Hz from the state it starts from, breaks the
@@ -37,12 +39,15 @@ Coulomb cone of an object on the simulated tray (by more than `friction_toleranc
 rejected like one that breaks the joint limits, whoever sent it. Data collection, which makes
 objects slide on purpose, starts the driver with it false (logged as a warning). Every
 safety parameter is read-only; an attempt to change one at run time is refused and logged
-as a warning (rclpy does not tell who asked).
+as a warning (rclpy does not tell who asked). The parameters are DriverSettings
+(tray_transport.ros.parameters): each descriptor carries its range and, for a read-only one,
+why; only fast_mode_steps_per_tick is settable at run time.
 """
 
 from __future__ import annotations
 
 import array
+import dataclasses
 import math
 import os
 import pickle
@@ -56,7 +61,6 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Point
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
@@ -81,6 +85,7 @@ from tray_transport.ros.conversions import (
     trajectory_from_msg,
     transport_object_from_msg,
 )
+from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, SettingsParameters, setting
 from tray_transport.ros.runner import run_node
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.mock_arm import MockArm
@@ -197,27 +202,147 @@ class TrajectoryParser:
         self._process.stdout.close()
 
 
+SAFETY = "a safety limit or switch: a run-time change would let any node on the domain loosen the driver's checks"
+AT_START = FIXED_AT_START
+
+
+@dataclasses.dataclass
+class DriverSettings:
+    """mock_ur5e_driver's parameters (config/mock_ur5e_driver.yaml overrides the defaults)."""
+
+    robot_config: str = setting(
+        "", "Robot config YAML; empty: the package's ur5e.yaml", read_only=f"{AT_START} (the arm model is built)"
+    )
+    initial_positions: tuple[float, ...] = setting(
+        tuple(PAPER_START_POSITIONS),
+        "Joint positions at start-up",
+        unit="rad",
+        low=-2 * math.pi,
+        high=2 * math.pi,
+        read_only=f"{AT_START} (the arm's state at start-up)",
+    )
+    publish_rate: float = setting(
+        500.0,
+        "joint_states rate (UR e-Series: 500)",
+        unit="Hz",
+        low=1.0,
+        high=2000.0,
+        read_only=f"{AT_START} (the controller's timer and stamp grid)",
+    )
+    check_joint_limits: bool = setting(
+        True, "Reject trajectories whose executed motion leaves the limits", read_only=SAFETY
+    )
+    acceleration_limit: float = setting(
+        40.0,
+        "Joint acceleration limit, every joint (UR publishes none; about what the shoulder's 150 N m gives the arm "
+        "with the tray, 3.8 kg m^2 about the base axis); a velocity step counts as step / 2 ms",
+        unit="rad/s^2",
+        low=0.1,
+        high=1000.0,
+        read_only=SAFETY,
+    )
+    trajectory_topic: str = setting(
+        "scaled_joint_trajectory_controller/joint_trajectory",
+        "Trajectories, as ur_robot_driver (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the subscription is made)",
+    )
+    joint_states_topic: str = setting(
+        "joint_states",
+        "Joint state topic (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the publisher is made)",
+    )
+    fast_mode: bool = setting(
+        False,
+        "Run on simulated time, publishing /clock, faster than real time",
+        read_only=f"{AT_START} (the driver's clock)",
+    )
+    fast_mode_steps_per_tick: int = setting(
+        10, "Fast mode: controller periods per 2 ms of wall time (1 is real time)", low=1, high=100
+    )
+    reject_friction_violations: bool = setting(
+        True,
+        "Reject trajectories that break the Coulomb cone of an object on the simulated tray",
+        read_only=SAFETY,
+    )
+    friction_tolerance: float = setting(
+        1e-3, "Friction check: margin allowed below 0", unit="m/s^2", low=0.0, high=1.0, read_only=SAFETY
+    )
+    simulate_workcell: bool = setting(
+        True, "Run the simulated tray, objects and contact microphone", read_only=f"{AT_START} (the simulation is made)"
+    )
+    vibration_normal_gain: float = setting(
+        0.35,
+        "Normal vibration amplitude at 1 m/s",
+        unit="g",
+        low=0.0,
+        high=10.0,
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    vibration_tangential_gain: float = setting(
+        0.0,
+        "Tangential vibration amplitude at 1 m/s",
+        unit="g",
+        low=0.0,
+        high=10.0,
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    vibration_exponent: float = setting(
+        1.5, "Vibration amplitude ~ speed^exponent", low=0.0, high=5.0, read_only=f"{AT_START} (the simulation is made)"
+    )
+    kinetic_ratio: float = setting(
+        0.8,
+        "mu_k / mu_s of every object",
+        low=0.0,
+        high=1.0,
+        low_exclusive=True,
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    physics_rate: float = setting(
+        2000.0,
+        "Tray physics rate",
+        unit="Hz",
+        low=1000.0,
+        high=100000.0,
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    contact_mic_config: str = setting(
+        "",
+        "Contact microphone YAML; empty: the package's contact_mic.yaml",
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    audio_seed: int = setting(
+        0,
+        "Seed of the synthetic microphone's noise",
+        low=0,
+        high=2**31 - 1,
+        read_only=f"{AT_START} (the simulation is made)",
+    )
+    audio_chunk_frames: int = setting(
+        1024, "Frames per AudioChunk", low=512, high=2048, read_only=f"{AT_START} (the simulation is made)"
+    )
+    audio_topic: str = setting(
+        "mock/contact_mic",
+        "Synthetic microphone topic (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the publisher is made)",
+    )
+    truth_rate: float = setting(
+        50.0, "mock/object_truth rate", unit="Hz", low=0.1, high=1000.0, read_only=f"{AT_START} (the timer is made)"
+    )
+
+
 class MockUR5eDriver(Node):
     def __init__(self):
         super().__init__("mock_ur5e_driver")
         self._parser = TrajectoryParser()  # first: it imports while this node sets up
-        param = self._parameter
-        config_path = param("robot_config", "", "Robot config YAML; empty: the package's ur5e.yaml")
-        initial = param("initial_positions", list(PAPER_START_POSITIONS), "Joint positions at start-up, rad")
-        rate = param("publish_rate", 500.0, "/joint_states rate, Hz (UR e-Series: 500)")
-        check_limits = param("check_joint_limits", True, "Reject trajectories whose executed motion leaves the limits")
-        acceleration_limit = param(
-            "acceleration_limit",
-            40.0,
-            "Joint acceleration limit, rad/s^2, every joint (UR publishes none; about what the shoulder's 150 N m "
-            "gives the arm with the tray, 3.8 kg m^2 about the base axis); a velocity step counts as step / 2 ms",
-        )
-        trajectory_topic = param(
-            "trajectory_topic",
-            "/scaled_joint_trajectory_controller/joint_trajectory",
-            "Trajectories, as ur_robot_driver",
-        )
-        joint_states_topic = param("joint_states_topic", "/joint_states", "Joint state topic")
+        try:
+            self.parameters = SettingsParameters(self, DriverSettings)
+        except BadParameters:
+            self._parser.close()
+            raise
+        settings = self.parameters.settings
+        config_path, initial, rate = settings.robot_config, settings.initial_positions, settings.publish_rate
+        check_limits, acceleration_limit = settings.check_joint_limits, settings.acceleration_limit
+        trajectory_topic, joint_states_topic = settings.trajectory_topic, settings.joint_states_topic
 
         config = RobotConfig.load(config_path or DEFAULT_ROBOT_CONFIG)
         accelerations = acceleration_limit * np.ones(len(config.joint_names))
@@ -230,16 +355,7 @@ class MockUR5eDriver(Node):
         self._period_ns = int(round(1e9 / rate))
         self._grid_origin_ns: int | None = None  # real time: stamps are origin + k periods
         self._last_tick = -1
-        self._fast = param("fast_mode", False, "Run on simulated time, publishing /clock, faster than real time")
-        self.declare_parameter(
-            "fast_mode_steps_per_tick",
-            10,
-            ParameterDescriptor(
-                description="Fast mode: controller periods per 2 ms of wall time (settable at run time; "
-                "1 is real time)",
-                integer_range=[IntegerRange(from_value=1, to_value=100)],
-            ),
-        )
+        self._fast = settings.fast_mode
         # Simulated time starts at 1000 s (0 reads as 'unset' to ROS time users).
         self._sim_ns = 1_000_000_000_000
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -249,23 +365,22 @@ class MockUR5eDriver(Node):
         self._waiting = 0
         self._waiting_lock = threading.Lock()
         self._lead_ns = self._period_ns if self._fast else int(VALIDATION_LEAD * 1e9)
-        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory_message, reliable, raw=True)
-
-        self._friction_check = param(
-            "reject_friction_violations",
-            True,
-            "Reject trajectories that break the Coulomb cone of an object on the simulated tray (read-only)",
+        trajectories = self.create_subscription(
+            JointTrajectory, trajectory_topic, self._on_trajectory_message, reliable, raw=True
         )
-        self._friction_tolerance = param("friction_tolerance", 1e-3, "Friction check: margin allowed below 0, m/s^2")
+
+        self._friction_check = settings.reject_friction_violations
+        self._friction_tolerance = settings.friction_tolerance
         self.add_pre_set_parameters_callback(self._warn_of_read_only_changes)
         self.workcell = None
-        if param("simulate_workcell", True, "Run the simulated tray, objects and contact microphone"):
-            self._start_workcell(config, param, reliable)
+        if settings.simulate_workcell:
+            self._start_workcell(config, settings, reliable)
         if self._fast:
+            # /clock is global by ROS convention: every node of the domain on use_sim_time follows it.
             self._clock_pub = self.create_publisher(
                 Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
             )
-            self.create_timer(0.002, lambda: self._fast_tick(self.get_parameter("fast_mode_steps_per_tick").value))
+            self.create_timer(0.002, lambda: self._fast_tick(self.parameters.settings.fast_mode_steps_per_tick))
         else:
             self._control_timer = self.create_timer(1.0 / rate, self._control_tick)
         self._checker = threading.Thread(target=self._check_trajectories, name="trajectory checks", daemon=True)
@@ -280,7 +395,8 @@ class MockUR5eDriver(Node):
                 "tray are executed"
             )
         self.get_logger().info(
-            f"mock {config.name} driver up: /joint_states at {rate:.0f} Hz, trajectories on {trajectory_topic}"
+            f"mock {config.name} driver up: {self._state_pub.topic_name} at {rate:.0f} Hz, trajectories on "
+            f"{trajectories.topic_name}"
             + (", simulated workcell on" if self.workcell else "")
             + (", fast mode on simulated time (/clock)" if self._fast else "")
             + (", friction check on" if self.workcell and self._checks_friction() else "")
@@ -322,14 +438,11 @@ class MockUR5eDriver(Node):
                 )
         return parameters
 
-    def _parameter(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
-
-    def _start_workcell(self, config, param, reliable) -> None:
+    def _start_workcell(self, config, settings: DriverSettings, reliable) -> None:
         vibration = VibrationModel(
-            normal_gain=param("vibration_normal_gain", 0.35, "Normal vibration amplitude at 1 m/s, in g"),
-            tangential_gain=param("vibration_tangential_gain", 0.0, "Tangential vibration amplitude at 1 m/s, in g"),
-            exponent=param("vibration_exponent", 1.5, "Vibration amplitude ~ speed^exponent"),
+            normal_gain=settings.vibration_normal_gain,
+            tangential_gain=settings.vibration_tangential_gain,
+            exponent=settings.vibration_exponent,
         )
         self.robot = TrayRobot(config)
         self.workcell = WorkcellSimulation(
@@ -337,25 +450,20 @@ class MockUR5eDriver(Node):
             self.arm,
             start_time=0.0,
             vibration=vibration,
-            kinetic_ratio=param("kinetic_ratio", 0.8, "mu_k / mu_s of every object"),
-            physics_rate=param("physics_rate", 2000.0, "Tray physics rate, Hz (>= 1000)"),
-            mic_config=ContactMicConfig.load(
-                param("contact_mic_config", "", "Contact microphone YAML; empty: the package's contact_mic.yaml")
-                or CONFIG_DIR / "contact_mic.yaml"
-            ),
-            seed=param("audio_seed", 0, "Seed of the synthetic microphone's noise"),
+            kinetic_ratio=settings.kinetic_ratio,
+            physics_rate=settings.physics_rate,
+            mic_config=ContactMicConfig.load(settings.contact_mic_config or CONFIG_DIR / "contact_mic.yaml"),
+            seed=settings.audio_seed,
             history_rate=100.0,
         )
-        self._chunk_frames = param("audio_chunk_frames", 1024, "Frames per AudioChunk (512-2048)")
-        self._audio_pub = self.create_publisher(
-            AudioChunk, param("audio_topic", "/mock/contact_mic", "Synthetic microphone topic"), qos_profile_sensor_data
-        )
-        self._truth_pub = self.create_publisher(ObjectTruth, "/mock/object_truth", reliable)
-        self._onset_pub = self.create_publisher(SlipEvent, "/mock/slip_onsets", reliable)
+        self._chunk_frames = settings.audio_chunk_frames
+        self._audio_pub = self.create_publisher(AudioChunk, settings.audio_topic, qos_profile_sensor_data)
+        self._truth_pub = self.create_publisher(ObjectTruth, "mock/object_truth", reliable)
+        self._onset_pub = self.create_publisher(SlipEvent, "mock/slip_onsets", reliable)
         self._onsets_sent: list[int] = []  # slip onsets already published, per object
-        self.create_service(SetObjects, "/mock/set_objects", self._on_set_objects)
-        self.create_service(Trigger, "/mock/reset_objects", self._on_reset_objects)
-        self.create_timer(1.0 / param("truth_rate", 50.0, "/mock/object_truth rate, Hz"), self._publish_truth)
+        self.create_service(SetObjects, "mock/set_objects", self._on_set_objects)
+        self.create_service(Trigger, "mock/reset_objects", self._on_reset_objects)
+        self.create_timer(1.0 / settings.truth_rate, self._publish_truth)
 
     # Driver interface ---------------------------------------------------------------------------
     def _seconds(self, nanoseconds: int) -> float:

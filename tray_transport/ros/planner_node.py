@@ -1,12 +1,20 @@
-"""planner_node: serves /plan_transport (tray_transport_interfaces/srv/PlanTransport).
+"""planner_node: serves plan_transport (tray_transport_interfaces/srv/PlanTransport).
 
 Plans the fastest trajectory that keeps every object on the tray from sliding, with the
-SQP of tray_transport.planning.planner. Listens to /joint_states (for "start from the current
-state") and to /friction_model (transient local) for learned friction models, which take
-effect for the next request without a restart.
+SQP of tray_transport.planning.planner. Listens to joint_states (for "start from the current
+state") and to friction_model (transient local) for learned friction models, which take
+effect for the next request without a restart. A request whose friction_model is empty is
+planned with `default_friction_model`.
 
-Parameters: every field of tray_transport.planning.planner.PlannerSettings, declared from its
-metadata (description, range), plus the node's own below; config/planner.yaml overrides them.
+Names are relative, resolved in the node's namespace: under `-r __ns:=/cell1` it serves
+/cell1/plan_transport and listens to /cell1/joint_states and /cell1/friction_model.
+
+Parameters (tray_transport.ros.parameters): every field of
+tray_transport.planning.planner.PlannerSettings, declared from its metadata (description,
+range), and the node's own PlannerNodeSettings; config/planner.yaml overrides the defaults.
+All are settable at run time, checked against their ranges and by building the settings, and
+taken from the next request on, except those whose descriptor says why they are read-only
+(check_rate, robot_config, joint_states_topic, models_dir).
 
 Friction models are checked by tray_transport.learning.friction_intake before they are taken (alpha
 in (0, 1], bounded curves, weights only from regular files under `models_dir`); a refused
@@ -14,8 +22,8 @@ one is logged with the reason and the previous model stays. They are checked and
 worker thread in arrival order, so a slow or hostile file never holds up the callback.
 
 Callback groups: the service runs in its own mutually exclusive group (one plan at a time),
-/friction_model in another, on a multi-threaded executor, so a long plan never delays a
-newly trained model. /joint_states (500 Hz, 2,850 Hz from the mock in fast mode) arrive on a
+friction_model in another, on a multi-threaded executor, so a long plan never delays a
+newly trained model. joint_states (500 Hz, 2,850 Hz from the mock in fast mode) arrive on a
 listener node of this process spun by its own single-threaded executor thread: rclpy's
 multi-threaded executor costs ~3x more per message, and the states never wait for a plan.
 """
@@ -32,7 +40,6 @@ from pathlib import Path
 
 import numpy as np
 import threadpoolctl
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
@@ -41,7 +48,7 @@ from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
 
-from tray_transport.learning.friction_intake import FrictionModelTable, ModelRefused, default_models_dir, load_weights
+from tray_transport.learning.friction_intake import FrictionModelTable, ModelRefused, load_weights
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
 from tray_transport.model.robot import TrayRobot
@@ -51,78 +58,82 @@ from tray_transport.planning.request import RequestError, TransportRequest, buil
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.runner import run_node
 
 RESERVED_MODEL_NAMES = ("none", "coulomb", "learned")
+# The PlannerSettings that cannot change at run time, and why (every other one is read per plan).
+PLANNER_READ_ONLY = {
+    "check_rate": "unsafe: a plan is verified at this rate as the controller executes it (500 Hz); at a lower "
+    "rate a motion whose executed samples leave the friction cone would pass",
+}
 
 
-def setting_descriptor(field: dataclasses.Field) -> ParameterDescriptor:
-    """The read-only parameter descriptor of a PlannerSettings field: its description and range."""
-    descriptor = ParameterDescriptor(description=field.metadata["description"], read_only=True)
-    low, high = field.metadata["range"]
-    if low is not None and high is not None:
-        if isinstance(field.default, int):
-            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
-            ]
-    return descriptor
+@dataclasses.dataclass
+class PlannerNodeSettings:
+    """planner_node's own parameters (the planner's are PlannerSettings); config/planner.yaml overrides them."""
+
+    robot_config: str = setting(
+        "",
+        "Robot config YAML; empty: the package's ur5e.yaml",
+        read_only=f"{FIXED_AT_START} (the robot model is built)",
+    )
+    ik_seed: tuple[float, ...] = setting(
+        tuple(PAPER_START_POSITIONS),
+        "Joint angles the start IK prefers before any joint_states",
+        unit="rad",
+        low=-2 * math.pi,
+        high=2 * math.pi,
+    )
+    joint_states_topic: str = setting(
+        "joint_states",
+        "Joint state topic (relative: in the node's namespace)",
+        read_only=f"{FIXED_AT_START} (the subscription is made)",
+    )
+    joint_state_timeout: float = setting(
+        0.5,
+        "Start from the current state only if joint_states arrived this recently (wall time)",
+        unit="s",
+        low=0.01,
+        high=60.0,
+    )
+    models_dir: str = setting(
+        "~/.ros/tray_transport/models",
+        "Friction model weights are read only from regular files under this directory (the trainer's "
+        "<data_dir>/models; '~' is expanded)",
+        read_only="unsafe: a run-time change would widen what any friction_model publisher can make the planner load",
+    )
+    default_friction_model: str = setting(
+        "coulomb",
+        "Friction model of a request that leaves friction_model empty: 'coulomb', 'learned' (the latest learned "
+        "model) or a learned model's name; never 'none'",
+    )
+
+    def __post_init__(self):
+        if len(self.ik_seed) != 6:
+            raise ValueError(f"ik_seed must hold 6 joint angles, got {len(self.ik_seed)}")
+        name = self.default_friction_model
+        if name in ("", "none") or len(name) > 64 or name != name.strip():
+            raise ValueError(
+                "default_friction_model must be 'coulomb', 'learned' or a model's name (at most 64 characters), "
+                f"not 'none': a request that names no model is planned with friction; got {name[:80]!r}"
+            )
 
 
 class PlannerNode(Node):
     def __init__(self, **node_options):
         """node_options: passed to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("planner", **node_options)
-        for field in dataclasses.fields(PlannerSettings):
-            default = list(field.default) if isinstance(field.default, tuple) else field.default
-            self.declare_parameter(field.name, default, setting_descriptor(field))
-        self.declare_parameter(
-            "robot_config",
-            "",
-            ParameterDescriptor(description="Robot config YAML; empty: the package's ur5e.yaml", read_only=True),
-        )
-        self.declare_parameter(
-            "ik_seed",
-            list(PAPER_START_POSITIONS),
-            ParameterDescriptor(
-                description="Joint angles (rad) the start IK prefers before any /joint_states", read_only=True
-            ),
-        )
-        self.declare_parameter(
-            "joint_states_topic", "/joint_states", ParameterDescriptor(description="Joint state topic", read_only=True)
-        )
-        self.declare_parameter(
-            "joint_state_timeout",
-            0.5,
-            ParameterDescriptor(
-                description="Start from the current state only if /joint_states arrived this recently, s (wall time)",
-                read_only=True,
-            ),
-        )
-        self.declare_parameter(
-            "models_dir",
-            str(default_models_dir()),
-            ParameterDescriptor(
-                description="Friction model weights are read only from regular files under this directory "
-                "(the trainer's <data_dir>/models; '~' is expanded)",
-                read_only=True,
-            ),
-        )
-        self.joint_state_timeout = self.get_parameter("joint_state_timeout").value
-        self.models_dir = Path(self.get_parameter("models_dir").value).expanduser()
-        settings = PlannerSettings(
-            **{
-                field.name: (tuple if isinstance(field.default, tuple) else type(field.default))(
-                    self.get_parameter(field.name).value
-                )
-                for field in dataclasses.fields(PlannerSettings)
-            }
-        )
-        config = RobotConfig.load(self.get_parameter("robot_config").value or DEFAULT_ROBOT_CONFIG)
+        self.core_parameters = SettingsParameters(self, PlannerSettings, read_only=PLANNER_READ_ONLY)
+        self.node_parameters = SettingsParameters(self, PlannerNodeSettings)
+        own = self.node_parameters.settings
+        self.joint_state_timeout = own.joint_state_timeout
+        self.models_dir = Path(own.models_dir).expanduser()
+        settings = self.core_parameters.settings
+        config = RobotConfig.load(own.robot_config or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.planner = TransportPlanner(self.robot, settings)
-        self.seed = np.array(self.get_parameter("ik_seed").value, dtype=float)
+        self.node_parameters.on_change(self._on_node_settings)
 
         self._lock = threading.Lock()  # guards the joint state
         self._joint_state: np.ndarray | None = None
@@ -149,7 +160,7 @@ class PlannerNode(Node):
         create_draining_subscription(
             self._state_listener,
             JointState,
-            self.resolve_topic_name(self.get_parameter("joint_states_topic").value),
+            self.resolve_topic_name(own.joint_states_topic),
             self._on_joint_state,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
@@ -161,16 +172,22 @@ class PlannerNode(Node):
             depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
         self.create_subscription(
-            FrictionModelMsg, "/friction_model", self._on_friction_model, latched, callback_group=topics
+            FrictionModelMsg, "friction_model", self._on_friction_model, latched, callback_group=topics
         )
         self.create_service(
-            PlanTransport, "/plan_transport", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
+            PlanTransport, "plan_transport", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
         )
+        served = self.resolve_service_name("plan_transport")
         self.get_logger().info(
-            f"serving /plan_transport (H = {settings.horizon}, a_max = {settings.acceleration_limit} rad/s^2, "
+            f"serving {served} (H = {settings.horizon}, a_max = {settings.acceleration_limit} rad/s^2, "
             f"j_max = {settings.jerk_limit} rad/s^3, max_planning_time {settings.max_planning_time} s, "
             f"models from {self.models_dir})"
         )
+
+    def _on_node_settings(self, settings: PlannerNodeSettings, changed: set[str]) -> None:
+        """A run-time change of joint_state_timeout: the freshness asked of the state and of its stamps."""
+        self.joint_state_timeout = settings.joint_state_timeout
+        self._joint_state_check.restart_after = settings.joint_state_timeout
 
     def _on_joint_state(self, msg: JointState) -> None:
         arrival = time.monotonic()
@@ -242,7 +259,7 @@ class PlannerNode(Node):
             goal_pose=pose(request.goal, "goal"),
             goal_frame=request.goal.header.frame_id,
             objects=objects,
-            friction_model=request.friction_model,
+            friction_model=request.friction_model or self.node_parameters.settings.default_friction_model,
             duration=request.duration,
             max_planning_time=request.max_planning_time,
             start_pose=None if request.start_from_current_state else pose(request.start, "start"),
@@ -254,12 +271,15 @@ class PlannerNode(Node):
             current_q = None if self._joint_state is None else self._joint_state.copy()
             current_age = time.monotonic() - self._joint_state_received
         models, current_model = self.models.snapshot()
+        # The settings as of this request: a run-time change takes effect from the next one.
+        self.planner.settings = self.core_parameters.settings
+        seed = np.array(self.node_parameters.settings.ik_seed, dtype=float)
         try:
             problem = build_problem(
                 self._request_from_msg(request),
                 self.robot,
                 current_q,
-                self.seed,
+                seed,
                 models,
                 current_model,
                 current_age,

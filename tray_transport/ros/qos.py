@@ -1,4 +1,4 @@
-"""QoS of /slip_events, in one place for the detector, the trainer and whoever stands in for them.
+"""QoS of slip_events, in one place for the detector, the trainer and whoever stands in for them.
 
 The slip detector publishes reliable + transient local with a bounded KEEP_LAST history, so a
 trainer that was down (crashed, restarted) is sent the events it missed as soon as it matches
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-SLIP_EVENTS_TOPIC = "/slip_events"
+SLIP_EVENTS_TOPIC = "slip_events"  # relative: resolved in the node's namespace
 DEFAULT_SLIP_EVENT_HISTORY = 1000  # events kept for late joiners: days of executions at one slip each
 
 

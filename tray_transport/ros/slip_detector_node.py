@@ -1,8 +1,9 @@
-"""slip_detector_node: hears the first slip of each execution and publishes it on /slip_events.
+"""slip_detector_node: hears the first slip of each execution and publishes it on slip_events.
 
-Listens to the contact microphone (AudioChunk on `audio_topic`), /joint_states and the
+Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states and the
 trajectories sent to the controller. Each trajectory is identified by its points; object-free
-executions recorded during calibration (/slip_detector/calibrate, std_srvs/SetBool: true
+executions recorded during calibration (~/calibrate, std_srvs/SetBool, /slip_detector/calibrate
+in the root namespace: true
 starts, false stops and builds the references) give that trajectory's per-(time, frequency)
 noise profile and a leave-one-out threshold, stored under `data_dir`. Each calibration
 execution is written to `data_dir/calibration/` as soon as it ends, so a calibration
@@ -10,9 +11,9 @@ interrupted by a crash (of this node or of whoever drives it) goes on where it s
 building the references consumes those files. When a calibrated
 trajectory runs, its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the
 first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
-/joint_states stamp, that joint state, the planned tray velocity and acceleration at the
+joint_states stamp, that joint state, the planned tray velocity and acceleration at the
 onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
-/slip_events is reliable and transient local: the last `slip_event_history` events are kept
+slip_events is reliable and transient local: the last `slip_event_history` events are kept
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
 
@@ -28,6 +29,12 @@ as silence while detecting and discards that execution during calibration; a res
 capture (the index starts again, or jumps further ahead than that) ends the execution being
 listened to. The last `recent_audio_s` of audio are kept, bounded in frames whatever the
 chunk sizes (tray_transport.hearing.stream_check.RecentAudio), for executions registered late.
+
+Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/slip_events,
+/cell1/slip_detector/calibrate, ...); /diagnostics is global, by ROS convention (the
+aggregator reads it; each status names its node). The parameters are SlipDetectorSettings
+(tray_transport.ros.parameters); the object (object_name, material, mu_s), max_execution_s and
+threshold_margin are settable at run time, the others are read-only with the reason.
 
 What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
@@ -51,8 +58,6 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -79,6 +84,7 @@ from tray_transport.physics.tray_motion import robot_tray_motion
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.ros.runner import run_node
 
@@ -100,53 +106,98 @@ def trajectory_key(msg: JointTrajectory) -> str:
     return digest.hexdigest()[:16]
 
 
+AT_START = FIXED_AT_START
+OBJECT_FIELDS = ("object_name", "material", "mu_s")  # the object on the tray, for the SlipEvents
+
+
+@dataclasses.dataclass
+class SlipDetectorSettings:
+    """slip_detector's parameters (config/slip_detector.yaml overrides the defaults)."""
+
+    audio_topic: str = setting(
+        "audio/contact_mic",
+        "Contact microphone AudioChunk topic (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the subscription is made)",
+    )
+    trajectory_topic: str = setting(
+        "scaled_joint_trajectory_controller/joint_trajectory",
+        "Executed trajectories, as ur_robot_driver's controller takes them (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the subscription is made)",
+    )
+    # The object on the tray may change between executions: these three can be set at run time.
+    object_name: str = setting("object", "Name of the object on the tray (for SlipEvent)")
+    material: str = setting("", "Its material")
+    mu_s: float = setting(
+        0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))", low=0.0, high=2.0, low_exclusive=True
+    )
+    slip_event_history: int = setting(
+        DEFAULT_SLIP_EVENT_HISTORY,
+        "Slip events kept for (re)joining subscribers such as a restarted trainer",
+        low=1,
+        high=1_000_000,
+        read_only=f"{AT_START} (the publisher's QoS depth)",
+    )
+    report_period: float = setting(
+        1.0,
+        "Time between diagnostics reports of what is heard",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=f"{AT_START} (the timer is made)",
+    )
+    sample_rate: int = setting(
+        44100,
+        "Expected sample rate of the microphone",
+        unit="Hz",
+        low=1,
+        high=1_000_000,
+        read_only=f"{AT_START} (the audio check and the audio kept are sized)",
+    )
+    channels: int = setting(
+        0,
+        "Expected channel count (0: any; the first channel is used)",
+        low=0,
+        high=64,
+        read_only=f"{AT_START} (the audio check is made)",
+    )
+    recent_audio_s: float = setting(
+        9.0,
+        "Newest audio kept for executions registered after their first chunks",
+        unit="s",
+        low=1.0,
+        high=60.0,
+        read_only=f"{AT_START} (the audio kept is sized)",
+    )
+    max_execution_s: float = setting(
+        30.0, "Longer executions are not listened to", unit="s", low=0.1, high=MAX_TRAJECTORY_DURATION
+    )
+    threshold_margin: float = setting(
+        1.0, "Added to the largest calibration score (references built from then on)", unit="z", low=0.0, high=100.0
+    )
+    data_dir: str = setting(
+        "~/.ros/tray_transport/noise",
+        "Noise references and calibration executions ('~' is expanded)",
+        read_only=f"{AT_START} (the references are loaded, the calibration folder is made)",
+    )
+    robot_config: str = setting(
+        "", "Robot config YAML; empty: the package's ur5e.yaml", read_only=f"{AT_START} (the robot model is built)"
+    )
+
+
 class SlipDetectorNode(Node):
     def __init__(self):
         super().__init__("slip_detector")
-        param = self._parameter
-        audio_topic = param("audio_topic", "/audio/contact_mic", "Contact microphone AudioChunk topic")
-        trajectory_topic = param(
-            "trajectory_topic", "/scaled_joint_trajectory_controller/joint_trajectory", "Executed trajectories"
-        )
-        # The object on the tray may change between executions: these three can be set at run time.
+        self.parameters = SettingsParameters(self, SlipDetectorSettings)
+        settings = self.parameters.settings
         self.object = TransportedObject(
-            name=self._settable("object_name", "object", "Name of the object on the tray (for SlipEvent)"),
-            centroid=(0.0, 0.0, 0.0),
-            material=self._settable("material", "", "Its material"),
-            mu_s=self._settable("mu_s", 0.21, "Its static friction coefficient (alpha = |a| / (mu_s g)), in (0, 2]"),
+            name=settings.object_name, centroid=(0.0, 0.0, 0.0), material=settings.material, mu_s=settings.mu_s
         )
-        event_history = param(
-            "slip_event_history",
-            DEFAULT_SLIP_EVENT_HISTORY,
-            "Slip events kept for (re)joining subscribers such as a restarted trainer (>= 1)",
-        )
-        report_period = param("report_period", 1.0, "s between /diagnostics reports of what is heard (> 0)")
-        sample_rate = param("sample_rate", 44100, "Expected sample rate of the microphone, Hz")
-        channels = param("channels", 0, "Expected channel count (0: any; the first channel is used)")
-        recent_audio_s = self._ranged(
-            "recent_audio_s",
-            9.0,
-            1.0,
-            60.0,
-            "s of the newest audio kept for executions registered after their first chunks",
-        )
-        self.max_execution_s = self._ranged(
-            "max_execution_s", 30.0, 0.1, MAX_TRAJECTORY_DURATION, "s: longer executions are not listened to"
-        )
-        if event_history < 1 or not report_period > 0 or sample_rate < 1 or channels < 0:
-            self.get_logger().fatal(
-                "bad parameters: slip_event_history must be >= 1, report_period > 0 s, sample_rate >= 1 Hz and "
-                f"channels >= 0, got {event_history}, {report_period}, {sample_rate} and {channels}"
-            )
-            raise SystemExit(2)
-        self.audio_topic = audio_topic
-        self.margin = param("threshold_margin", 1.0, "Added to the largest calibration score, z units")
-        self.data_dir = Path(
-            param(
-                "data_dir", str(Path.home() / ".ros" / "tray_transport" / "noise"), "Noise references ('~' is expanded)"
-            )
-        ).expanduser()
-        config = RobotConfig.load(param("robot_config", "", "Robot config YAML") or DEFAULT_ROBOT_CONFIG)
+        audio_topic, sample_rate, channels = settings.audio_topic, settings.sample_rate, settings.channels
+        self.audio_topic = self.resolve_topic_name(audio_topic)
+        self.max_execution_s = settings.max_execution_s
+        self.margin = settings.threshold_margin
+        self.data_dir = Path(settings.data_dir).expanduser()
+        config = RobotConfig.load(settings.robot_config or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self._audio_check = AudioStreamCheck(sample_rate, channels)
@@ -172,10 +223,10 @@ class SlipDetectorNode(Node):
         self.calibration_dir.mkdir(exist_ok=True)
 
         self._lock = threading.Lock()
-        self.add_on_set_parameters_callback(self._on_set_object)
+        self.parameters.on_change(self._on_settings)
         # The last seconds of audio: an execution registered after its first chunks were taken
         # (callbacks of different topics run in any order) is given them when it registers.
-        self._audio = RecentAudio(sample_rate, recent_audio_s)
+        self._audio = RecentAudio(sample_rate, settings.recent_audio_s)
         self._joint_states: deque = deque(maxlen=5000)  # (stamp ns, JointState)
         self._calibrating = False
         # Executions being listened to, oldest first: audio lags the trajectories, so the next one
@@ -185,62 +236,42 @@ class SlipDetectorNode(Node):
         self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self._event_pub = self.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(event_history))
+        self._event_pub = self.create_publisher(
+            SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(settings.slip_event_history)
+        )
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
         create_draining_subscription(
             self,
             JointState,
-            "/joint_states",
+            "joint_states",
             self._on_joint_state,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
         )
-        self.create_subscription(JointTrajectory, trajectory_topic, self._on_trajectory, reliable)
-        self.create_service(SetBool, "/slip_detector/calibrate", self._on_calibrate)
+        self.create_subscription(JointTrajectory, settings.trajectory_topic, self._on_trajectory, reliable)
+        self.create_service(SetBool, "~/calibrate", self._on_calibrate)
+        # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_timer(report_period, self._report)
+        self.create_timer(settings.report_period, self._report)
         self.get_logger().info(
-            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {audio_topic}"
+            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {self.audio_topic}"
         )
-
-    def _parameter(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
-
-    def _settable(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
-
-    def _ranged(self, name, default: float, low: float, high: float, description: str) -> float:
-        """A read-only float parameter in [low, high]; the node stops with the reason for another value."""
-        descriptor = ParameterDescriptor(
-            description=f"{description}, in [{low:g}, {high:g}]",
-            read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=low, to_value=high)],
-        )
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
-            self.get_logger().fatal(f"bad parameters: {name} must be a float in [{low:g}, {high:g}]: {error}")
-            raise SystemExit(2) from error
 
     def kept_audio_seconds(self) -> float:
         """The audio held for executions registered late, s."""
         with self._lock:
             return self._audio.seconds
 
-    def _on_set_object(self, parameters) -> SetParametersResult:
-        changes = {p.name: p.value for p in parameters if p.name in ("object_name", "material", "mu_s")}
-        mu_s = changes.get("mu_s", self.object.mu_s)
-        if not (isinstance(mu_s, float) and math.isfinite(mu_s) and 0.0 < mu_s <= 2.0):
-            return SetParametersResult(successful=False, reason=f"mu_s must be a float in (0, 2], got {mu_s!r}")
+    def _on_settings(self, settings: SlipDetectorSettings, changed: set[str]) -> None:
+        """A run-time change: the object on the tray, the longest execution listened to, the margin."""
         with self._lock:
-            self.object = dataclasses.replace(
-                self.object,
-                name=changes.get("object_name", self.object.name),
-                material=changes.get("material", self.object.material),
-                mu_s=mu_s,
-            )
-        return SetParametersResult(successful=True)
+            if changed & set(OBJECT_FIELDS):
+                self.object = dataclasses.replace(
+                    self.object, name=settings.object_name, material=settings.material, mu_s=settings.mu_s
+                )
+            self.max_execution_s = settings.max_execution_s
+            self.margin = settings.threshold_margin
 
     # References -------------------------------------------------------------------------------
     def _load_references(self) -> dict[str, tuple[OnsetDetector, float]]:

@@ -1,6 +1,6 @@
 """trainer_node: logs every slip event durably and trains friction models on request.
 
-Subscribes /slip_events (SlipEvent, reliable, transient local: the slip detector's history
+Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history
 brings the events published while this node was down) and appends each event to a JSON-lines
 log, fsynced per event; an event the log already holds (tray_transport.learning.event_log.slip_identity)
 is not appended again, so a restart never logs one twice. An event that cannot be trained on
@@ -14,13 +14,19 @@ trainer re-matches it, a restart say). The queue is retried every `retry_period`
 events wait behind it, so once the disk takes writes again every event lands once, in order.
 The events waiting are lost if the node dies, unless the detector's history still holds them.
 
-/train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
+train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
 (tray_transport.learning.alpha_model), checks the fit (alpha_model.check_fit: finite weights, validation RMSE
 finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), saves the weights
-atomically and publishes a FrictionModel on /friction_model (reliable, transient local), which
+atomically and publishes a FrictionModel on friction_model (reliable, transient local), which
 the planner takes without a restart. Degenerate data, a failed fit or a model that cannot be
 saved (full disk) is refused with the reason and the previous model stays in force. At start
 the latest saved version of every model that passes the same check is published again.
+
+Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/slip_events,
+/cell1/friction_model, /cell1/train_friction_model); /diagnostics is global, by ROS convention.
+The parameters are TrainerSettings (tray_transport.ros.parameters): the training settings and
+max_pending_events are settable at run time (read per request, per event), data_dir and the
+timer periods are read-only.
 
 What it logs goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 events logged since start and in the log, refused, duplicates, waiting for a retry, dropped,
@@ -31,6 +37,7 @@ last report, OK otherwise.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections import deque
@@ -38,7 +45,6 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -59,6 +65,7 @@ from tray_transport.learning.alpha_model import (
 from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
 from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.ros.conversions import time_to_nanoseconds
+from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
 
@@ -67,30 +74,50 @@ _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
 _MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
 
 
+@dataclasses.dataclass
+class TrainerSettings:
+    """trainer's parameters (config/trainer.yaml overrides the defaults)."""
+
+    data_dir: str = setting(
+        "~/.ros/tray_transport",
+        "Event log (slip_events.jsonl) and models (models/<name>_v<N>.pt) live here ('~' is expanded)",
+        read_only=f"{FIXED_AT_START} (the log is read and the models are republished)",
+    )
+    min_samples: int = setting(5, "Fewest slip events a model is trained on", low=2, high=1_000_000)
+    epochs: int = setting(1500, "Training epochs (full batch)", low=1, high=1_000_000)
+    seed: int = setting(0, "Training seed (split, initialisation, dropout)", low=0, high=2**31 - 1)
+    max_validation_rmse: float = setting(
+        MAX_VALIDATION_RMSE, "No model validating worse (RMSE of alpha) is published", low=0.0, high=1.0
+    )
+    max_pending_events: int = setting(
+        10000, "Slip events held in memory while the log cannot be written; more are dropped", low=1, high=10_000_000
+    )
+    retry_period: float = setting(
+        1.0,
+        "Time between tries to write the events waiting for the log",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=f"{FIXED_AT_START} (the timer is made)",
+    )
+    report_period: float = setting(
+        1.0,
+        "Time between diagnostics reports",
+        unit="s",
+        low=0.01,
+        high=3600.0,
+        read_only=f"{FIXED_AT_START} (the timer is made)",
+    )
+
+
 class TrainerNode(Node):
     def __init__(self):
         super().__init__("trainer")
-        param = self._parameter
-        data_dir = Path(
-            param(
-                "data_dir",
-                str(Path.home() / ".ros" / "tray_transport"),
-                "Event log and models live here ('~' is expanded)",
-            )
-        ).expanduser()
+        self.parameters = SettingsParameters(self, TrainerSettings)
+        settings = self.parameters.settings
+        data_dir = Path(settings.data_dir).expanduser()
         self.log_path = data_dir / "slip_events.jsonl"
         self.models_dir = data_dir / "models"
-        self.min_samples = param("min_samples", 5, "Fewest slip events a model is trained on")
-        self.epochs = param("epochs", 1500, "Training epochs (full batch)")
-        self.seed = param("seed", 0, "Training seed (split, initialisation, dropout)")
-        self.max_validation_rmse = param(
-            "max_validation_rmse", MAX_VALIDATION_RMSE, "No model validating worse (RMSE of alpha) is published"
-        )
-        self.max_pending_events = param(
-            "max_pending_events", 10000, "Slip events held in memory while the log cannot be written; more are dropped"
-        )
-        retry_period = param("retry_period", 1.0, "Seconds between tries to write the events waiting for the log")
-        report_period = param("report_period", 1.0, "Seconds between /diagnostics reports")
         self.log = SlipLog(self.log_path)
         events, torn = SlipLog.read(self.log_path)
         # What the log holds or will hold (the events waiting in _pending): the detector's
@@ -113,14 +140,15 @@ class TrainerNode(Node):
         latched = QoSProfile(
             depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        self._model_pub = self.create_publisher(FrictionModelMsg, "/friction_model", latched)
+        self._model_pub = self.create_publisher(FrictionModelMsg, "friction_model", latched)
+        # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # Keep-all (a burst waits in the queue), transient local (the events missed while down).
         self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip, slip_events_subscriber_qos())
-        self.create_timer(retry_period, self._retry)
-        self.create_timer(report_period, self._report)
+        self.create_timer(settings.retry_period, self._retry)
+        self.create_timer(settings.report_period, self._report)
         self.create_service(
-            TrainFrictionModel, "/train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
+            TrainFrictionModel, "train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
         )
         republished = self._republish_saved_models()
         self.get_logger().info(
@@ -128,9 +156,6 @@ class TrainerNode(Node):
             + (f" ({torn} torn lines skipped)" if torn else "")
             + f", {republished} saved models republished"
         )
-
-    def _parameter(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
 
     def _on_slip(self, msg: SlipEvent) -> None:
         event = LoggedSlip(
@@ -162,7 +187,7 @@ class TrainerNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        if len(self._pending) >= self.max_pending_events:
+        if len(self._pending) >= self.parameters.settings.max_pending_events:
             self._counts["events_dropped"] += 1
             self.get_logger().error(
                 f"dropped a slip event: {len(self._pending)} are waiting for the log already "
@@ -239,7 +264,7 @@ class TrainerNode(Node):
             for _version, path in reversed(versions):  # newest readable version of each name
                 try:
                     trained = load_alpha(path)
-                    check_fit(trained, self.max_validation_rmse)
+                    check_fit(trained, self.parameters.settings.max_validation_rmse)
                     self._model_pub.publish(self._message(trained, path))
                     count += 1
                     break
@@ -277,6 +302,7 @@ class TrainerNode(Node):
             )
         if not (math.isfinite(request.mu_s) and 0.0 < request.mu_s <= 2.0):
             return refuse(f"mu_s must be in (0, 2], got {request.mu_s}")
+        settings = self.parameters.settings  # as of this request
         events, _ = SlipLog.read(self.log_path)
         since = time_to_nanoseconds(request.since)
         chosen = [
@@ -299,14 +325,14 @@ class TrainerNode(Node):
                 mu_s=request.mu_s,
                 version=version,
                 provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}",
-                seed=self.seed,
-                epochs=self.epochs,
-                min_samples=self.min_samples,
+                seed=settings.seed,
+                epochs=settings.epochs,
+                min_samples=settings.min_samples,
             )
         except DegenerateData as error:
             return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events)")
         try:
-            check_fit(trained, self.max_validation_rmse)
+            check_fit(trained, settings.max_validation_rmse)
         except UnfitModel as error:
             return refuse(
                 f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
