@@ -109,7 +109,7 @@ def reference_durations() -> dict[float, float]:
     from tray_transport.planning.request import TransportRequest, build_problem
     from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 
-    parameters = yaml.safe_load(PLANNER_CONFIG.read_text())["planner"]["ros__parameters"]
+    parameters = yaml.safe_load(PLANNER_CONFIG.read_text())["/**"]["ros__parameters"]
     known = PlannerSettings.__dataclass_fields__
     settings = PlannerSettings(**{k: v for k, v in parameters.items() if k in known})
     robot = TrayRobot(RobotConfig.load(DEFAULT_ROBOT_CONFIG))

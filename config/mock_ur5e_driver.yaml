@@ -1,5 +1,8 @@
 # Parameters of mock_ur5e_driver_node (the stand-in for ur_robot_driver).
-mock_ur5e_driver:
+# Keyed /**: applies to the node whatever its name and namespace (`-r __ns:=/cell1`); topic names
+# are relative, resolved in the node's namespace. Descriptions, ranges and which parameters are settable
+# at run time: `ros2 param describe <node> <name>`, or the node's settings dataclass.
+/**:
   ros__parameters:
     robot_config: ""            # empty: the package's config/ur5e.yaml
     publish_rate: 500.0         # Hz, as the UR e-Series controller
@@ -17,11 +20,11 @@ mock_ur5e_driver:
     # The paper's start pose (0.75, 0.30, 0.20) m in `base`, tray level, elbow up (rad).
     initial_positions: [0.546285941063, -2.754598512938, -1.073191296564,
                         -0.884599170883, -1.570796326795, -2.117082267858]
-    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory
-    joint_states_topic: /joint_states
+    trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory
+    joint_states_topic: joint_states
     # The simulated workcell (tray physics and synthetic contact microphone)
     simulate_workcell: true
-    audio_topic: /mock/contact_mic
+    audio_topic: mock/contact_mic
     audio_chunk_frames: 1024
     audio_seed: 0
     contact_mic_config: ""      # empty: the package's config/contact_mic.yaml
@@ -30,7 +33,7 @@ mock_ur5e_driver:
     vibration_normal_gain: 0.35 # g at 1 m/s: alpha_true(1 m/s) = 0.65
     vibration_tangential_gain: 0.0
     vibration_exponent: 1.5
-    truth_rate: 50.0            # Hz of /mock/object_truth
+    truth_rate: 50.0            # Hz of mock/object_truth
     # Simulated time: publish /clock and run faster than real time (other nodes: use_sim_time)
     fast_mode: false
     fast_mode_steps_per_tick: 10  # controller periods (2 ms) per 2 ms of wall time, at most

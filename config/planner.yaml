@@ -1,15 +1,20 @@
-# Parameters of planner_node (/plan_transport). The planner's settings, with their descriptions,
+# Parameters of planner_node (plan_transport). The planner's settings, with their descriptions,
 # ranges and defaults, are the fields of tray_transport.planning.planner.PlannerSettings: planner_node
-# declares every one of them (read-only, range-checked) and this file only overrides.
-planner:
+# declares every one of them (range-checked; settable at run time, taken from the next request, except
+# check_rate) and this file only overrides.
+# Keyed /**: applies to the node whatever its name and namespace (`-r __ns:=/cell1`); topic names
+# are relative, resolved in the node's namespace. Descriptions, ranges and which parameters are settable
+# at run time: `ros2 param describe <node> <name>`, or the node's settings dataclass.
+/**:
   ros__parameters:
     robot_config: ""            # empty: the package's config/ur5e.yaml
     # Friction model weights are read only from regular files under this directory: the
     # trainer's <data_dir>/models ("~" is expanded).
     models_dir: ~/.ros/tray_transport/models
-    joint_states_topic: /joint_states
-    joint_state_timeout: 0.5    # s: start from the current state only if /joint_states is this fresh
-    # Start IK preference before any /joint_states: the paper's start pose, elbow up (rad).
+    joint_states_topic: joint_states
+    joint_state_timeout: 0.5    # s: start from the current state only if joint_states is this fresh
+    default_friction_model: coulomb   # for requests that leave friction_model empty (never none)
+    # Start IK preference before any joint_states: the paper's start pose, elbow up (rad).
     ik_seed: [0.546285941063, -2.754598512938, -1.073191296564,
               -0.884599170883, -1.570796326795, -2.117082267858]
     horizon: 32                 # H (the paper: 32)

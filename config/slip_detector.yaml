@@ -1,8 +1,11 @@
-# Parameters of slip_detector_node (hears slips on the contact microphone, publishes /slip_events).
-slip_detector:
+# Parameters of slip_detector_node (hears slips on the contact microphone, publishes slip_events).
+# Keyed /**: applies to the node whatever its name and namespace (`-r __ns:=/cell1`); topic names
+# are relative, resolved in the node's namespace. Descriptions, ranges and which parameters are settable
+# at run time: `ros2 param describe <node> <name>`, or the node's settings dataclass.
+/**:
   ros__parameters:
-    audio_topic: /audio/contact_mic     # AudioChunk from mic_capture_node
-    trajectory_topic: /scaled_joint_trajectory_controller/joint_trajectory   # as ur_robot_driver
+    audio_topic: audio/contact_mic     # AudioChunk from mic_capture_node
+    trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory   # as ur_robot_driver
     sample_rate: 44100                  # Hz expected of the microphone
     channels: 0                         # expected channel count (0: any; the first is used)
     recent_audio_s: 9.0                 # s of the newest audio kept for executions registered late, 1-60

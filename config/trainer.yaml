@@ -1,5 +1,8 @@
-# Parameters of trainer_node (logs /slip_events, serves /train_friction_model, publishes /friction_model).
-trainer:
+# Parameters of trainer_node (logs slip_events, serves train_friction_model, publishes friction_model).
+# Keyed /**: applies to the node whatever its name and namespace (`-r __ns:=/cell1`); topic names
+# are relative, resolved in the node's namespace. Descriptions, ranges and which parameters are settable
+# at run time: `ros2 param describe <node> <name>`, or the node's settings dataclass.
+/**:
   ros__parameters:
     data_dir: ~/.ros/tray_transport     # slip_events.jsonl and models/<name>_v<N>.pt
     min_samples: 5                      # fewest slip events a model is trained on

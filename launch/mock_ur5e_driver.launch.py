@@ -1,8 +1,14 @@
-"""Launch the mock UR5e driver with its parameters (full ROS 2 installs; `launch` is not on PyPI)."""
+"""Launch mock_ur5e_driver_node with config/mock_ur5e_driver.yaml (full ROS 2 installs; `launch` is not on PyPI).
+
+`namespace:=/cell1` starts it in that namespace: its relative names resolve there, and the
+parameter file (keyed `/**`) applies all the same.
+"""
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
@@ -12,12 +18,14 @@ def generate_launch_description():
     params = os.path.join(get_package_share_directory("tray_transport"), "config", "mock_ur5e_driver.yaml")
     return LaunchDescription(
         [
+            DeclareLaunchArgument("namespace", default_value="", description="Namespace of the node (empty: the root)"),
             Node(
                 package="tray_transport",
                 executable="mock_ur5e_driver_node",
                 name="mock_ur5e_driver",
+                namespace=LaunchConfiguration("namespace"),
                 parameters=[params],
                 output="screen",
-            )
+            ),
         ]
     )

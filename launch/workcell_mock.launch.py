@@ -1,8 +1,12 @@
 """The whole suite against the mock UR5e driver and its simulated workcell (full ROS 2 installs).
 
-mock_ur5e_driver_node (tray physics, synthetic contact microphone on /mock/contact_mic),
-mic_capture_node republishing it on /audio/contact_mic, slip_detector_node, trainer_node and
+mock_ur5e_driver_node (tray physics, synthetic contact microphone on mock/contact_mic),
+mic_capture_node republishing it on audio/contact_mic, slip_detector_node, trainer_node and
 planner_node, each with its config/*.yaml. `fast_mode:=true` runs on simulated time.
+`namespace:=/cell1` starts the whole cell in that namespace (every name of the cell resolves
+under it, e.g. /cell1/plan_transport; /clock and /diagnostics stay global): two cells on one
+domain do not cross. `trajectory_topic` is the controller's command topic the driver executes
+and the slip detector listens to (relative: in the namespace).
 """
 
 import os
@@ -15,19 +19,22 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 from launch import LaunchDescription
 
+TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"
+
 
 def generate_launch_description():
     config = os.path.join(get_package_share_directory("tray_transport"), "config")
     fast = ParameterValue(LaunchConfiguration("fast_mode"), value_type=bool)
+    trajectory_topic = LaunchConfiguration("trajectory_topic")
 
     def node(executable, name, params_file, **overrides):
-        parameters = [os.path.join(config, params_file)] if params_file else []
         return Node(
             package="tray_transport",
             executable=executable,
             name=name,
+            namespace=LaunchConfiguration("namespace"),
             output="screen",
-            parameters=parameters + [{"use_sim_time": fast, **overrides}],
+            parameters=[os.path.join(config, params_file), {"use_sim_time": fast, **overrides}],
         )
 
     return LaunchDescription(
@@ -35,15 +42,23 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "fast_mode", default_value="false", description="Simulated time, faster than real time"
             ),
+            DeclareLaunchArgument("namespace", default_value="", description="Namespace of the cell (empty: the root)"),
+            DeclareLaunchArgument(
+                "trajectory_topic", default_value=TRAJECTORY_TOPIC, description="The controller's trajectory topic"
+            ),
             Node(
                 package="tray_transport",
                 executable="mock_ur5e_driver_node",
                 name="mock_ur5e_driver",
+                namespace=LaunchConfiguration("namespace"),
                 output="screen",
-                parameters=[os.path.join(config, "mock_ur5e_driver.yaml"), {"fast_mode": fast}],
+                parameters=[
+                    os.path.join(config, "mock_ur5e_driver.yaml"),
+                    {"fast_mode": fast, "trajectory_topic": trajectory_topic},
+                ],
             ),
             node("mic_capture_node", "mic_capture", "mic_capture.yaml", source="sim"),
-            node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
+            node("slip_detector_node", "slip_detector", "slip_detector.yaml", trajectory_topic=trajectory_topic),
             node("trainer_node", "trainer", "trainer.yaml"),
             node("planner_node", "planner", "planner.yaml"),
         ]

@@ -2,10 +2,14 @@
 
 Starts ur_robot_driver's ur_control.launch.py (unless `launch_driver:=false`, for a driver
 started elsewhere) and the suite: mic_capture_node on the contact microphone's sound device,
-slip_detector_node, trainer_node and planner_node. Topic names come from config/*.yaml: the
-nodes listen to /joint_states and /scaled_joint_trajectory_controller/joint_trajectory, as
-ur_robot_driver serves them. Plans from /plan_transport are sent to the controller by the
-caller (the planner only plans).
+slip_detector_node, trainer_node and planner_node, each with its config/*.yaml. Their names
+are relative: they listen to joint_states and to `trajectory_topic` (default
+scaled_joint_trajectory_controller/joint_trajectory, as ur_robot_driver serves them; give
+another controller's, e.g. joint_trajectory_controller/joint_trajectory) in `namespace`.
+ur_control.launch.py is started in the root namespace (its controller spawners address
+/controller_manager); for a cell under `namespace:=/cell1`, start the driver in /cell1
+elsewhere and pass `launch_driver:=false`. Plans from plan_transport are sent to the
+controller by the caller (the planner only plans).
 """
 
 import os
@@ -19,6 +23,8 @@ from launch_ros.actions import Node
 
 from launch import LaunchDescription
 
+TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"
+
 
 def generate_launch_description():
     config = os.path.join(get_package_share_directory("tray_transport"), "config")
@@ -28,6 +34,7 @@ def generate_launch_description():
             package="tray_transport",
             executable=executable,
             name=name,
+            namespace=LaunchConfiguration("namespace"),
             output="screen",
             parameters=[os.path.join(config, params_file), overrides],
         )
@@ -52,6 +59,14 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "mic_device", default_value="", description="Sound device name or index (empty: default)"
             ),
+            DeclareLaunchArgument(
+                "namespace", default_value="", description="Namespace of the suite's nodes (empty: the root)"
+            ),
+            DeclareLaunchArgument(
+                "trajectory_topic",
+                default_value=TRAJECTORY_TOPIC,
+                description="The controller's trajectory topic (relative: in the namespace)",
+            ),
             ur_control,
             node(
                 "mic_capture_node",
@@ -60,7 +75,12 @@ def generate_launch_description():
                 source="device",
                 device=LaunchConfiguration("mic_device"),
             ),
-            node("slip_detector_node", "slip_detector", "slip_detector.yaml"),
+            node(
+                "slip_detector_node",
+                "slip_detector",
+                "slip_detector.yaml",
+                trajectory_topic=LaunchConfiguration("trajectory_topic"),
+            ),
             node("trainer_node", "trainer", "trainer.yaml"),
             node("planner_node", "planner", "planner.yaml"),
         ]

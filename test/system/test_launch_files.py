@@ -1,9 +1,10 @@
 """The launch files (for full ROS installs; `launch` is not on the registry) against what we install.
 
 Each file is run with stand-ins for launch/launch_ros that record the actions: every Node must
-name an executable this package installs, parameter files that exist in config/ and whose
-top-level key is the node's name (else ROS would not apply them), and only parameters that
-file declares.
+name an executable this package installs, parameter files that exist in config/ keyed `/**`
+(they apply to the node whatever its name and namespace: a file keyed by the bare node name
+stops applying under a namespace), only parameters that file declares, and the namespace of
+the file's `namespace` argument (default: the root).
 """
 
 import ast
@@ -88,10 +89,14 @@ def test_nodes_name_installed_executables_and_their_config(stand_ins, path):
         for file in files:
             assert Path(file).is_file(), file
             content = yaml.safe_load(Path(file).read_text())
-            assert list(content) == [kwargs["name"]], f"{file} is keyed {list(content)}, the node is {kwargs['name']}"
-            declared |= set(content[kwargs["name"]]["ros__parameters"])
+            assert list(content) == ["/**"], f"{file} is keyed {list(content)}: only '/**' applies in any namespace"
+            declared |= set(content["/**"]["ros__parameters"])
         unknown = set(overrides) - declared - {"use_sim_time"}
         assert not unknown, f"{path.name}: {kwargs['name']} given parameters its config lacks: {unknown}"
+        namespace = kwargs.get("namespace")
+        assert type(namespace).__name__ == "LaunchConfiguration" and namespace.args == ("namespace",), kwargs
+    arguments = {a.args[0]: a.kwargs for a in actions_of(path) if type(a).__name__ == "DeclareLaunchArgument"}
+    assert arguments["namespace"]["default_value"] == "", f"{path.name}: no namespace argument defaulting to the root"
 
 
 def test_the_ur_workcell_includes_ur_robot_driver_for_a_ur5e(stand_ins):
@@ -104,3 +109,22 @@ def test_the_ur_workcell_includes_ur_robot_driver_for_a_ur5e(stand_ins):
     assert arguments["ur_type"] == "ur5e" and "robot_ip" in arguments
     executables = {a.kwargs["executable"] for a in actions if type(a).__name__ == "Node"}
     assert executables == {"mic_capture_node", "slip_detector_node", "trainer_node", "planner_node"}
+
+
+@pytest.mark.parametrize("name", ["workcell_ur.launch.py", "workcell_mock.launch.py"])
+def test_the_controllers_trajectory_topic_is_an_argument_relative_by_default(stand_ins, name):
+    """ur_robot_driver's controller can be another (or remapped): the detector (and the mock) listen to the
+    `trajectory_topic` argument, by default the scaled controller's relative name."""
+    actions = actions_of(REPO / "launch" / name)
+    arguments = {a.args[0]: a.kwargs for a in actions if type(a).__name__ == "DeclareLaunchArgument"}
+    assert arguments["trajectory_topic"]["default_value"] == "scaled_joint_trajectory_controller/joint_trajectory"
+    listeners = {
+        a.kwargs["name"]
+        for a in actions
+        if type(a).__name__ == "Node"
+        for p in a.kwargs["parameters"]
+        if isinstance(p, dict)
+        and type(p.get("trajectory_topic")).__name__ == "LaunchConfiguration"
+        and p["trajectory_topic"].args == ("trajectory_topic",)
+    }
+    assert listeners == ({"slip_detector", "mock_ur5e_driver"} if "mock" in name else {"slip_detector"})

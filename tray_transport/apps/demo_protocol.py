@@ -143,8 +143,8 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     from tray_transport.learning.alpha_model import load_alpha
     from tray_transport.sim.tray_physics import VibrationModel
 
-    with open(driver_config, encoding="utf-8") as stream:
-        parameters = yaml.safe_load(stream)["mock_ur5e_driver"]["ros__parameters"]
+    with open(driver_config, encoding="utf-8") as stream:  # keyed /**, as every node parameter file
+        parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
     vibration = VibrationModel(
         normal_gain=parameters["vibration_normal_gain"],
         tangential_gain=parameters["vibration_tangential_gain"],
