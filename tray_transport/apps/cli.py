@@ -326,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument(
         "--audio-topic",
         type=_ros_topic_name,
-        default="/audio/contact_mic",
+        default="audio/contact_mic",
         help="microphone topic to record (with --start-mock: the simulated microphone's)",
     )
 

@@ -59,7 +59,7 @@ from tray_transport.ros.driver_client import (
     wait_until,
 )
 
-TRAJECTORY_TOPIC = "/scaled_joint_trajectory_controller/joint_trajectory"
+TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"  # names relative: in the node's namespace
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
 HEARING_GRACE = 2.0  # s the detector may lag the simulation before a slid execution counts as unheard
 
@@ -77,7 +77,7 @@ class GridCollector:
         grid: CollectionGrid,
         out_dir,
         robot: TrayRobot | None = None,
-        audio_topic: str = "/audio/contact_mic",
+        audio_topic: str = "audio/contact_mic",
         mock: bool = True,
         detector: str | None = "slip_detector",
         driver: str = "mock_ur5e_driver",
@@ -98,20 +98,25 @@ class GridCollector:
         self._truth: ObjectTruth | None = None
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
         self._last_summary = ""
-        self.audio_topic = audio_topic
+        # Recorded under their names as resolved in the node's namespace (/audio/contact_mic, /cell1/...).
+        self.audio_topic = node.resolve_topic_name(audio_topic)
+        self.joint_states_topic = node.resolve_topic_name("joint_states")
+        self.trajectory_topic = node.resolve_topic_name(TRAJECTORY_TOPIC)
         self._audio_arrived = threading.Event()  # the microphone's stream reaches this node
         self._detector_heard: dict[str, str] = {}  # the detector's latest /diagnostics values
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
-        create_draining_subscription(node, AudioChunk, audio_topic, self._recorded(audio_topic), audio_qos, raw=True)
-        self.client.add_raw_listener(self._recorded("/joint_states"))
-        node.create_subscription(SlipEvent, "/slip_events", self._during(self._heard), reliable)
+        create_draining_subscription(
+            node, AudioChunk, self.audio_topic, self._recorded(self.audio_topic), audio_qos, raw=True
+        )
+        self.client.add_raw_listener(self._recorded(self.joint_states_topic))
+        node.create_subscription(SlipEvent, "slip_events", self._during(self._heard), reliable)
         if detector:
-            node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+            node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)  # global, by convention
         if mock:
-            node.create_subscription(SlipEvent, "/mock/slip_onsets", self._during(self._truth_onsets), reliable)
-            node.create_subscription(ObjectTruth, "/mock/object_truth", self._on_truth, reliable)
+            node.create_subscription(SlipEvent, "mock/slip_onsets", self._during(self._truth_onsets), reliable)
+            node.create_subscription(ObjectTruth, "mock/object_truth", self._on_truth, reliable)
 
     # Streams ----------------------------------------------------------------------------------
     def _recorded(self, topic: str):
@@ -197,7 +202,7 @@ class GridCollector:
     def _finish_calibration(self) -> None:
         """The detector builds the references of the calibration block just run (and of any
         executions kept from an interrupted one)."""
-        answer = call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=False))
+        answer = call_service(self.node, SetBool, f"{self.detector}/calibrate", SetBool.Request(data=False))
         # A trajectory left uncalibrated (audio lost under load, say) is still recorded; only the
         # detector will not listen to it.
         self.progress(("detector calibrated: " if answer.success else "CALIBRATION INCOMPLETE: ") + answer.message)
@@ -208,7 +213,7 @@ class GridCollector:
         state is ignored, and a calibration execution lost that way leaves its trajectory
         uncalibrated."""
         deadline = time.monotonic() + timeout
-        while not (self.node.count_subscribers(TRAJECTORY_TOPIC) >= 2 and self._detector_hears()):
+        while not (self.node.count_subscribers(self.trajectory_topic) >= 2 and self._detector_hears()):
             if time.monotonic() > deadline:
                 raise TimeoutError(
                     f"the slip detector '{self.detector}' does not subscribe to the trajectories, or reports "
@@ -233,7 +238,7 @@ class GridCollector:
         obj = first.object
         if self.mock:
             request = SetObjects.Request(objects=[transport_object_to_msg(obj)] if obj else [])
-            answer = call_service(self.node, SetObjects, "/mock/set_objects", request)
+            answer = call_service(self.node, SetObjects, "mock/set_objects", request)
             if not answer.success:
                 raise RuntimeError(f"the mock driver refused the objects: {answer.message}")
         else:
@@ -245,7 +250,7 @@ class GridCollector:
                 self.node, self.detector, {"object_name": obj.name, "material": obj.material, "mu_s": float(obj.mu_s)}
             )
         if first.purpose == "calibration":
-            call_service(self.node, SetBool, f"/{self.detector}/calibrate", SetBool.Request(data=True))
+            call_service(self.node, SetBool, f"{self.detector}/calibrate", SetBool.Request(data=True))
 
     def _trajectory(self, execution: GridExecution, q_now: np.ndarray) -> JointTrajectoryData:
         key = (execution.acceleration_limit, execution.jerk_limit, execution.direction)
@@ -272,14 +277,14 @@ class GridCollector:
         trajectory = self._trajectory(execution, q_line)
         self._move_to(q_line)
         if self.mock and execution.object is not None:
-            call_service(self.node, Trigger, "/mock/reset_objects", Trigger.Request())
+            call_service(self.node, Trigger, "mock/reset_objects", Trigger.Request())
         elif execution.object is not None and execution.repetition + (execution.direction == "back") > 0:
             self.ask(f"Put {execution.object.name} back at the tray centre, then press Enter: ")
         bag_path = self.out_dir / "bags" / execution.id
         recorder = BagRecorder(bag_path)
         recorder.add_topic(self.audio_topic, "tray_transport_interfaces/msg/AudioChunk")
-        recorder.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-        recorder.add_topic(TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory")
+        recorder.add_topic(self.joint_states_topic, "sensor_msgs/msg/JointState")
+        recorder.add_topic(self.trajectory_topic, "trajectory_msgs/msg/JointTrajectory")
         with self._lock:
             self._heard.clear()
             self._truth_onsets.clear()
@@ -290,7 +295,7 @@ class GridCollector:
         self.client.wait_for_trajectory_subscriber()
         self.client.publish(msg)
         with self._lock:
-            recorder.write(TRAJECTORY_TOPIC, self.node.get_clock().now().nanoseconds, serialize_message(msg))
+            recorder.write(self.trajectory_topic, self.node.get_clock().now().nanoseconds, serialize_message(msg))
         end_ns = start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9)
         wait_until(self.node, end_ns)
         with self._lock:
@@ -379,7 +384,7 @@ def collect(
     start_mock: bool = False,
     fast: bool = True,
     detector: str | None = "slip_detector",
-    audio_topic: str = "/audio/contact_mic",
+    audio_topic: str = "audio/contact_mic",
     progress: Callable[[str], None] = print,
 ) -> dict:
     """`tray-transport collect`: the grid through the running driver, or a mock started here."""
@@ -426,10 +431,11 @@ def collect(
 
 
 def _mock_running(node: Node) -> bool:
-    """Whether the driver on the graph is the mock (it offers /mock/set_objects)."""
+    """Whether the driver on the graph is the mock (it offers mock/set_objects in the node's namespace)."""
+    service = node.resolve_service_name("mock/set_objects")
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline:
-        if any(name == "/mock/set_objects" for name, _ in node.get_service_names_and_types()):
+        if any(name == service for name, _ in node.get_service_names_and_types()):
             return True
         time.sleep(0.1)
     return False

@@ -79,7 +79,7 @@ class DemoSession:
         self._truth: ObjectTruth | None = None
         node.create_subscription(
             ObjectTruth,
-            "/mock/object_truth",
+            "mock/object_truth",
             self._on_truth,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
@@ -115,21 +115,21 @@ class DemoSession:
         answer = call_service(
             self.node,
             SetObjects,
-            "/mock/set_objects",
+            "mock/set_objects",
             SetObjects.Request(objects=[transport_object_to_msg(o) for o in objects]),
         )
         if not answer.success:
             raise RuntimeError(f"the mock refused the objects: {answer.message}")
 
     def reset_objects(self) -> None:
-        call_service(self.node, Trigger, "/mock/reset_objects", Trigger.Request())
+        call_service(self.node, Trigger, "mock/reset_objects", Trigger.Request())
 
     def move_to(self, q_target: np.ndarray, duration: float | None = None) -> int:
         """A minimum-jerk move to q_target (rad); returns its end time (ns, driver clock)."""
         return self.client.move_to(q_target, REPOSITION_SPEED, duration, start_in=START_DELAY)
 
     def plan(self, request: PlanTransport.Request) -> tuple[PlanTransport.Response, dict]:
-        """/plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.
+        """plan_transport, with the fast-mode driver at real time meanwhile: the plan gets the CPU.
 
         Returns the answer and the machine_context() of the call that gave it (CPU count, load
         average before and after), which belongs beside its planning_time.
@@ -142,7 +142,7 @@ class DemoSession:
             deadline = time.monotonic() + STARTUP_WAIT
             while True:
                 load_before = load_average()
-                answer = call_service(self.node, PlanTransport, "/plan_transport", request, timeout=PLAN_TIMEOUT)
+                answer = call_service(self.node, PlanTransport, "plan_transport", request, timeout=PLAN_TIMEOUT)
                 machine = machine_context(load_before)
                 starting = any(reason in answer.message for reason in STARTUP_REFUSALS)
                 if answer.success or not starting or time.monotonic() > deadline:
@@ -348,7 +348,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             answer = call_service(
                 node,
                 TrainFrictionModel,
-                "/train_friction_model",
+                "train_friction_model",
                 TrainFrictionModel.Request(name=name, material=material, mu_s=results["mu_s"][material]),
                 timeout=300.0,
             )
@@ -377,7 +377,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         processes.start(
             "planner",
             "tray_transport.ros.planner_node",
-            "serving /plan_transport",
+            "serving .*plan_transport",
             "planner.yaml",
             {"models_dir": str(out_dir / "trainer" / "models")},
         )

@@ -2,7 +2,8 @@
 
 Library-style, like nav2_simple_commander: plain methods that block, for the command-line
 tool, data collection and tests. The caller owns the node and spins it (for example with
-`spin_in_background`).
+`spin_in_background`). Names are relative, as the driver's: a client node in namespace /cell1
+talks to /cell1/joint_states and /cell1/scaled_joint_trajectory_controller/joint_trajectory.
 """
 
 from __future__ import annotations
@@ -68,12 +69,12 @@ class DriverClient:
     def __init__(
         self,
         node: Node,
-        joint_states_topic: str = "/joint_states",
-        trajectory_topic: str = "/scaled_joint_trajectory_controller/joint_trajectory",
+        joint_states_topic: str = "joint_states",
+        trajectory_topic: str = "scaled_joint_trajectory_controller/joint_trajectory",
         joint_names=UR_JOINT_NAMES,
         keep_history: bool = True,
     ):
-        self.node = node
+        self.node, self.joint_states_topic = node, joint_states_topic
         self.record = JointStateRecord(joint_names)
         self._latest_raw: bytes | None = None
         self._raw_listeners: list = []
@@ -109,7 +110,8 @@ class DriverClient:
             if positions is not None:
                 return positions
             time.sleep(0.01)
-        raise TimeoutError(f"no /joint_states within {timeout} s: is the driver running?")
+        topic = self.node.resolve_topic_name(self.joint_states_topic)
+        raise TimeoutError(f"no {topic} within {timeout} s: is the driver running?")
 
     def wait_for_trajectory_subscriber(self, timeout: float = 10.0) -> None:
         deadline = time.monotonic() + timeout
@@ -154,6 +156,7 @@ class DriverClient:
 def call_service(node: Node, service_type, name: str, request, timeout: float = 10.0):
     """Call a service and wait for the answer (the node spins elsewhere); TimeoutError if none comes."""
     client = node.create_client(service_type, name)
+    name = node.resolve_service_name(name)  # for the messages: as resolved in the node's namespace
     try:
         if not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"service {name} is not available: is its node running?")
@@ -169,20 +172,23 @@ def call_service(node: Node, service_type, name: str, request, timeout: float = 
 
 
 def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 10.0) -> None:
-    """Set parameters of the node named `target` (e.g. "mock_ur5e_driver"); RuntimeError if refused."""
+    """Set parameters of the node named `target`; RuntimeError if refused.
+
+    target: a node name relative to `node`'s namespace ("mock_ur5e_driver") or absolute ("/cell1/mock_ur5e_driver").
+    """
     request = SetParameters.Request(
         parameters=[Parameter(name, value=v).to_parameter_msg() for name, v in values.items()]
     )
-    response = call_service(node, SetParameters, f"/{target.lstrip('/')}/set_parameters", request, timeout)
+    response = call_service(node, SetParameters, f"{target}/set_parameters", request, timeout)
     refused = [f"{p.name}: {r.reason}" for p, r in zip(request.parameters, response.results) if not r.successful]
     if refused:
         raise RuntimeError(f"{target} refused parameters: " + "; ".join(refused))
 
 
 def get_node_parameter(node: Node, target: str, name: str, timeout: float = 10.0):
-    """The value of parameter `name` of the node named `target`; KeyError if it has none."""
+    """The value of parameter `name` of the node named `target` (as set_node_parameters); KeyError if it has none."""
     response = call_service(
-        node, GetParameters, f"/{target.lstrip('/')}/get_parameters", GetParameters.Request(names=[name]), timeout
+        node, GetParameters, f"{target}/get_parameters", GetParameters.Request(names=[name]), timeout
     )
     if not response.values or response.values[0].type == ParameterType.PARAMETER_NOT_SET:
         raise KeyError(f"{target} has no parameter {name}")

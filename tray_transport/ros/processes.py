@@ -5,7 +5,9 @@ node runs `python -m <module> --ros-args ...` in its own process, inheriting the
 settings of `tray_transport.ros.environment`; its output goes line by line to `<log_dir>/<name>.log`
 (unbuffered, so a crash loses none of it); `start` returns once the node has printed its
 ready line; `stop_all` sends SIGINT (the nodes' clean Ctrl-C path), then SIGKILL after a grace
-period.
+period. `NodeProcesses(log_dir, namespace="/cell1")` starts every node under that namespace
+(`-r __ns:=/cell1`): their relative names (joint_states, plan_transport, ~/calibrate, ...)
+resolve in it, so two such sets of processes on one domain do not cross.
 """
 
 from __future__ import annotations
@@ -32,9 +34,12 @@ def node_environment(**overrides: str) -> dict[str, str]:
     return dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0", **overrides)
 
 
-def ros_arguments(params_file: str | None = None, parameters: dict | None = None) -> list[str]:
-    """`--ros-args` for a parameters file (a name in config/ or a path) and `-p name:=value` overrides."""
+def ros_arguments(params_file: str | None = None, parameters: dict | None = None, namespace: str = "") -> list[str]:
+    """`--ros-args` for a namespace (`-r __ns:=`), a parameters file (a name in config/ or a path) and
+    `-p name:=value` overrides."""
     args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
     if params_file:
         path = Path(params_file)
         args += ["--params-file", str(path if path.is_absolute() or path.exists() else CONFIG_DIR / params_file)]
@@ -48,10 +53,10 @@ def ros_arguments(params_file: str | None = None, parameters: dict | None = None
 
 
 class NodeProcesses:
-    """The node processes started here, stopped together."""
+    """The node processes started here, in `namespace` ("" = the root namespace), stopped together."""
 
-    def __init__(self, log_dir: Path):
-        self.log_dir = Path(log_dir)
+    def __init__(self, log_dir: Path, namespace: str = ""):
+        self.log_dir, self.namespace = Path(log_dir), namespace
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.processes: dict[str, subprocess.Popen] = {}
 
@@ -68,7 +73,7 @@ class NodeProcesses:
         log_path = self.log_dir / f"{name}.log"
         with open(log_path, "a", encoding="utf-8") as log:
             process = subprocess.Popen(
-                module_command(module, *ros_arguments(params_file, parameters)),
+                module_command(module, *ros_arguments(params_file, parameters, self.namespace)),
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=node_environment(),
@@ -111,11 +116,11 @@ def start_simulated_workcell(
 ) -> str:
     """The mock driver (physics, microphone), mic_capture_node on its stream, slip_detector_node on that.
 
-    The microphone path is the real one: the driver's synthetic signal on /mock/contact_mic,
-    republished by mic_capture_node (source 'sim') on /audio/contact_mic, heard by the detector.
-    Returns the audio topic. In fast mode the driver publishes /clock and the detector runs on
-    simulated time (mic_capture_node keeps the source's stamps and needs no clock); the
-    caller's own node must set use_sim_time too.
+    The microphone path is the real one: the driver's synthetic signal on mock/contact_mic,
+    republished by mic_capture_node (source 'sim') on audio/contact_mic, heard by the detector.
+    Returns the audio topic (relative: in the processes' namespace). In fast mode the driver
+    publishes /clock and the detector runs on simulated time (mic_capture_node keeps the
+    source's stamps and needs no clock); the caller's own node must set use_sim_time too.
     """
     processes.start(
         "mock_ur5e_driver",
@@ -124,7 +129,7 @@ def start_simulated_workcell(
         "mock_ur5e_driver.yaml",
         {"fast_mode": fast, **(driver_parameters or {})},
     )
-    audio_topic = "/mock/contact_mic"
+    audio_topic = "mock/contact_mic"
     if mic_capture:
         processes.start(
             "mic_capture",
@@ -133,7 +138,7 @@ def start_simulated_workcell(
             "mic_capture.yaml",
             {"source": "sim", "sim_topic": audio_topic, "record_dir": str(Path(data_dir) / "recordings")},
         )
-        audio_topic = "/audio/contact_mic"
+        audio_topic = "audio/contact_mic"
     if detector:
         processes.start(
             "slip_detector",
