@@ -13,6 +13,14 @@
   serves its parameter and type-description services (`ros2 param` from the operator enclave).
   Topics are those of tray_transport/ros/*_node.py and config/*.yaml (test/system/test_security.py
   checks them against the sources).
+
+  Namespaces: the nodes' names are relative, and these grants are for the nodes in the root
+  namespace. A cell started under a namespace (`-r __ns:=/cell1`) uses /cell1/joint_states,
+  /cell1/plan_transport, /cell1/planner/set_parameters, ...: its enclaves need a copy of this file
+  in which every <topic> and <service> name is prefixed with the namespace, except the global
+  /rosout, /parameter_events, /diagnostics and /clock, and every profile's ns is the namespace;
+  give each cell enclaves of its own (e.g. /cell1/tray_transport/planner_node) and pass the copy
+  to make_keystore.py as its policy argument, so that one cell's grants do not open another cell's names.
 -->
 <policy version="0.2.0">
   <enclaves>

@@ -1,5 +1,8 @@
 """SROS2 keystore of security/make_keystore.py: schemas, grants against the node sources, signatures.
 
+The nodes' names are relative (resolved in their namespace); the grants are for the nodes in the
+root namespace, so the names read off the sources are resolved there (`x` -> /x, `~/x` -> /node/x).
+
 The wheels' Fast DDS has no security plugins, so enforcement itself cannot run here; these
 tests check everything up to it, and that the wheel path refuses (not ignores) security.
 """
@@ -23,9 +26,9 @@ TRAJECTORY = "rt/scaled_joint_trajectory_controller/joint_trajectory"
 NODE_ENCLAVES = {
     "planner_node.py": ("/tray_transport/planner_node", "planner.yaml"),
     "mock_ur5e_driver_node.py": ("/tray_transport/mock_ur5e_driver_node", "mock_ur5e_driver.yaml"),
-    "slip_detector_node.py": ("/tray_transport/slip_detector_node", None),
-    "trainer_node.py": ("/tray_transport/trainer_node", None),
-    "mic_capture_node.py": ("/tray_transport/mic_capture_node", None),
+    "slip_detector_node.py": ("/tray_transport/slip_detector_node", "slip_detector.yaml"),
+    "trainer_node.py": ("/tray_transport/trainer_node", "trainer.yaml"),
+    "mic_capture_node.py": ("/tray_transport/mic_capture_node", "mic_capture.yaml"),
 }
 ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/operator"]
 PARAMETER_SERVICES = (
@@ -168,16 +171,27 @@ def _literal(node: ast.AST, defaults: dict[str, str], names: dict[str, str]):
     if isinstance(node, ast.Name):
         return names.get(node.id)
     if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "self":
-        return names.get(f"self.{node.attr}")
+        if f"self.{node.attr}" in names:
+            return names[f"self.{node.attr}"]
+    if isinstance(node, ast.Attribute) and node.attr in defaults:  # settings.audio_topic: the settings' default
+        return defaults[node.attr]
     if isinstance(node, ast.Attribute) and node.attr == "value" and isinstance(node.value, ast.Call):
         call = node.value  # self.get_parameter("x").value
         if getattr(call.func, "attr", "") == "get_parameter":
             return defaults.get(call.args[0].value)
-    if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "resolve_topic_name":
+    if isinstance(node, ast.Call) and getattr(node.func, "attr", "") in ("resolve_topic_name", "resolve_service_name"):
         return _literal(node.args[0], defaults, names)  # self.resolve_topic_name(x): x with remaps applied
     if isinstance(node, ast.Call) and len(node.args) >= 2:  # param("x", "/default", ...)
         return _literal(node.args[1], defaults, names)
     return None
+
+
+def resolve(name: str, node_name: str, namespace: str = "") -> str:
+    """A name as rcl resolves it for node `node_name` in `namespace` ("": the root): `~/x` -> <ns>/node/x,
+    `x` -> <ns>/x, `/x` stays."""
+    if name.startswith("~/"):
+        return f"{namespace}/{node_name}/{name[2:]}"
+    return name if name.startswith("/") else f"{namespace}/{name}"
 
 
 def _imported_names(tree: ast.Module, package_dir: Path) -> dict[str, str]:
@@ -205,12 +219,13 @@ def _imported_names(tree: ast.Module, package_dir: Path) -> dict[str, str]:
     return names
 
 
-def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
-    """(node name, {'publish'/'subscribe': DDS topics}) read off a node's source."""
+def names_in_source(path: Path) -> tuple[str, list[tuple[str, str]]]:
+    """(node name, [(create_publisher/create_subscription/create_service/create_client, name as written
+    or as its parameter's default)]) read off a node's source."""
     tree = ast.parse(path.read_text())
     defaults, node_name = {}, None
     names = _imported_names(tree, path.resolve().parents[1])
-    used = {"publish": set(), "subscribe": set()}
+    found = []
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     for call in calls:  # parameter defaults: declare_parameter / param helpers with a string default
         if (
@@ -221,12 +236,29 @@ def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
             defaults[call.args[0].value] = call.args[1].value
         if getattr(call.func, "attr", "") == "__init__" and call.args and isinstance(call.args[0], ast.Constant):
             node_name = call.args[0].value
+    # Settings dataclass fields (tray_transport.ros.parameters.setting): `audio_topic: str = setting("x", ...)`.
+    for field in (n for n in ast.walk(tree) if isinstance(n, ast.AnnAssign) and isinstance(n.value, ast.Call)):
+        call = field.value
+        if getattr(call.func, "id", "") == "setting" and call.args and isinstance(call.args[0], ast.Constant):
+            if isinstance(call.args[0].value, str) and isinstance(field.target, ast.Name):
+                defaults[field.target.id] = call.args[0].value
     for assign in (n for n in ast.walk(tree) if isinstance(n, ast.Assign)):
-        value = _literal(assign.value, defaults, names) if isinstance(assign.value, ast.Call) else None
-        for target in assign.targets:
-            key = ast.unparse(target)  # a local name or self.<attribute>
-            if value and value.startswith("/") and (isinstance(target, (ast.Name, ast.Attribute))):
-                names[key] = value
+        pairs = [(target, assign.value) for target in assign.targets]
+        if isinstance(assign.value, ast.Tuple):  # a, b = x, y
+            pairs = [
+                (t, v)
+                for target in assign.targets
+                if isinstance(target, ast.Tuple)
+                for t, v in zip(target.elts, assign.value.elts)
+            ]
+        for target, value_node in pairs:
+            if not isinstance(value_node, (ast.Call, ast.Attribute)) or not isinstance(
+                target, (ast.Name, ast.Attribute)
+            ):
+                continue
+            value = _literal(value_node, defaults, names)
+            if value:
+                names[ast.unparse(target)] = value  # a local name or self.<attribute>
     for call in calls:
         kind = getattr(call.func, "attr", "") or getattr(call.func, "id", "")
         if kind == "create_draining_subscription":  # (node, msg_type, topic, ...): a subscription
@@ -236,9 +268,18 @@ def used_by_source(path: Path) -> tuple[str, dict[str, set[str]]]:
         else:
             continue
         name = _literal(topic, defaults, names)
-        if name and name.startswith("~/"):  # private to the node
-            name = f"/{node_name}/{name[2:]}"
-        assert name and name.startswith("/"), f"{path.name}: cannot read the name of {ast.unparse(call)}"
+        assert name, f"{path.name}: cannot read the name of {ast.unparse(call)}"
+        found.append((kind, name))
+    return node_name, found
+
+
+def used_by_source(path: Path, namespace: str = "") -> tuple[str, dict[str, set[str]]]:
+    """(node name, {'publish'/'subscribe': DDS topics}) read off a node's source, its names resolved as rcl
+    does for the node in `namespace` (the policy's grants are for the root namespace)."""
+    node_name, found = names_in_source(path)
+    used = {"publish": set(), "subscribe": set()}
+    for kind, written in found:
+        name = resolve(written, node_name, namespace)
         if kind == "create_publisher":
             used["publish"].add("rt" + name)
         elif kind == "create_subscription":
@@ -266,13 +307,60 @@ def test_permissions_grant_what_the_node_uses(keystore, source):
         parameters = next(iter(configured.values()))["ros__parameters"]
         for key, topic in parameters.items():
             if key.endswith("_topic"):
-                assert {"rt" + topic} & (allowed["publish"] | allowed["subscribe"]), f"{config}: {key} {topic}"
+                granted = allowed["publish"] | allowed["subscribe"]
+                assert {"rt" + resolve(topic, node_name)} & granted, f"{config}: {key} {topic}"
     # Every node serves its parameter services and writes /rosout.
     assert node_name, f"no node name in {source}"
     for service in PARAMETER_SERVICES:
         assert f"rq/{node_name}/{service}Request" in allowed["subscribe"], (enclave, service)
         assert f"rr/{node_name}/{service}Reply" in allowed["publish"], (enclave, service)
     assert {"rt/rosout", "rt/parameter_events"} <= allowed["publish"]
+
+
+# Global by ROS convention: the same for every namespace, so never prefixed.
+GLOBAL_NAMES = {"/rosout", "/parameter_events", "/diagnostics", "/clock"}
+
+
+def namespaced_policy(namespace: str) -> str:
+    """policy.xml for a cell under `namespace`, as its comment says: every topic and service name but the
+    global ones prefixed, every profile's ns the namespace, every enclave the cell's own."""
+    root = ET.parse(REPO / "security" / "policy.xml").getroot()
+    for enclave in root.iter("enclave"):
+        enclave.set("path", namespace + enclave.get("path"))
+    for profile in root.iter("profile"):
+        profile.set("ns", namespace)
+    for element in root.iter():
+        if element.tag in ("topic", "service") and element.text.strip() not in GLOBAL_NAMES:
+            element.text = namespace + element.text.strip()
+    return ET.tostring(root, encoding="unicode")
+
+
+def test_a_namespaced_cells_grants_are_the_policys_prefixed(tmp_path):
+    """The recipe of policy.xml's comment gives a cell under /cell1 what its nodes use there, and nothing of
+    the root namespace's names but the global ones."""
+    policy = tmp_path / "policy_cell1.xml"
+    policy.write_text(namespaced_policy("/cell1"))
+    keystore = tmp_path / "keystore"
+    made = subprocess.run(
+        [sys.executable, str(REPO / "security" / "make_keystore.py"), str(keystore), "--policy", str(policy)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert made.returncode == 0, made.stderr
+    for source, (enclave, _) in NODE_ENCLAVES.items():
+        node_name, used = used_by_source(NODES / source, "/cell1")
+        root = ET.parse(enclave_dir(keystore, "/cell1" + enclave) / "permissions.xml").getroot()
+        for kind in ("publish", "subscribe"):
+            allowed = {t.text for t in root.iterfind(f"permissions/grant/allow_rule/{kind}/topics/topic")}
+            missing = used[kind] - allowed
+            assert not missing, f"/cell1{enclave} may not {kind} {sorted(missing)}, which {source} does"
+            outside = {t for t in allowed if not t[2:].startswith("/cell1/")} - {f"rt{g}" for g in GLOBAL_NAMES}
+            assert outside <= {"ros_discovery_info"}, f"/cell1{enclave} is granted names outside /cell1: {outside}"
+        assert f"rq/cell1/{node_name}/set_parametersRequest" in {
+            t.text for t in root.iterfind("permissions/grant/allow_rule/subscribe/topics/topic")
+        }
 
 
 def test_plan_transport_is_served_by_the_planner_and_called_by_the_operator(keystore):
