@@ -22,6 +22,14 @@
                         -0.884599170883, -1.570796326795, -2.117082267858]
     trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory
     joint_states_topic: joint_states
+    # control_msgs/action/FollowJointTrajectory, as ur_robot_driver (relative)
+    follow_joint_trajectory_action: scaled_joint_trajectory_controller/follow_joint_trajectory
+    action_monitor_rate: 20.0   # Hz of the action's feedback; tolerances are checked every 2 ms cycle
+    # The smooth stop of a canceled goal (or one that broke its tolerances): bounds per joint
+    stop_acceleration: 10.0     # rad/s^2 (at most acceleration_limit)
+    stop_jerk: 200.0            # rad/s^3
+    # Simulated disturbance (settable at run time): added to the measured joint positions
+    position_disturbance: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # The simulated workcell (tray physics and synthetic contact microphone)
     simulate_workcell: true
     audio_topic: mock/contact_mic

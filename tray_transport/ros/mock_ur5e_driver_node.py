@@ -5,6 +5,11 @@ controller rate (500 Hz, stamped on the 2 ms controller grid; a cycle the machin
 for is skipped, not caught up) and executes trajectory_msgs/JointTrajectory received on
 scaled_joint_trajectory_controller/joint_trajectory with the joint trajectory controller's
 checks and interpolation. A rejected trajectory is logged with its reason; the arm stays put.
+It also serves control_msgs/action/FollowJointTrajectory on
+scaled_joint_trajectory_controller/follow_joint_trajectory, as ur_robot_driver does, with the
+JTC's semantics (tray_transport.ros.follow_joint_trajectory_server): a goal gets the topic's
+checks and the action's own and is rejected when it fails them (the code and reason logged),
+feedback while it runs, tolerances checked every cycle, preemption, a smooth stop on cancel.
 Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/joint_states,
 /cell1/mock/set_objects, ...); only /clock is global, by ROS convention.
 
@@ -41,7 +46,9 @@ objects slide on purpose, starts the driver with it false (logged as a warning).
 safety parameter is read-only; an attempt to change one at run time is refused and logged
 as a warning (rclpy does not tell who asked). The parameters are DriverSettings
 (tray_transport.ros.parameters): each descriptor carries its range and, for a read-only one,
-why; only fast_mode_steps_per_tick is settable at run time.
+why; only fast_mode_steps_per_tick and position_disturbance (a simulated push: an offset of the
+measured joint positions from the commanded ones, which the tolerances of a goal see) are
+settable at run time.
 """
 
 from __future__ import annotations
@@ -61,6 +68,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Point
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
@@ -85,6 +93,7 @@ from tray_transport.ros.conversions import (
     trajectory_from_msg,
     transport_object_from_msg,
 )
+from tray_transport.ros.follow_joint_trajectory_server import FollowJointTrajectoryServer
 from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, SettingsParameters, setting
 from tray_transport.ros.runner import run_node
 from tray_transport.sim.contact_mic import ContactMicConfig
@@ -251,6 +260,39 @@ class DriverSettings:
         "Joint state topic (relative: in the node's namespace)",
         read_only=f"{AT_START} (the publisher is made)",
     )
+    follow_joint_trajectory_action: str = setting(
+        "scaled_joint_trajectory_controller/follow_joint_trajectory",
+        "FollowJointTrajectory action, as ur_robot_driver (relative: in the node's namespace)",
+        read_only=f"{AT_START} (the action server is made)",
+    )
+    action_monitor_rate: float = setting(
+        20.0,
+        "FollowJointTrajectory feedback rate (the JTC's action_monitor_rate); tolerances are checked every cycle",
+        unit="Hz",
+        low=1.0,
+        high=500.0,
+        read_only=f"{AT_START} (the action server is made)",
+    )
+    stop_acceleration: float = setting(
+        10.0,
+        "Smooth stop (a canceled or failed goal): acceleration bound per joint, at most acceleration_limit; a joint "
+        "already accelerating harder keeps its acceleration as the bound",
+        unit="rad/s^2",
+        low=0.1,
+        high=1000.0,
+        read_only=SAFETY,
+    )
+    stop_jerk: float = setting(
+        200.0, "Smooth stop: jerk bound per joint", unit="rad/s^3", low=1.0, high=100000.0, read_only=SAFETY
+    )
+    position_disturbance: tuple[float, ...] = setting(
+        (0.0,) * 6,
+        "Simulated disturbance: added to the measured joint positions (joint_states, the action's actual state), as "
+        "a push the mock's ideal servo does not correct; the commanded motion and the simulated tray are unchanged",
+        unit="rad",
+        low=-0.5,
+        high=0.5,
+    )
     fast_mode: bool = setting(
         False,
         "Run on simulated time, publishing /clock, faster than real time",
@@ -352,6 +394,7 @@ class MockUR5eDriver(Node):
             else (None,) * 4
         )
         self.arm = MockArm(config.joint_names, initial, *limits)
+        self._acceleration_limit = acceleration_limit
         self._period_ns = int(round(1e9 / rate))
         self._grid_origin_ns: int | None = None  # real time: stamps are origin + k periods
         self._last_tick = -1
@@ -367,6 +410,13 @@ class MockUR5eDriver(Node):
         self._lead_ns = self._period_ns if self._fast else int(VALIDATION_LEAD * 1e9)
         trajectories = self.create_subscription(
             JointTrajectory, trajectory_topic, self._on_trajectory_message, reliable, raw=True
+        )
+
+        self._disturbance = np.zeros(len(config.joint_names))
+        self.parameters.on_change(self._take_disturbance)
+        self._take_disturbance(settings, {"position_disturbance"})
+        self.follow_joint_trajectory = FollowJointTrajectoryServer(
+            self, settings.follow_joint_trajectory_action, settings.action_monitor_rate
         )
 
         self._friction_check = settings.reject_friction_violations
@@ -396,7 +446,7 @@ class MockUR5eDriver(Node):
             )
         self.get_logger().info(
             f"mock {config.name} driver up: {self._state_pub.topic_name} at {rate:.0f} Hz, trajectories on "
-            f"{trajectories.topic_name}"
+            f"{trajectories.topic_name}, goals on {self.resolve_topic_name(settings.follow_joint_trajectory_action)}"
             + (", simulated workcell on" if self.workcell else "")
             + (", fast mode on simulated time (/clock)" if self._fast else "")
             + (", friction check on" if self.workcell and self._checks_friction() else "")
@@ -427,6 +477,37 @@ class MockUR5eDriver(Node):
         if tick > self._last_tick:
             self._last_tick = tick
             self._publish_state(self._grid_origin_ns + tick * self._period_ns)
+
+    # For the FollowJointTrajectory server ----------------------------------------------------
+    def now_ns(self) -> int:
+        return self._now_ns()
+
+    def driver_seconds(self) -> float:
+        """The driver's clock in s since its epoch (the arm's time base)."""
+        return self._seconds(self._now_ns())
+
+    def seconds_to_ns(self, seconds: float) -> int:
+        return self._epoch_ns + int(round(seconds * 1e9))
+
+    @property
+    def lead_s(self) -> float:
+        """How far ahead of now a trajectory installed now can take over (s)."""
+        return 2 * self._lead_ns * 1e-9
+
+    def stop_limits(self) -> tuple[float, float]:
+        """(acceleration, jerk) bounds of the smooth stop: never above the driver's acceleration limit."""
+        settings = self.parameters.settings
+        return min(settings.stop_acceleration, self._acceleration_limit), settings.stop_jerk
+
+    def _take_disturbance(self, settings: DriverSettings, names: set[str]) -> None:
+        if "position_disturbance" in names:
+            disturbance = np.asarray(settings.position_disturbance, dtype=float)
+            if disturbance.shape != self._disturbance.shape:
+                self.get_logger().error(
+                    f"position_disturbance needs {len(self._disturbance)} values, got {len(disturbance)}: ignored"
+                )
+                return
+            self._disturbance = disturbance
 
     def _warn_of_read_only_changes(self, parameters: list) -> list:
         """Pre-set callback: a run-time attempt on a read-only (safety) parameter is refused by rclpy; say so."""
@@ -507,6 +588,29 @@ class MockUR5eDriver(Node):
     def _accept(self, raw: bytes, received_ns: int) -> None:
         """Check the trajectory as executed from the arm's state at its takeover, then hand it to the arm."""
         stamp_ns, trajectory = parse_trajectory(raw) if len(raw) <= IN_PROCESS_PARSE_BYTES else self._parser.parse(raw)
+        self.take_over(stamp_ns, trajectory, received_ns)
+
+    def take_over(
+        self, stamp_ns: int, trajectory, received_ns: int, owner: int | None = None, check_friction: bool = True
+    ):
+        """Check `trajectory` (header.stamp `stamp_ns`, 0: unstamped) as executed from the arm's state at its
+        takeover and install it; the Takeover, or TrajectoryRejected with the reason.
+
+        The one path of the topic (owner None) and of the action's goals and smooth stops (owner: the
+        goal's key; a stop skips the friction check: stopping is what the arm must be able to do).
+        Any trajectory installed preempts a running goal of another owner.
+        """
+        with self._waiting_lock:
+            self._waiting += 1  # fast mode: simulated time waits for the checks
+        try:
+            takeover = self._take_over(stamp_ns, trajectory, received_ns, check_friction)
+        finally:
+            with self._waiting_lock:
+                self._waiting -= 1
+        self.follow_joint_trajectory.replaced(owner)
+        return takeover
+
+    def _take_over(self, stamp_ns: int, trajectory, received_ns: int, check_friction: bool):
         validate(trajectory, self.arm.joint_names)
         if stamp_ns > 0 and stamp_ns + int(trajectory.duration * 1e9) < received_ns:
             raise TrajectoryRejected(
@@ -519,7 +623,7 @@ class MockUR5eDriver(Node):
             takeover_ns = max(stamp_ns, began_ns + lead_ns)
             start_ns = stamp_ns if stamp_ns > 0 else takeover_ns  # unstamped: it starts when it takes over
             prepared = self.arm.prepare(trajectory, self._seconds(start_ns), self._seconds(takeover_ns))
-            if self.workcell is not None and self._checks_friction():
+            if check_friction and self.workcell is not None and self._checks_friction():
                 self._check_friction(prepared.executed)
             if self.arm.commit(prepared):
                 late = ""
@@ -530,7 +634,7 @@ class MockUR5eDriver(Node):
                     f"starting in {(start_ns - received_ns) * 1e-9:+.3f} s{late} (checked in "
                     f"{(self._now_ns() - received_ns) * 1e-9:.3f} s)"
                 )
-                return
+                return prepared
             lead_ns = 2 * (self._now_ns() - began_ns) + self._lead_ns  # the checks took longer than the lead
         raise TrajectoryRejected("its checks could not keep ahead of the controller's clock (machine overloaded)")
 
@@ -552,13 +656,16 @@ class MockUR5eDriver(Node):
             raise TrajectoryRejected(f"{rejection} (reject_friction_violations is on)") from None
 
     def _publish_state(self, stamp_ns: int) -> None:
-        q, qd, _ = self.arm.report(self._seconds(stamp_ns))  # advances the workcell too
+        t = self._seconds(stamp_ns)
+        q, qd, _ = self.arm.report(t)  # advances the workcell too
+        q = q + self._disturbance  # what is measured
         msg = JointState()
         msg.header.stamp = nanoseconds_to_time(stamp_ns)
         msg.name = list(self.arm.joint_names)
         msg.position = q.tolist()
         msg.velocity = qd.tolist()
         self._state_pub.publish(msg)
+        self.follow_joint_trajectory.on_state(t, q, qd)
         if self.workcell is not None:
             self._publish_audio()
             self._publish_new_onsets()
@@ -628,6 +735,7 @@ class MockUR5eDriver(Node):
         return response
 
     def destroy_node(self) -> None:
+        self.follow_joint_trajectory.destroy()
         self._inbox.put(None)
         self._checker.join(timeout=10)
         self._parser.close()
@@ -638,7 +746,9 @@ def main(args=None):
     if sys.argv[1:2] == [PARSER_FLAG]:
         serve_trajectory_parsing()
         return
-    run_node(MockUR5eDriver, args)
+    # The action's callbacks (a goal's checks, a running goal's loop) in a reentrant group, beside the
+    # 500 Hz timer in the node's default group: neither waits for the other.
+    run_node(MockUR5eDriver, args, make_executor=lambda: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == "__main__":
