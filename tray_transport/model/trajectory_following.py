@@ -232,8 +232,9 @@ def smooth_stop(
     duration = float(trajectory.duration)
     if duration > MAX_STOP_DURATION:
         raise ValueError(f"a stop of {duration:.1f} s: the bounds are too small for the state")
-    steps = max(1, math.ceil(duration / period - 1e-9))
-    times = np.arange(steps + 1) * period
+    grid = np.arange(math.ceil(duration / period - 1e-9)) * period
+    end = max(duration, period)  # the last point at the stop's end (a stop from rest: one period later)
+    times = _with_switching_times(np.append(grid[grid < end - 1e-5], end), trajectory, duration)
     samples = [trajectory.at_time(min(float(t), duration)) for t in times]
     positions = np.array([s[0] for s in samples])
     velocities = np.array([s[1] for s in samples])
@@ -265,3 +266,19 @@ def check_not_over(stamp: float, duration: float, now: float) -> None:
             FollowError.OLD_HEADER_TIMESTAMP,
             f"the trajectory started {now - stamp:.3f} s ago (header.stamp) and lasts {duration:.3f} s: it is over",
         )
+
+
+def _with_switching_times(grid: np.ndarray, trajectory, duration: float) -> np.ndarray:
+    """`grid` (s) with the instants where a joint's jerk switches added (grid points closer than 10 us dropped)."""
+    switches = []
+    for profile in trajectory.profiles[0]:
+        brake = profile.brake.duration
+        switches += list(np.cumsum(profile.brake.t)) if brake > 0 else []
+        switches += list(brake + np.cumsum(profile.t))
+    switches = np.array([t for t in switches if 1e-5 < t < duration - 1e-5])
+    if len(switches):
+        near = np.min(np.abs(grid[:, None] - switches[None, :]), axis=1) < 1e-5
+        keep = ~near
+        keep[0] = True
+        grid = np.sort(np.concatenate([grid[keep], np.unique(switches)]))
+    return grid

@@ -231,20 +231,21 @@ class FollowJointTrajectoryServer:
                 self._active = None
 
     def _stop(self, owner: int, why: str) -> str:
-        """Bring the arm to rest smoothly from its state at the next possible takeover; wait until it is."""
+        """Bring the arm to rest smoothly from its state at the next possible takeover; wait until it is.
+
+        Installed even when the arm is at rest then: it replaces a trajectory that has yet to start.
+        """
         driver = self.driver
         acceleration, jerk = driver.stop_limits()
-        for _ in range(5):
-            takeover_s = driver.driver_seconds() + driver.lead_s
+        for attempt in range(5):
+            takeover_s = driver.driver_seconds() + driver.lead_s * (1 + attempt)
             q, qd, qdd = driver.arm.sample_at(takeover_s)
-            if not np.any(qd) and not np.any(qdd):
-                return "the arm was at rest"
             stop = smooth_stop(self.joint_names, q, qd, qdd, acceleration, jerk)
             takeover_ns = driver.seconds_to_ns(takeover_s)
             try:
                 driver.take_over(takeover_ns, stop, driver.now_ns(), owner=owner, check_friction=False)
             except TrajectoryRejected as rejection:
-                if "past" in str(rejection) or "keep ahead" in str(rejection):
+                if any(late in str(rejection) for late in ("already over", "past", "keep ahead")):
                     continue  # the arm moved on while the stop was computed: from a later state
                 driver.get_logger().error(f"the smooth stop ({why}) was refused: {rejection}")
                 return f"the smooth stop was refused ({rejection})"

@@ -68,6 +68,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import Point
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -403,6 +404,10 @@ class MockUR5eDriver(Node):
         self._sim_ns = 1_000_000_000_000
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
+        # The controller cycle's timers in a group of their own: on the multi-threaded executor a 500 Hz timer
+        # sharing a group with the subscription and services would keep them waiting (the group is busy
+        # whenever they are ready). Those, in the node's default group, take the arm's lock where they touch it.
+        self._control_group = MutuallyExclusiveCallbackGroup()
         # Received trajectories (CDR bytes, arrival ns) for the worker thread, and how many it has still to finish.
         self._inbox: queue.Queue = queue.Queue()
         self._waiting = 0
@@ -430,9 +435,13 @@ class MockUR5eDriver(Node):
             self._clock_pub = self.create_publisher(
                 Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
             )
-            self.create_timer(0.002, lambda: self._fast_tick(self.parameters.settings.fast_mode_steps_per_tick))
+            self.create_timer(
+                0.002,
+                lambda: self._fast_tick(self.parameters.settings.fast_mode_steps_per_tick),
+                callback_group=self._control_group,
+            )
         else:
-            self._control_timer = self.create_timer(1.0 / rate, self._control_tick)
+            self._control_timer = self.create_timer(1.0 / rate, self._control_tick, callback_group=self._control_group)
         self._checker = threading.Thread(target=self._check_trajectories, name="trajectory checks", daemon=True)
         self._checker.start()
         self._parser.wait_ready()
@@ -544,7 +553,7 @@ class MockUR5eDriver(Node):
         self._onsets_sent: list[int] = []  # slip onsets already published, per object
         self.create_service(SetObjects, "mock/set_objects", self._on_set_objects)
         self.create_service(Trigger, "mock/reset_objects", self._on_reset_objects)
-        self.create_timer(1.0 / settings.truth_rate, self._publish_truth)
+        self.create_timer(1.0 / settings.truth_rate, self._publish_truth, callback_group=self._control_group)
 
     # Driver interface ---------------------------------------------------------------------------
     def _seconds(self, nanoseconds: int) -> float:
@@ -667,8 +676,9 @@ class MockUR5eDriver(Node):
         self._state_pub.publish(msg)
         self.follow_joint_trajectory.on_state(t, q, qd)
         if self.workcell is not None:
-            self._publish_audio()
-            self._publish_new_onsets()
+            with self.arm.lock:  # the objects may be set meanwhile (mock/set_objects)
+                self._publish_audio()
+                self._publish_new_onsets()
 
     # Simulated workcell -------------------------------------------------------------------------
     def _publish_audio(self) -> None:
@@ -722,15 +732,17 @@ class MockUR5eDriver(Node):
         except RequestError as error:
             response.success, response.message = False, str(error)
             return response
-        self.workcell.set_objects(objects)
-        self._onsets_sent = [0] * len(objects)
+        with self.arm.lock:  # not while the controller cycle steps the physics
+            self.workcell.set_objects(objects)
+            self._onsets_sent = [0] * len(objects)
         response.success, response.message = True, f"{len(objects)} objects on the tray"
         self.get_logger().info(response.message + ": " + ", ".join(o.name for o in objects))
         return response
 
     def _on_reset_objects(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.workcell.set_objects(self.workcell.objects)
-        self._onsets_sent = [0] * len(self.workcell.objects)
+        with self.arm.lock:
+            self.workcell.set_objects(self.workcell.objects)
+            self._onsets_sent = [0] * len(self.workcell.objects)
         response.success, response.message = True, "objects back at their set positions, at rest"
         return response
 
