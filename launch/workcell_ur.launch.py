@@ -9,7 +9,9 @@ another controller's, e.g. joint_trajectory_controller/joint_trajectory) in `nam
 ur_control.launch.py is started in the root namespace (its controller spawners address
 /controller_manager); for a cell under `namespace:=/cell1`, start the driver in /cell1
 elsewhere and pass `launch_driver:=false`. Plans from plan_transport are sent to the
-controller by the caller (the planner only plans).
+controller by the caller (the planner only plans), or planned and executed through the
+controller's FollowJointTrajectory (`follow_joint_trajectory_action`) by transport_executor_node,
+which serves execute_transport.
 """
 
 import os
@@ -24,6 +26,7 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"
+FOLLOW_JOINT_TRAJECTORY = "scaled_joint_trajectory_controller/follow_joint_trajectory"
 
 
 def generate_launch_description():
@@ -67,6 +70,11 @@ def generate_launch_description():
                 default_value=TRAJECTORY_TOPIC,
                 description="The controller's trajectory topic (relative: in the namespace)",
             ),
+            DeclareLaunchArgument(
+                "follow_joint_trajectory_action",
+                default_value=FOLLOW_JOINT_TRAJECTORY,
+                description="The controller's FollowJointTrajectory action (relative: in the namespace)",
+            ),
             ur_control,
             node(
                 "mic_capture_node",
@@ -83,5 +91,11 @@ def generate_launch_description():
             ),
             node("trainer_node", "trainer", "trainer.yaml"),
             node("planner_node", "planner", "planner.yaml"),
+            node(
+                "transport_executor_node",
+                "transport_executor",
+                "transport_executor.yaml",
+                follow_joint_trajectory_action=LaunchConfiguration("follow_joint_trajectory_action"),
+            ),
         ]
     )

@@ -17,7 +17,9 @@ the same layout (so ROS_SECURITY_KEYSTORE=KEYSTORE works with rcl on a native in
 Governance (as sros2's default): authenticated participants only, join access control,
 discovery and liveliness encrypted, RTPS signed; every topic read- and write-access
 controlled, data and metadata encrypted. Permissions: one grant per enclave of the policy,
-its topics and services as DDS topic names (rt/, rq/...Request, rr/...Reply), the graph topic
+its topics, services and actions (`<actions execute|call="ALLOW">`, as sros2: an action's three
+services and two topics under <action>/_action/) as DDS topic names (rt/, rq/...Request,
+rr/...Reply), the graph topic
 ros_discovery_info, everything else denied. Signatures are S/MIME detached, text mode, SHA-256.
 """
 
@@ -34,6 +36,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 POLICY = Path(__file__).resolve().parent / "policy.xml"
+ACTION_SERVICES = ("send_goal", "cancel_goal", "get_result")  # an action's services and topics, as rcl_action
+ACTION_TOPICS = ("feedback", "status")  # names them: <action>/_action/<name>
 GRAPH_TOPIC = "ros_discovery_info"  # rmw_dds_common's node-graph topic, a plain DDS name
 SCHEMA = "http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_{}.xsd"
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
@@ -59,6 +63,17 @@ def dds_topics(profile: ET.Element) -> tuple[list[str], list[str]]:
             if group.get("request") == "ALLOW":  # calls: writes requests, reads replies
                 publish.update(f"rq{n}Request" for n in names)
                 subscribe.update(f"rr{n}Reply" for n in names)
+        elif group.tag == "actions":  # as sros2: three services and two topics under <action>/_action/
+            services = [f"{n}/_action/{s}" for n in names for s in ACTION_SERVICES]
+            topics = [f"{n}/_action/{t}" for n in names for t in ACTION_TOPICS]
+            if group.get("execute") == "ALLOW":  # serves the goals: reads requests, writes replies and topics
+                subscribe.update(f"rq{n}Request" for n in services)
+                publish.update(f"rr{n}Reply" for n in services)
+                publish.update("rt" + n for n in topics)
+            if group.get("call") == "ALLOW":  # sends goals: writes requests, reads replies and topics
+                publish.update(f"rq{n}Request" for n in services)
+                subscribe.update(f"rr{n}Reply" for n in services)
+                subscribe.update("rt" + n for n in topics)
         else:
             raise ValueError(f"unsupported policy element <{group.tag}>")
     return sorted(publish), sorted(subscribe)

@@ -7,7 +7,9 @@
   One enclave per node: each node starts with its ROS argument `enclave` set to the path
   (see security/README.md).
   Names are fully qualified ROS names. DDS names: topic /x -> rt/x; a served service /s ->
-  subscribe rq/sRequest, publish rr/sReply; a called service the other way round.
+  subscribe rq/sRequest, publish rr/sReply; a called service the other way round; an action /a
+  executed (served) or called: as sros2, its services /a/_action/{send_goal,cancel_goal,get_result}
+  and its topics /a/_action/{feedback,status}, served or called likewise.
   Only the planner enclave may publish the controller's trajectory topic; the driver and the
   slip detector subscribe to it. Every node also publishes /rosout and /parameter_events and
   serves its parameter and type-description services (`ros2 param` from the operator enclave).
@@ -17,7 +19,7 @@
   Namespaces: the nodes' names are relative, and these grants are for the nodes in the root
   namespace. A cell started under a namespace (`-r __ns:=/cell1`) uses /cell1/joint_states,
   /cell1/plan_transport, /cell1/planner/set_parameters, ...: its enclaves need a copy of this file
-  in which every <topic> and <service> name is prefixed with the namespace, except the global
+  in which every <topic>, <service> and <action> name is prefixed with the namespace, except the global
   /rosout, /parameter_events, /diagnostics and /clock, and every profile's ns is the namespace;
   give each cell enclaves of its own (e.g. /cell1/tray_transport/planner_node) and pass the copy
   to make_keystore.py as its policy argument, so that one cell's grants do not open another cell's names.
@@ -65,6 +67,9 @@
           <topics subscribe="ALLOW">
             <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
           </topics>
+          <actions execute="ALLOW">
+            <action>/scaled_joint_trajectory_controller/follow_joint_trajectory</action>
+          </actions>
           <services reply="ALLOW">
             <service>/mock/set_objects</service>
             <service>/mock/reset_objects</service>
@@ -160,6 +165,43 @@
         </profile>
       </profiles>
     </enclave>
+    <enclave path="/tray_transport/transport_executor_node">
+      <!-- Plans with /plan_transport, executes through the controller's FollowJointTrajectory,
+           announces the objects on /tray_objects and collects /slip_events. -->
+      <profiles>
+        <profile ns="/" node="transport_executor">
+          <topics publish="ALLOW">
+            <topic>/tray_objects</topic>
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/joint_states</topic>
+            <topic>/slip_events</topic>
+            <topic>/friction_model</topic>
+            <topic>/clock</topic>
+          </topics>
+          <actions execute="ALLOW">
+            <action>/execute_transport</action>
+          </actions>
+          <actions call="ALLOW">
+            <action>/scaled_joint_trajectory_controller/follow_joint_trajectory</action>
+          </actions>
+          <services request="ALLOW">
+            <service>/plan_transport</service>
+          </services>
+          <services reply="ALLOW">
+            <service>/transport_executor/describe_parameters</service>
+            <service>/transport_executor/get_parameter_types</service>
+            <service>/transport_executor/get_parameters</service>
+            <service>/transport_executor/get_type_description</service>
+            <service>/transport_executor/list_parameters</service>
+            <service>/transport_executor/set_parameters</service>
+            <service>/transport_executor/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/tray_transport/operator">
       <!-- Tools a person runs (service calls, ros2 param, monitoring): calls every service,
            reads every topic, and publishes no command. -->
@@ -178,11 +220,15 @@
             <topic>/mock/contact_mic</topic>
             <topic>/mock/object_truth</topic>
             <topic>/mock/slip_onsets</topic>
+            <topic>/tray_objects</topic>
             <topic>/diagnostics</topic>
             <topic>/clock</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>
+          <actions call="ALLOW">
+            <action>/execute_transport</action>
+          </actions>
           <services request="ALLOW">
             <service>/plan_transport</service>
             <service>/train_friction_model</service>
@@ -208,6 +254,10 @@
             <service>/mic_capture/list_parameters</service>
             <service>/mic_capture/describe_parameters</service>
             <service>/mic_capture/set_parameters</service>
+            <service>/transport_executor/get_parameters</service>
+            <service>/transport_executor/list_parameters</service>
+            <service>/transport_executor/describe_parameters</service>
+            <service>/transport_executor/set_parameters</service>
           </services>
         </profile>
       </profiles>

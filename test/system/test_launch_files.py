@@ -108,7 +108,13 @@ def test_the_ur_workcell_includes_ur_robot_driver_for_a_ur5e(stand_ins):
     }
     assert arguments["ur_type"] == "ur5e" and "robot_ip" in arguments
     executables = {a.kwargs["executable"] for a in actions if type(a).__name__ == "Node"}
-    assert executables == {"mic_capture_node", "slip_detector_node", "trainer_node", "planner_node"}
+    assert executables == {
+        "mic_capture_node",
+        "slip_detector_node",
+        "trainer_node",
+        "planner_node",
+        "transport_executor_node",
+    }
 
 
 @pytest.mark.parametrize("name", ["workcell_ur.launch.py", "workcell_mock.launch.py"])

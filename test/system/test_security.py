@@ -29,7 +29,9 @@ NODE_ENCLAVES = {
     "slip_detector_node.py": ("/tray_transport/slip_detector_node", "slip_detector.yaml"),
     "trainer_node.py": ("/tray_transport/trainer_node", "trainer.yaml"),
     "mic_capture_node.py": ("/tray_transport/mic_capture_node", "mic_capture.yaml"),
+    "transport_executor_node.py": ("/tray_transport/transport_executor_node", "transport_executor.yaml"),
 }
+ACTION_SERVICES, ACTION_TOPICS = ("send_goal", "cancel_goal", "get_result"), ("feedback", "status")
 ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/operator"]
 PARAMETER_SERVICES = (
     "describe_parameters",
@@ -146,12 +148,17 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
         (
             "rt/joint_states",
             "/tray_transport/mock_ur5e_driver_node",
-            {"/tray_transport/planner_node", "/tray_transport/slip_detector_node", "/tray_transport/operator"},
+            {
+                "/tray_transport/planner_node",
+                "/tray_transport/slip_detector_node",
+                "/tray_transport/transport_executor_node",
+                "/tray_transport/operator",
+            },
         ),
         (
             "rt/friction_model",
             "/tray_transport/trainer_node",
-            {"/tray_transport/planner_node", "/tray_transport/operator"},
+            {"/tray_transport/planner_node", "/tray_transport/transport_executor_node", "/tray_transport/operator"},
         ),
     ],
 )
@@ -265,6 +272,8 @@ def names_in_source(path: Path) -> tuple[str, list[tuple[str, str]]]:
             kind, topic = "create_subscription", call.args[2]
         elif kind in ("create_publisher", "create_subscription", "create_service", "create_client"):
             topic = call.args[1]
+        elif kind in ("ActionServer", "ActionClient", "ThreadSafeActionClient"):  # (node, action_type, name, ...)
+            topic = call.args[2]
         else:
             continue
         name = _literal(topic, defaults, names)
@@ -287,6 +296,14 @@ def used_by_source(path: Path, namespace: str = "") -> tuple[str, dict[str, set[
         elif kind == "create_service":
             used["subscribe"].add(f"rq{name}Request")
             used["publish"].add(f"rr{name}Reply")
+        elif kind == "ActionServer":  # as rcl_action names them: <action>/_action/<service or topic>
+            used["subscribe"].update(f"rq{name}/_action/{s}Request" for s in ACTION_SERVICES)
+            used["publish"].update(f"rr{name}/_action/{s}Reply" for s in ACTION_SERVICES)
+            used["publish"].update(f"rt{name}/_action/{t}" for t in ACTION_TOPICS)
+        elif kind in ("ActionClient", "ThreadSafeActionClient"):
+            used["publish"].update(f"rq{name}/_action/{s}Request" for s in ACTION_SERVICES)
+            used["subscribe"].update(f"rr{name}/_action/{s}Reply" for s in ACTION_SERVICES)
+            used["subscribe"].update(f"rt{name}/_action/{t}" for t in ACTION_TOPICS)
         else:
             used["publish"].add(f"rq{name}Request")
             used["subscribe"].add(f"rr{name}Reply")
@@ -330,7 +347,7 @@ def namespaced_policy(namespace: str) -> str:
     for profile in root.iter("profile"):
         profile.set("ns", namespace)
     for element in root.iter():
-        if element.tag in ("topic", "service") and element.text.strip() not in GLOBAL_NAMES:
+        if element.tag in ("topic", "service", "action") and element.text.strip() not in GLOBAL_NAMES:
             element.text = namespace + element.text.strip()
     return ET.tostring(root, encoding="unicode")
 

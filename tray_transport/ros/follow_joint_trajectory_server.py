@@ -34,8 +34,7 @@ import time
 
 import numpy as np
 from control_msgs.action import FollowJointTrajectory
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.action import CancelResponse, GoalResponse
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from tray_transport.model.trajectory import TrajectoryRejected
@@ -76,7 +75,7 @@ class _Active:
 
 
 class FollowJointTrajectoryServer:
-    """The action server; `driver` is the MockUR5eDriver node it serves on.
+    """The action server's logic; `driver` is the MockUR5eDriver node that serves it (`callbacks`).
 
     The driver provides: `arm` (MockArm), `take_over(stamp_ns, trajectory, received_ns, owner,
     check_friction) -> Takeover` (its checks and the commit, as for the topic),
@@ -84,7 +83,7 @@ class FollowJointTrajectoryServer:
     ahead of now a trajectory can take over) and `stop_limits()` ((acceleration, jerk) per joint).
     """
 
-    def __init__(self, driver, action_name: str, monitor_rate: float):
+    def __init__(self, driver, monitor_rate: float):
         self.driver = driver
         self.joint_names = driver.arm.joint_names
         self.monitor_period = 1.0 / monitor_rate
@@ -92,15 +91,14 @@ class FollowJointTrajectoryServer:
         self._pending: dict[int, object] = {}  # id(goal message) -> its Takeover, accepted, not yet executing
         self._active: _Active | None = None
         self._unchecked = Bounds.unchecked(len(self.joint_names))  # the server's default tolerances: none
-        self.server = ActionServer(
-            driver,
-            FollowJointTrajectory,
-            action_name,
-            execute_callback=self._execute,
-            goal_callback=self._on_goal,
-            cancel_callback=lambda _: CancelResponse.ACCEPT,
-            callback_group=ReentrantCallbackGroup(),
-        )
+
+    def callbacks(self) -> dict:
+        """The ActionServer's callbacks (the driver makes the server, in a ReentrantCallbackGroup)."""
+        return {
+            "execute_callback": self._execute,
+            "goal_callback": self._on_goal,
+            "cancel_callback": lambda _: CancelResponse.ACCEPT,
+        }
 
     # Goal ----------------------------------------------------------------------------------
     def _on_goal(self, goal: FollowJointTrajectory.Goal) -> GoalResponse:
@@ -270,9 +268,6 @@ class FollowJointTrajectoryServer:
             positions=(q - aq).tolist(), velocities=(qd - aqd).tolist(), time_from_start=elapsed
         )
         return feedback
-
-    def destroy(self) -> None:
-        self.server.destroy()
 
 
 def _entries(tolerances) -> list[ToleranceEntry]:

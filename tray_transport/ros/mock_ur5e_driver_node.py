@@ -67,8 +67,10 @@ import threading
 import time
 
 import numpy as np
+from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import Point
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.action import ActionServer
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -420,8 +422,13 @@ class MockUR5eDriver(Node):
         self._disturbance = np.zeros(len(config.joint_names))
         self.parameters.on_change(self._take_disturbance)
         self._take_disturbance(settings, {"position_disturbance"})
-        self.follow_joint_trajectory = FollowJointTrajectoryServer(
-            self, settings.follow_joint_trajectory_action, settings.action_monitor_rate
+        self.follow_joint_trajectory = FollowJointTrajectoryServer(self, settings.action_monitor_rate)
+        self._action_server = ActionServer(
+            self,
+            FollowJointTrajectory,
+            settings.follow_joint_trajectory_action,
+            **self.follow_joint_trajectory.callbacks(),
+            callback_group=ReentrantCallbackGroup(),
         )
 
         self._friction_check = settings.reject_friction_violations
@@ -747,7 +754,7 @@ class MockUR5eDriver(Node):
         return response
 
     def destroy_node(self) -> None:
-        self.follow_joint_trajectory.destroy()
+        self._action_server.destroy()
         self._inbox.put(None)
         self._checker.join(timeout=10)
         self._parser.close()
