@@ -110,13 +110,13 @@ def test_a_trajectory_with_nothing_to_hear_is_ignored_and_the_next_is_listened_t
     assert handled(detector, DEGENERATE[case]) == (0, 1), case
     assert handled(detector, good_move()) == (1, 0)
     run = detector._runs[-1]
-    assert len(run["bin_times"]) == 250 and 0.0 < run["until"] < 0.5
+    assert len(run.bin_times) == 250 and 0.0 < run.until < 0.5
 
 
 def test_a_trajectory_without_velocities_is_listened_to_with_its_peak_speed_inside(detector):
     assert handled(detector, good_move(velocities=False)) == (1, 0)
     run = detector._runs[-1]
-    assert len(run["bin_times"]) == 250 and 0.0 <= run["until"] < 0.5
+    assert len(run.bin_times) == 250 and 0.0 <= run.until < 0.5
 
 
 TIMES = st.sampled_from([0.0, 0.0, 1e-9, 0.001, 0.25, 0.5, 1.0, 100.0, 601.0])
@@ -153,11 +153,11 @@ def test_any_trajectory_is_listened_to_or_ignored_and_the_detector_goes_on(detec
     assert listened + ignored == 1
     if listened:
         run = detector._runs[-1]
-        duration = run["trajectory"].duration
-        bins = run["bin_times"]
+        duration = run.trajectory.duration
+        bins = run.bin_times
         assert 0.002 <= duration <= 30.0
         assert bins[0] == 0.0 and np.allclose(np.diff(bins), 0.002) and bins[-1] < duration <= bins[-1] + 0.002 + 1e-9
-        assert run["until"] in bins
+        assert run.until in bins
 
 
 def test_kept_audio_of_huge_chunks_is_bounded_in_seconds_and_memory(detector):

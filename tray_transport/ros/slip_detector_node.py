@@ -1,18 +1,16 @@
 """slip_detector_node: hears the first slip of each execution and publishes it on slip_events.
 
 Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states and the
-trajectories sent to the controller. Each trajectory is identified by its points; object-free
-executions recorded during calibration (~/calibrate, std_srvs/SetBool, /slip_detector/calibrate
-in the root namespace: true
-starts, false stops and builds the references) give that trajectory's per-(time, frequency)
-noise profile and a leave-one-out threshold, stored under `data_dir`. Each calibration
-execution is written to `data_dir/calibration/` as soon as it ends, so a calibration
-interrupted by a crash (of this node or of whoever drives it) goes on where it stopped;
-building the references consumes those files. When a calibrated
-trajectory runs, its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the
-first onset before the planned peak speed becomes a SlipEvent: header stamp = the nearest
-joint_states stamp, that joint state, the planned tray velocity and acceleration at the
-onset (base frame), the score, and alpha = |a| / (mu_s g) for the configured object.
+trajectories sent to the controller. A trajectory is known by its points
+(tray_transport.hearing.calibration.trajectory_key). During calibration (`~/calibrate`,
+std_srvs/SetBool: true starts, false stops) each object-free execution's audio is stored under
+`data_dir` as soon as it ends, and stopping builds each trajectory's noise reference from them
+(tray_transport.hearing.calibration.ReferenceStore: a calibration interrupted by a crash goes on
+where it stopped). When a calibrated trajectory runs, its bins are scored causally
+(tray_transport.hearing.onset.StreamingOnset); the first onset before the planned peak speed
+becomes a SlipEvent: header stamp = the nearest joint_states stamp, that joint state, the
+planned tray velocity and acceleration at the onset (base frame), the score, and
+alpha = |a| / (mu_s g) for the configured object.
 slip_events is reliable and transient local: the last `slip_event_history` events are kept
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
@@ -47,12 +45,9 @@ last report.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
-import os
 import threading
 import time
-import zipfile
 from collections import deque
 from pathlib import Path
 
@@ -65,21 +60,26 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent
 
-from tray_transport.hearing.onset import (
-    NoiseProfile,
-    OnsetDetector,
-    StreamingOnset,
-    band_score,
-    check_listenable,
-    listening_bins,
+from tray_transport.hearing.calibration import (
+    BuildOutcome,
+    CalibrationExecution,
+    ReferenceStore,
+    align_to_motion,
+    trajectory_key,
 )
-from tray_transport.hearing.spectrogram import binned_spectrogram
+from tray_transport.hearing.onset import StreamingOnset, check_listenable, listening_bins
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.model.description import RobotConfig
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot
-from tray_transport.model.trajectory import MAX_TRAJECTORY_DURATION, TrajectoryRejected, sample, validate
+from tray_transport.model.trajectory import (
+    MAX_TRAJECTORY_DURATION,
+    JointTrajectoryData,
+    TrajectoryRejected,
+    sample,
+    validate,
+)
 from tray_transport.physics.tray_motion import robot_tray_motion
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
@@ -95,15 +95,29 @@ JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled fo
 AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
 
 
-def trajectory_key(msg: JointTrajectory) -> str:
-    """Identifies a trajectory by its joint names and points (not its stamp)."""
-    digest = hashlib.sha1()
-    digest.update(",".join(msg.joint_names).encode())
-    for point in msg.points:
-        digest.update(
-            np.asarray(list(point.positions) + [point.time_from_start.sec, point.time_from_start.nanosec]).tobytes()
-        )
-    return digest.hexdigest()[:16]
+def key_of(msg: JointTrajectory) -> str:
+    """The trajectory's calibration key (tray_transport.hearing.calibration.trajectory_key)."""
+    return trajectory_key(
+        msg.joint_names,
+        [p.positions for p in msg.points],
+        [(p.time_from_start.sec, p.time_from_start.nanosec) for p in msg.points],
+    )
+
+
+@dataclasses.dataclass(eq=False)
+class Execution:
+    """An execution being listened to: the motion as executed, and its audio as it arrives."""
+
+    key: str  # the trajectory's calibration key
+    start_ns: int  # ROS time of the motion start
+    trajectory: JointTrajectoryData  # as executed, from the arm's state at the takeover
+    bin_times: np.ndarray  # s from the motion start
+    until: float  # s: onsets are looked for before this time
+    audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)  # calibrating: its chunks
+    motion_index: int | None = None  # audio sample index of the motion start, once heard
+    sample_rate: int | None = None  # Hz, once heard
+    stream: StreamingOnset | None = None  # detecting: the causal scorer, once audio arrived
+    frames_missing: int = 0  # audio frames that went missing while it ran
 
 
 AT_START = FIXED_AT_START
@@ -199,7 +213,6 @@ class SlipDetectorNode(Node):
         self.data_dir = Path(settings.data_dir).expanduser()
         config = RobotConfig.load(settings.robot_config or DEFAULT_ROBOT_CONFIG)
         self.robot = TrayRobot(config)
-        self.data_dir.mkdir(parents=True, exist_ok=True)
         self._audio_check = AudioStreamCheck(sample_rate, channels)
         self._joint_state_check = JointStateCheck(self.robot.joint_names, JOINT_STATE_TIMEOUT)
         self._joint_state_arrival = -float("inf")  # time.monotonic() of the last accepted /joint_states
@@ -219,8 +232,7 @@ class SlipDetectorNode(Node):
             0,
         )
         self._frames_missing_reported = 0
-        self.calibration_dir = self.data_dir / "calibration"
-        self.calibration_dir.mkdir(exist_ok=True)
+        self.references = ReferenceStore(self.data_dir)
 
         self._lock = threading.Lock()
         self.parameters.on_change(self._on_settings)
@@ -231,9 +243,10 @@ class SlipDetectorNode(Node):
         self._calibrating = False
         # Executions being listened to, oldest first: audio lags the trajectories, so the next one
         # may arrive before the previous one's audio is over; each is finished by audio time.
-        self._runs: deque = deque(maxlen=MAX_RUNS)
-        # key -> (detector, time of the planned peak speed: onsets are looked for before it)
-        self._detectors: dict[str, tuple[OnsetDetector, float]] = self._load_references()
+        self._runs: deque[Execution] = deque(maxlen=MAX_RUNS)
+        self._detectors, skipped = self.references.load_references()
+        for message in skipped:
+            self.get_logger().warn(message)
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._event_pub = self.create_publisher(
@@ -273,90 +286,24 @@ class SlipDetectorNode(Node):
             self.max_execution_s = settings.max_execution_s
             self.margin = settings.threshold_margin
 
-    # References -------------------------------------------------------------------------------
-    def _load_references(self) -> dict[str, tuple[OnsetDetector, float]]:
-        detectors = {}
-        for path in self.data_dir.glob("*.npz"):
-            try:
-                with np.load(path) as data:
-                    detector = OnsetDetector(
-                        "profile",
-                        data["bin_times"],
-                        int(data["sample_rate"]),
-                        NoiseProfile(data["mean"], data["spread"]),
-                        float(data["threshold"]),
-                    )
-                    detectors[path.stem] = (detector, float(data["until"]))
-            except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
-                self.get_logger().warn(f"skipping noise reference {path}: {error}")
-        return detectors
-
-    def _build_reference(self, key: str, trials: list[np.ndarray], execution) -> str:
-        if len(trials) < 3:
-            return f"{key}: {len(trials)} object-free executions, 3 or more needed"
-        fs, bins = execution["sample_rate"], execution["bin_times"]
-        spectrograms = [binned_spectrogram(t, fs, 0.0, bins) for t in trials]
-        # Leave one out: each trial scored against the profile of the others; the largest
-        # score before the peak speed, plus a margin, is the threshold.
-        scores = []
-        for i, spectrogram in enumerate(spectrograms):
-            others = NoiseProfile.from_spectrograms(spectrograms[:i] + spectrograms[i + 1 :])
-            scores.append(band_score(others.zscore(spectrogram), spectrogram)[bins <= execution["until"]].max())
-        profile = NoiseProfile.from_spectrograms(spectrograms)
-        threshold = float(max(scores)) + self.margin
-        temporary = self.data_dir / f"{key}.npz.tmp"
-        with open(temporary, "wb") as stream:
-            np.savez(
-                stream,
-                bin_times=bins,
-                sample_rate=fs,
-                mean=profile.mean,
-                spread=profile.spread,
-                threshold=threshold,
-                until=execution["until"],
-                margin=self.margin,
-                trials=len(trials),
-            )
-        temporary.replace(self.data_dir / f"{key}.npz")  # a crash mid-write never leaves a torn reference
-        self._detectors[key] = (OnsetDetector("profile", bins, fs, profile, threshold), execution["until"])
-        return f"{key}: {len(trials)} executions, threshold {threshold:.2f}"
-
     def _on_calibrate(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """true: record object-free executions from now on; false: build the references from them."""
         with self._lock:
             self._calibrating = request.data
         if request.data:
-            waiting = len(list(self.calibration_dir.glob("*.npz")))
+            waiting = sum(len(paths) for paths in self.references.pending_executions().values())
             response.success = True
             response.message = "calibrating: run the trajectories without objects" + (
                 f" ({waiting} executions of an interrupted calibration kept)" if waiting else ""
             )
             return response
-        results = []
-        for key, paths in self._stored_calibration().items():
-            trials, execution = [], None
-            for path in paths:
-                with np.load(path) as data:
-                    trials.append(data["audio"])
-                    execution = {
-                        "sample_rate": int(data["sample_rate"]),
-                        "bin_times": data["bin_times"],
-                        "until": float(data["until"]),
-                    }
-            results.append(self._build_reference(key, trials, execution))
-            if "threshold" in results[-1]:
-                for path in paths:
-                    path.unlink()
-        response.success = bool(results) and all("threshold" in r for r in results)
-        response.message = "; ".join(results) or "no executions were recorded"
+        results = self.references.build_pending(self.margin)
+        with self._lock:
+            self._detectors.update({r.key: r.reference for r in results if r.outcome is BuildOutcome.BUILT})
+        response.success = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
+        response.message = "; ".join(r.message for r in results) or "no executions were recorded"
         self.get_logger().info(f"calibration: {response.message}")
         return response
-
-    def _stored_calibration(self) -> dict[str, list[Path]]:
-        """Calibration executions on disk, by trajectory key (files <key>_<n>.npz)."""
-        stored: dict[str, list[Path]] = {}
-        for path in sorted(self.calibration_dir.glob("*.npz")):
-            stored.setdefault(path.stem.rsplit("_", 1)[0], []).append(path)
-        return stored
 
     # Streams ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -438,21 +385,11 @@ class SlipDetectorNode(Node):
             self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
             self._ignore_trajectory()
             return
-        key = trajectory_key(msg)
+        run = Execution(key_of(msg), start_ns, executed, times, until)
         with self._lock:
             self._counts["trajectories"] += 1
             if len(self._runs) == MAX_RUNS:
-                self.get_logger().warning(f"no audio for execution {self._runs[0]['key']}: it is not listened to")
-            run = {
-                "key": key,
-                "start_ns": start_ns,
-                "trajectory": executed,
-                "bin_times": times,
-                "until": until,
-                "audio": [],
-                "stream": None,
-                "sample_rate": None,
-            }
+                self.get_logger().warning(f"no audio for execution {self._runs[0].key}: it is not listened to")
             self._runs.append(run)
             # Audio of this execution that was taken before the trajectory's callback ran.
             fs = self._audio.sample_rate
@@ -486,7 +423,7 @@ class SlipDetectorNode(Node):
                     throttle_duration_sec=2.0,
                 )
                 for run in self._runs:
-                    run["gaps"] = run.get("gaps", 0) + chunk.gap
+                    run.frames_missing += chunk.gap
             if chunk.restarted:
                 self.get_logger().warning(
                     f"audio capture restarted ({chunk.reason})"
@@ -501,64 +438,51 @@ class SlipDetectorNode(Node):
                 self._deliver(run, msg.first_sample_index, stamp, msg.sample_rate, samples, chunk.gap, count_gap=False)
 
     def _deliver(
-        self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
+        self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
     ) -> None:
         """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
-        if stamp > run["start_ns"] + int((run["trajectory"].duration + 0.05) * 1e9):
+        if stamp > run.start_ns + int((run.trajectory.duration + 0.05) * 1e9):
             self._finish(run)
             return
-        if count_gap and gap:
-            run["gaps"] = run.get("gaps", 0) + gap
+        if count_gap:
+            run.frames_missing += gap
         self._listen(run, first_index, stamp, fs, samples)
 
-    def _listen(self, run, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
+    def _listen(self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
         """Called with the lock held: one chunk of an execution's audio."""
-        motion_index = first_index + int(round((run["start_ns"] - stamp) * 1e-9 * fs))
+        motion_index = first_index + int(round((run.start_ns - stamp) * 1e-9 * fs))
         if self._calibrating:
-            run["sample_rate"] = fs
-            run.setdefault("motion_index", motion_index)
-            run["audio"].append((first_index, samples))
+            run.sample_rate = fs
+            if run.motion_index is None:
+                run.motion_index = motion_index
+            run.audio.append((first_index, samples))
             return
-        reference = self._detectors.get(run["key"])
+        reference = self._detectors.get(run.key)
         if reference is None:
             return
-        if run["stream"] is None:
-            run["stream"] = StreamingOnset(reference[0], motion_index, reference[1])
-        if run["stream"].onset is None and run["stream"].feed(first_index, samples) is not None:
-            self._publish(run, run["stream"].onset, max(run["stream"].scores))
+        if run.stream is None:
+            run.stream = StreamingOnset(reference.detector, motion_index, reference.until)
+        if run.stream.onset is None and run.stream.feed(first_index, samples) is not None:
+            self._publish(run, run.stream.onset, max(run.stream.scores))
 
-    def _finish(self, run) -> None:
+    def _finish(self, run: Execution) -> None:
         """Called with the lock held once an execution's audio is over."""
-        if self._calibrating and run.get("gaps"):
+        if self._calibrating and run.frames_missing:
             self.get_logger().warning(
-                f"calibration: an execution of {run['key']} had {run['gaps']} frames of audio missing; it is not used"
+                f"calibration: an execution of {run.key} had {run.frames_missing} frames of audio missing; "
+                "it is not used"
             )
-        elif self._calibrating and run["audio"]:
-            fs, motion_index = run["sample_rate"], run["motion_index"]
-            first = run["audio"][0][0]
-            audio = np.concatenate([a for _, a in run["audio"]])
-            offset = motion_index - first  # samples before the motion start
-            aligned = audio[offset:] if offset >= 0 else np.concatenate([np.zeros(-offset), audio])
-            n = len(list(self.calibration_dir.glob(f"{run['key']}_*.npz")))
-            # Written whole under a temporary name, then renamed: a crash leaves no torn file.
-            partial = self.calibration_dir / f"{run['key']}_{n}.tmp"
-            with open(partial, "wb") as stream:
-                np.savez(
-                    stream,
-                    audio=aligned.astype(np.float32),
-                    sample_rate=fs,
-                    bin_times=run["bin_times"],
-                    until=run["until"],
-                )
-                stream.flush()
-                os.fsync(stream.fileno())
-            partial.rename(self.calibration_dir / f"{run['key']}_{n}.npz")
+        elif self._calibrating and run.audio:
+            audio = align_to_motion(run.audio, run.motion_index)
+            self.references.add_execution(
+                run.key, CalibrationExecution(audio, run.sample_rate, run.bin_times, run.until)
+            )
         self._runs.remove(run)
 
-    def _publish(self, run, onset: float, score: float) -> None:
-        onset_ns = run["start_ns"] + int(round(onset * 1e9))
+    def _publish(self, run: Execution, onset: float, score: float) -> None:
+        onset_ns = run.start_ns + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
-        q, qd, qdd = (x[0] for x in sample(run["trajectory"], [onset]))
+        q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
         event = slip_event_msg(
             robot_tray_motion(self.robot, q, qd, qdd),
             nearest[0] if nearest else onset_ns,
