@@ -6,6 +6,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class BadJointState(ValueError):
@@ -29,7 +30,12 @@ class JointStateCheck:
         self._last_arrival = -math.inf
 
     def check(
-        self, stamp_ns: int, names, positions, velocities=(), arrival: float = 0.0
+        self,
+        stamp_ns: int,
+        names: Sequence[str],
+        positions: ArrayLike,
+        velocities: ArrayLike = (),
+        arrival: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """(positions in rad, velocities in rad/s or None) in `joint_names` order; arrival in s (monotonic)."""
         names = list(names)

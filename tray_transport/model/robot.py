@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from tray_transport.model import ur_ik
 from tray_transport.model.description import RobotConfig, urdf_xml
@@ -68,24 +69,24 @@ class TrayRobot:
         return cls(RobotConfig.load(path))
 
     # Forward kinematics -------------------------------------------------------------------
-    def frame_pose(self, q, frame_id: int, frame: str = "base") -> np.ndarray:
+    def frame_pose(self, q: ArrayLike, frame_id: int, frame: str = "base") -> np.ndarray:
         """Pose (4x4) of model frame `frame_id` at joint angles q (rad), in `frame`."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         pose_base_link = pin.updateFramePlacement(self.model, self.data, frame_id).homogeneous
         return pose_from_base(pose_in_base(pose_base_link, "base_link"), frame)
 
-    def tray_pose(self, q, frame: str = "base") -> np.ndarray:
+    def tray_pose(self, q: ArrayLike, frame: str = "base") -> np.ndarray:
         """f_k(q): pose of the `tray` frame (centre of the top surface) in `frame`."""
         return self.frame_pose(q, self.tray_frame, frame)
 
-    def tool0_pose(self, q, frame: str = "base") -> np.ndarray:
+    def tool0_pose(self, q: ArrayLike, frame: str = "base") -> np.ndarray:
         return self.frame_pose(q, self.tool0_frame, frame)
 
-    def tray_normal(self, q, frame: str = "base") -> np.ndarray:
+    def tray_normal(self, q: ArrayLike, frame: str = "base") -> np.ndarray:
         """f_n(q): unit outward normal of the tray surface (the tray's z axis) in `frame`."""
         return self.tray_pose(q, frame)[:3, 2]
 
-    def point_velocity(self, q, qd, point_in_tray=(0.0, 0.0, 0.0)) -> np.ndarray:
+    def point_velocity(self, q: ArrayLike, qd: ArrayLike, point_in_tray: ArrayLike = (0.0, 0.0, 0.0)) -> np.ndarray:
         """Linear velocity (m/s, `base` frame) of a point fixed to the tray, given in the tray frame."""
         q = np.asarray(q, dtype=float)
         pin.forwardKinematics(self.model, self.data, q, np.asarray(qd, dtype=float))
@@ -95,19 +96,19 @@ class TrayRobot:
         return BASE_FROM_BASE_LINK @ (twist.linear + np.cross(twist.angular, offset))
 
     # Inverse kinematics -------------------------------------------------------------------
-    def ik_tool0(self, pose, frame: str = "base", seed=None) -> np.ndarray:
+    def ik_tool0(self, pose: np.ndarray, frame: str = "base", seed: ArrayLike | None = None) -> np.ndarray:
         """Every IK solution for tool0 at `pose` within the joint limits, nearest `seed` first (k x 6)."""
         seed = np.zeros(6) if seed is None else np.asarray(seed, dtype=float)
         pose_base = pose_in_base(pose, frame)
         solutions = ur_ik.inverse_all(self.config.dh, pose_base, q6_at_singularity=float(seed[5]))
         return ur_ik.nearest_within_limits(solutions, seed, self.lower, self.upper)
 
-    def ik_tray(self, pose, frame: str = "base", seed=None) -> np.ndarray:
+    def ik_tray(self, pose: np.ndarray, frame: str = "base", seed: ArrayLike | None = None) -> np.ndarray:
         """Every IK solution placing the `tray` frame at `pose`, nearest `seed` first (k x 6)."""
         tool0_pose = pose_in_base(pose, frame) @ np.linalg.inv(self._tray_in_tool0)
         return self.ik_tool0(tool0_pose, "base", seed)
 
-    def ik_tray_nearest(self, pose, frame: str = "base", seed=None) -> np.ndarray:
+    def ik_tray_nearest(self, pose: np.ndarray, frame: str = "base", seed: ArrayLike | None = None) -> np.ndarray:
         """The IK solution for the tray pose nearest `seed`; raises UnreachablePose if none."""
         solutions = self.ik_tray(pose, frame, seed)
         if len(solutions) == 0:
@@ -118,7 +119,7 @@ class TrayRobot:
         return solutions[0]
 
 
-def pose_matrix(position, quaternion_xyzw) -> np.ndarray:
+def pose_matrix(position: ArrayLike, quaternion_xyzw: ArrayLike) -> np.ndarray:
     """4x4 pose from a position (m) and a unit quaternion (x, y, z, w)."""
     x, y, z, w = (float(v) for v in quaternion_xyzw)
     pose = np.eye(4)
@@ -127,7 +128,7 @@ def pose_matrix(position, quaternion_xyzw) -> np.ndarray:
     return pose
 
 
-def level_tray_pose(position, yaw: float = 0.0) -> np.ndarray:
+def level_tray_pose(position: ArrayLike, yaw: float = 0.0) -> np.ndarray:
     """A tray pose with the tray level (normal along +z) at `position`, turned by `yaw` about z."""
     pose = np.eye(4)
     c, s = math.cos(yaw), math.sin(yaw)

@@ -20,6 +20,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 MAX_TRAJECTORY_DURATION = 600.0  # s: longer trajectories are refused, the checks at 500 Hz stay bounded
 MAX_TRAJECTORY_POINTS = 30_000  # a minute of points at the controller's 500 Hz: more are refused
@@ -55,7 +56,9 @@ class JointTrajectoryData:
             tuple(joint_names), self.times, self.positions[:, index], pick(self.velocities), pick(self.accelerations)
         )
 
-    def with_start_state(self, positions, velocities=None, accelerations=None) -> JointTrajectoryData:
+    def with_start_state(
+        self, positions: ArrayLike, velocities: ArrayLike | None = None, accelerations: ArrayLike | None = None
+    ) -> JointTrajectoryData:
         """The trajectory prefixed by the state at t = 0, as the JTC does when the first point is later.
 
         The JTC interpolates from the state it holds when the trajectory starts to the first
@@ -79,9 +82,9 @@ class JointTrajectoryData:
 def validate(
     trajectory: JointTrajectoryData,
     expected_joints: Sequence[str],
-    lower=None,
-    upper=None,
-    velocity_limit=None,
+    lower: ArrayLike | None = None,
+    upper: ArrayLike | None = None,
+    velocity_limit: ArrayLike | None = None,
     check_rate: float = 500.0,
 ) -> None:
     """Raise TrajectoryRejected with the reason, as the JTC and the joint limits would.
@@ -133,9 +136,9 @@ def validate(
 def executed_motion(
     trajectory: JointTrajectoryData,
     lateness: float,
-    positions,
-    velocities=None,
-    accelerations=None,
+    positions: ArrayLike,
+    velocities: ArrayLike | None = None,
+    accelerations: ArrayLike | None = None,
     tolerance: float = JUMP_TOLERANCE,
 ) -> JointTrajectoryData:
     """The motion the JTC executes when `trajectory` takes over `lateness` s after its start.
@@ -190,11 +193,11 @@ def executed_motion(
 
 def check_motion(
     motion: JointTrajectoryData,
-    lower,
-    upper,
-    velocity_limit=None,
-    acceleration_limit=None,
-    initial_velocity=None,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    velocity_limit: ArrayLike | None = None,
+    acceleration_limit: ArrayLike | None = None,
+    initial_velocity: ArrayLike | None = None,
     check_rate: float = 500.0,
     control_period: float = CONTROL_PERIOD,
 ) -> None:
@@ -321,7 +324,7 @@ def _rest_states(trajectory: JointTrajectoryData):
     return trajectory.positions[0], zeros if v is None else v[0], zeros if a is None else a[0]
 
 
-def sample(trajectory: JointTrajectoryData, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample(trajectory: JointTrajectoryData, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration (each (len(t), n)) at times t (s) by the JTC's interpolation.
 
     Before the first point the first point's state holds; after the last, the last point's
@@ -379,7 +382,9 @@ class Interpolant:
         return q, qd, qdd
 
 
-def minimum_jerk(joint_names: Sequence[str], start, goal, duration: float, n_points: int = 50) -> JointTrajectoryData:
+def minimum_jerk(
+    joint_names: Sequence[str], start: ArrayLike, goal: ArrayLike, duration: float, n_points: int = 50
+) -> JointTrajectoryData:
     """A rest-to-rest minimum-jerk joint move from `start` to `goal` (rad) over `duration` s.
 
     s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 with tau = t / duration; points at t > 0 only, so

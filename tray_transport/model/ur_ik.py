@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tray_transport.model.description import DH
 
@@ -53,7 +54,7 @@ def dh_transform(a: float, d: float, alpha: float, theta: float) -> np.ndarray:
     )
 
 
-def forward(dh: DH, q) -> np.ndarray:
+def forward(dh: DH, q: ArrayLike) -> np.ndarray:
     """Pose of tool0 in `base` (4x4) for joint angles q (rad)."""
     pose = np.eye(4)
     for i in range(6):
@@ -132,7 +133,7 @@ def inverse_all(dh: DH, pose: np.ndarray, q6_at_singularity: float = 0.0) -> np.
     return np.array(solutions, dtype=float).reshape(-1, 6)
 
 
-def nearest_within_limits(solutions: np.ndarray, seed, lower, upper) -> np.ndarray:
+def nearest_within_limits(solutions: np.ndarray, seed: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> np.ndarray:
     """Each solution moved by multiples of 2 pi per joint to lie nearest `seed` within limits.
 
     Returns the solutions that fit the limits (k x 6), sorted by distance from the seed.

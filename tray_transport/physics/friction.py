@@ -31,6 +31,7 @@ import dataclasses
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.inertial import InertialKinematics, inertial_kinematics
@@ -81,7 +82,7 @@ class FrictionConstraints:
 
 
 def contact_terms(
-    kin: InertialKinematics, mu_s, model: FrictionModel | None = FrictionModel()
+    kin: InertialKinematics, mu_s: ArrayLike, model: FrictionModel | None = FrictionModel()
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """s = a . n, ||t||^2, mu and d mu / d speed at every point and object (each (N, m)).
 
@@ -166,7 +167,13 @@ def cone_function(s: np.ndarray, tangential_sq: np.ndarray, mu: np.ndarray) -> n
 
 
 def friction_margin(
-    robot: TrayRobot, q, qd, qdd, centroids, mu_s, model: FrictionModel | None = FrictionModel()
+    robot: TrayRobot,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike,
+    centroids: ArrayLike,
+    mu_s: ArrayLike,
+    model: FrictionModel | None = FrictionModel(),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact friction margin mu s - ||t|| and normal acceleration s (both (N, m), m/s^2).
 
@@ -194,7 +201,7 @@ class SampledFrictionScale:
     curve then lies in (0, 1]. At most MAX_CURVE_POINTS samples. ValueError says what is wrong.
     """
 
-    def __init__(self, speeds, alphas):
+    def __init__(self, speeds: ArrayLike, alphas: ArrayLike):
         from scipy.interpolate import PchipInterpolator
 
         speeds, alphas = np.asarray(speeds, dtype=float), np.asarray(alphas, dtype=float)

@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.friction import FrictionModel, cone_function, inside_cone
@@ -74,7 +75,13 @@ def _mu(mu_s, shape, model: FrictionModel | None, v_c: np.ndarray):
 
 
 def friction_values(
-    robot: TrayRobot, q, qd, qdd, centroids: np.ndarray, mu_s, model: FrictionModel | None
+    robot: TrayRobot,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike,
+    centroids: np.ndarray,
+    mu_s: ArrayLike,
+    model: FrictionModel | None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(cone function h, normal acceleration s), each (N, m) in m/s^2: the values only."""
     rotation, velocity, acceleration, _ = _local_terms(robot, q, qd, qdd, derivatives=False)
@@ -89,7 +96,13 @@ def friction_values(
 
 
 def friction_rows(
-    robot: TrayRobot, q, qd, qdd, centroids: np.ndarray, mu_s, model: FrictionModel | None
+    robot: TrayRobot,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike,
+    centroids: np.ndarray,
+    mu_s: ArrayLike,
+    model: FrictionModel | None,
 ) -> FrictionRows:
     """The cone and lift-off constraint values and their Jacobians at N states for m centroids (m, 3)."""
     rotation, velocity, acceleration, blocks = _local_terms(robot, q, qd, qdd, derivatives=True)

@@ -10,6 +10,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from tray_transport.model.robot import TrayRobot
 
 
 @dataclasses.dataclass
@@ -24,7 +27,7 @@ class TrayMotionSample:
     angular_acceleration: np.ndarray  # (3,) rad/s^2
 
 
-def robot_tray_motion(robot, q, qd, qdd) -> TrayMotionSample:
+def robot_tray_motion(robot: TrayRobot, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> TrayMotionSample:
     """The tray's rigid motion for the arm at joint state (q, qd, qdd), through Pinocchio.
 
     The same forward kinematics as the planner's inertial acceleration (world = base_link).

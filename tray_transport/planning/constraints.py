@@ -79,7 +79,15 @@ class QPRows:
 class StepConstraints:
     """The constraint rows at one t_step, for a growing set of constraint points."""
 
-    def __init__(self, robot: TrayRobot, settings: PlannerSettings, problem: TransportProblem, q_start, q_goal, t_step):
+    def __init__(
+        self,
+        robot: TrayRobot,
+        settings: PlannerSettings,
+        problem: TransportProblem,
+        q_start: np.ndarray,
+        q_goal: np.ndarray,
+        t_step: float,
+    ):
         self.robot, self.settings, self.problem = robot, settings, problem
         self.n, self.horizon = len(robot.joint_names), settings.horizon
         self.k = self.horizon - 1
@@ -102,7 +110,7 @@ class StepConstraints:
             [np.arange(1.0, self.horizon), (np.arange(self.horizon)[:, None] + interior).ravel()]
         )
 
-    def set_points(self, extra_points) -> None:
+    def set_points(self, extra_points: np.ndarray) -> None:
         """Constraint points (in steps): the base ones and `extra_points`; the linear rows that depend on them."""
         points = np.unique(np.concatenate([self.base_points, extra_points]))
         self.points = points[(points > 0.0) & (points < self.horizon)]
@@ -141,24 +149,24 @@ class StepConstraints:
             [np.tile(limits.j_max, self.horizon), np.tile(limits.v_max, count), np.full(count * self.n, 1.0), ones]
         )
 
-    def states(self, u):
+    def states(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at the constraint points, each (P, 6)."""
         return self.q_start + self.eq_map @ u, self.ev_map @ u, self.ea_map @ u
 
-    def values(self, u):
+    def values(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """(cone h, normal s) at the points, each (P, m) in m/s^2; None without objects."""
         if not self.objects:
             return None
         return friction_values(self.robot, *self.states(u), self.centroids, self.mu_s, self.problem.friction)
 
-    def violation(self, values) -> float:
+    def violation(self, values: tuple[np.ndarray, np.ndarray] | None) -> float:
         """The largest friction or lift-off violation (m/s^2) of `values`, 0 if none."""
         if values is None:
             return 0.0
         cone, normal = values
         return float(max(0.0, -cone.min(), (self.settings.lift_off_epsilon - normal).max()))
 
-    def meets_joint_rows(self, u) -> bool:
+    def meets_joint_rows(self, u: np.ndarray) -> bool:
         """Whether u meets the goal, rest and every joint limit row to the QP's tolerance."""
         w = np.append(u.ravel() / self.scale, 0.0)
         tolerance = self.settings.qp_eps_abs
@@ -169,7 +177,7 @@ class StepConstraints:
             and np.all(activity <= self.linear_high + tolerance)
         )
 
-    def rows(self, u) -> QPRows:
+    def rows(self, u: np.ndarray) -> QPRows:
         """All inequality rows in (w, sigma), their bounds and slack units, linearised at u.
 
         The last row is sigma >= 0; every nonlinear row carries +sigma.

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 import proxsuite
+from numpy.typing import ArrayLike
 
 from tray_transport.planning.constraints import StepConstraints
 from tray_transport.planning.deadline import Deadline
@@ -69,7 +70,7 @@ class FixedStepSQP:
     def _merit(self, u, values) -> float:
         return self.jerk_weight * self._jerk_cost(u) + self.settings.penalty * self.c.violation(values)
 
-    def objective(self, u, proximal: float) -> ReducedObjective:
+    def objective(self, u: np.ndarray, proximal: float) -> ReducedObjective:
         """The QP's cost at u: jerk_weight * jerk + proximal * proximal term + rho * sigma, reduced to (y, sigma)."""
         n_reduced = self.null_basis.shape[1]
         w = u.ravel() / self.c.scale
@@ -110,7 +111,7 @@ class FixedStepSQP:
     def _feasible(status: StepStatus, u, check, iterations: int = 0, qp_solves: int = 0) -> StepResult:
         return StepResult(status, status.value, iterations, qp_solves, u, check.min_margin, check.min_normal)
 
-    def run(self, warm, deadline: Deadline) -> StepResult:
+    def run(self, warm: ArrayLike, deadline: Deadline) -> StepResult:
         """The SQP from `warm` (K, 6) until feasible and verified at 500 Hz, judged infeasible, or `deadline`."""
         settings, c = self.settings, self.c
         self.deadline = deadline
@@ -197,7 +198,7 @@ class FixedStepSQP:
             StepStatus.ITERATION_LIMIT, iterations, qp_solves, f"{settings.max_sqp_iterations} SQP iterations"
         )
 
-    def polish(self, u, deadline: Deadline) -> StepResult | None:
+    def polish(self, u: np.ndarray, deadline: Deadline) -> StepResult | None:
         """Lower the jerk of a feasible u at this t_step, keeping it feasible (the paper's cost).
 
         Returns the polished u verified at 500 Hz, or None if nothing improved.

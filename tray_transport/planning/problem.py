@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class PlanResult:
     def duration(self) -> float:
         return self.t_step * (len(self.positions) - 1) if self.positions is not None else math.nan
 
-    def trajectory(self, joint_names) -> JointTrajectoryData:
+    def trajectory(self, joint_names: Sequence[str]) -> JointTrajectoryData:
         """Points 1..H (the controller interpolates from the start state at rest to point 1)."""
         times = self.t_step * np.arange(1, len(self.positions))
         return JointTrajectoryData(

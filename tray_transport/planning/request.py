@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import FRAMES, TrayRobot, UnreachablePose
@@ -47,7 +48,7 @@ class TransportRequest:
     max_planning_time: float = 0.0
 
 
-def pose_from_position_quaternion(position, quaternion_xyzw, what: str) -> np.ndarray:
+def pose_from_position_quaternion(position: ArrayLike, quaternion_xyzw: ArrayLike, what: str) -> np.ndarray:
     """A 4x4 pose from a position (m) and quaternion (x, y, z, w); RequestError if malformed."""
     position = np.asarray(position, dtype=float)
     quaternion = np.asarray(quaternion_xyzw, dtype=float)

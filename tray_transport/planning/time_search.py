@@ -44,7 +44,7 @@ BOUND_VELOCITY_FACTOR = 1.05
 TIME_LIMIT = StepStatus.TIME_LIMIT.value
 
 
-def joint_limit_bound(robot: TrayRobot, settings: PlannerSettings, q_start, q_goal) -> float:
+def joint_limit_bound(robot: TrayRobot, settings: PlannerSettings, q_start: np.ndarray, q_goal: np.ndarray) -> float:
     """A lower bound on the duration (s): the slowest joint's rest-to-rest time-optimal move (Ruckig)."""
     n = len(robot.joint_names)
     otg, trajectory, params = ruckig.Ruckig(n), ruckig.Trajectory(n), ruckig.InputParameter(n)
@@ -58,7 +58,7 @@ def joint_limit_bound(robot: TrayRobot, settings: PlannerSettings, q_start, q_go
     return float(max(trajectory.independent_min_durations))
 
 
-def minimum_jerk_guess(horizon: int, q_start, q_goal, t_step: float) -> np.ndarray:
+def minimum_jerk_guess(horizon: int, q_start: np.ndarray, q_goal: np.ndarray, t_step: float) -> np.ndarray:
     """Accelerations (K, 6) rad/s^2 of a minimum-jerk joint move over the horizon at the waypoints."""
     tau = np.arange(1, horizon) / horizon
     duration = horizon * t_step
@@ -126,11 +126,13 @@ class TransportPlanner:
         """A lower bound on the duration (s): the slowest joint's rest-to-rest time-optimal move."""
         return joint_limit_bound(self.robot, self.settings, q_start, q_goal)
 
-    def states(self, q_start: np.ndarray, u: np.ndarray, t_step: float):
+    def states(self, q_start: np.ndarray, u: np.ndarray, t_step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, qd, qdd) at the H+1 waypoints for the free accelerations u (K, 6)."""
         return Grid(self.settings.horizon, t_step).states(q_start, u)
 
-    def sample(self, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float):
+    def sample(
+        self, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The executed motion (times, q, qd, qdd) at `rate` Hz from 0 to the end."""
         return sample_motion(self.settings.horizon, q_start, u, t_step, rate)
 

@@ -25,7 +25,9 @@ from tray_transport.planning.settings import PlannerSettings
 VELOCITY_TOLERANCE = 1e-9  # rad/s: rounding of a sample exactly at the (margined) limit
 
 
-def sample_motion(horizon: int, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float):
+def sample_motion(
+    horizon: int, q_start: np.ndarray, u: np.ndarray, t_step: float, rate: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The executed motion (times, q, qd, qdd) at `rate` Hz from 0 to the end, for free accelerations u (K, 6).
 
     The constant-jerk cubic of each step from the waypoint states: the same motion as

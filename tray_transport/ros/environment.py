@@ -8,7 +8,7 @@ alone stops announcements but still answers a host that names this one in its
 ROS_STATIC_PEERS), and the process group gets a ROS_DOMAIN_ID that no other concurrent group
 holds (an exclusive lock file per domain id). Child processes inherit all of it through the
 environment. Multi-host use is an explicit opt-in: set ROS_AUTOMATIC_DISCOVERY_RANGE (or
-ROS_STATIC_PEERS) yourself and pass `respect_user_settings=True` (see README).
+ROS_STATIC_PEERS) yourself and pass `respect_user_settings=True` (docs/security.md).
 """
 
 from __future__ import annotations
