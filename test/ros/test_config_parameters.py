@@ -152,7 +152,8 @@ def test_the_planner_declares_each_setting_with_its_description_range_and_whethe
         file_values = file_parameters(CONFIG_DIR / "planner.yaml")
         for field in dataclasses.fields(PlannerSettings):
             descriptor = node.describe_parameter(field.name)
-            assert descriptor.description == field.metadata["description"]
+            unit = field.metadata.get("unit")
+            assert descriptor.description == field.metadata["description"] + (f" [{unit}]" if unit else "")
             reason = PLANNER_READ_ONLY.get(field.name)
             assert descriptor.read_only == bool(reason), field.name
             assert (f"read-only: {reason}" if reason else "settable at run time") in descriptor.additional_constraints

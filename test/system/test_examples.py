@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import AudioChunk
@@ -34,6 +33,7 @@ from tray_transport.physics.friction import STANDARD_GRAVITY, FrictionModel
 from tray_transport.planning import PlannerSettings, TransportPlanner, TransportProblem
 from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.ros.conversions import nanoseconds_to_time, trajectory_to_msg
+from tray_transport.ros.parameters import file_parameters
 from tray_transport.ros.processes import node_environment
 
 REPO = Path(__file__).resolve().parents[2]
@@ -154,8 +154,7 @@ def test_call_plan_transport_gets_the_core_planners_plan_from_the_arms_state(pla
     assert 0.0 < number(output, "planning time") < wall_time
 
     # The driver stands still at its initial positions: plan from there with the core, as the node should.
-    driver_config = yaml.safe_load((CONFIG_DIR / "mock_ur5e_driver.yaml").read_text(encoding="utf-8"))
-    q_start = np.array(driver_config["mock_ur5e_driver"]["ros__parameters"]["initial_positions"])
+    q_start = np.array(file_parameters(CONFIG_DIR / "mock_ur5e_driver.yaml")["initial_positions"])
     robot = TrayRobot()
     q_goal = robot.ik_tray_nearest(level_tray_pose(GOAL), "base", q_start)
     cube = TransportedObject("cube", (0.0, 0.0, 0.025), 0.21, 0.05, "PLA")

@@ -199,7 +199,8 @@ def _imported_names(tree: ast.Module, package_dir: Path) -> dict[str, str]:
     names = {}
     for statement in tree.body:
         if isinstance(statement, ast.ImportFrom) and (statement.module or "").startswith("tray_transport."):
-            source = package_dir.joinpath(*statement.module.split(".")[1:]).with_suffix(".py")
+            source = package_dir.joinpath(*statement.module.split(".")[1:])
+            source = source / "__init__.py" if source.is_dir() else source.with_suffix(".py")  # a package or a module
             constants = {
                 target.id: assign.value.value
                 for assign in ast.parse(source.read_text()).body
