@@ -29,6 +29,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import ruckig
+from numpy.typing import ArrayLike
 
 from tray_transport.model.trajectory import CONTROL_PERIOD, JointTrajectoryData
 
@@ -79,7 +80,7 @@ class Bounds:
     def unchecked(cls, n: int) -> Bounds:
         return cls(np.full(n, np.inf), np.full(n, np.inf))
 
-    def violation(self, joint_names: Sequence[str], position_error, velocity_error) -> str | None:
+    def violation(self, joint_names: Sequence[str], position_error: ArrayLike, velocity_error: ArrayLike) -> str | None:
         """Which joint is out of its bounds and by how much (the first one), or None."""
         for what, error, bound, unit in (
             ("position", position_error, self.position, "rad"),
@@ -166,7 +167,9 @@ class ExecutionMonitor:
         self.start_time, self.end_time = start_time, end_time
         self.path, self.goal, self.goal_time_tolerance = path, goal, goal_time_tolerance
 
-    def check(self, t: float, desired_q, desired_qd, actual_q, actual_qd) -> Verdict | None:
+    def check(
+        self, t: float, desired_q: ArrayLike, desired_qd: ArrayLike, actual_q: ArrayLike, actual_qd: ArrayLike
+    ) -> Verdict | None:
         """The verdict at time t for the desired and actual state (arrays in joint order), or None: go on."""
         if t < self.start_time:
             return None
@@ -195,11 +198,11 @@ class ExecutionMonitor:
 
 def smooth_stop(
     joint_names: Sequence[str],
-    position,
-    velocity,
-    acceleration,
-    max_acceleration,
-    max_jerk,
+    position: ArrayLike,
+    velocity: ArrayLike,
+    acceleration: ArrayLike,
+    max_acceleration: ArrayLike,
+    max_jerk: ArrayLike,
     period: float = CONTROL_PERIOD,
 ) -> JointTrajectoryData:
     """The motion from (position, velocity, acceleration) to rest, time-optimal under the bounds (Ruckig).

@@ -16,6 +16,7 @@ import math
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import FRAMES, TrayRobot, pose_in_base
@@ -65,8 +66,8 @@ def check_goal(
 
 def start_mismatch(
     robot: TrayRobot,
-    q,
-    qd,
+    q: ArrayLike,
+    qd: ArrayLike,
     start_pose: np.ndarray | None,
     start_frame: str,
     position_tolerance: float,

@@ -257,8 +257,10 @@ class TransportExecutor(Node):
         with self._lock:
             if self._running is goal_handle:
                 self._running = None
-        log = self.get_logger().info if result.success else self.get_logger().warn
-        log(f"transport {Outcome(outcome).name}: {message}")
+        if result.success:  # (rclpy: one severity per call site)
+            self.get_logger().info(f"transport SUCCEEDED: {message}")
+        else:
+            self.get_logger().warn(f"transport {Outcome(outcome).name}: {message}")
         if outcome is Outcome.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         elif result.success:
