@@ -216,3 +216,44 @@ def test_read_collection_bag_prints_what_the_bag_holds(tmp_path):
     assert end, output
     assert int(end.group(1)) == len(profile.times) - 1  # the points after t = 0
     assert float(end.group(2)) == pytest.approx(profile.duration, abs=1e-6)
+
+
+# (d) transport_with_client.py --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def transport_executor(planner_and_driver):
+    """transport_executor_node beside the planner and the driver (the example's ExecuteTransport server)."""
+    executor = NodeProcess.module(
+        "tray_transport.ros.transport_executor_node",
+        "--ros-args",
+        "--params-file",
+        str(CONFIG_DIR / "transport_executor.yaml"),
+    )
+    executor.wait_for_line("transport executor up", timeout=60)
+    yield executor
+    assert executor.stop() == 0, "the transport executor did not exit cleanly on SIGINT"
+
+
+def test_transport_with_client_moves_the_arm_through_the_action_and_prints_its_result(
+    planner_and_driver, transport_executor, ros_node
+):
+    from tray_transport.ros.driver_client import DriverClient
+
+    wait_until_the_planner_has_a_joint_state(ros_node)
+    driver = DriverClient(ros_node, keep_history=False)
+    output, wall_time = run_example("transport_with_client.py", timeout=240)
+    assert "result: SUCCEEDED" in output, output
+    for phase in ("planning", "executing", "settling"):
+        assert re.search(rf"^{phase} at ", output, re.M), output
+    duration = number(output, "duration")
+    assert 0.0 < number(output, "planning time") < wall_time
+    assert number(output, "min friction margin") >= 0.0
+    assert number(output, "points") == 32  # points 1..H of the H = 32 plan
+    # The arm is at the goal: the tray's origin where the example asked, level.
+    q_end = driver.wait_for_joint_state()
+    np.testing.assert_allclose(TrayRobot().tray_pose(q_end, "base")[:3, 3], (0.15, 0.80, 0.20), atol=1e-3)
+    # The same plan from the core: the action executed the planner's time-optimal trajectory.
+    q_start = TrayRobot().ik_tray_nearest(level_tray_pose(START), "base", np.array(PAPER_START_POSITIONS))
+    cube = TransportedObject("cube", (0.0, 0.0, 0.025), 0.21, 0.05, "PLA")
+    q_goal = TrayRobot().ik_tray_nearest(level_tray_pose(GOAL), "base", q_start)
+    offline = TransportPlanner(TrayRobot()).plan(TransportProblem(q_start, q_goal, [cube], FrictionModel.coulomb()))
+    assert duration == pytest.approx(offline.duration, abs=SEARCH_RESOLUTION + 1e-4)
