@@ -6,6 +6,10 @@ collector puts the tray in the right state (on the mock driver through /mock/set
 JointTrajectory on the driver's trajectory topic and records, from just before the start to
 `settle_time` after the end, the microphone's AudioChunks, /joint_states and the planned
 trajectory into a rosbag2 bag of its own (`<out>/bags/<id>`, mcap, complete once closed).
+The line moves stay on the trajectory topic, where the slip detector learns of an execution
+(ur_robot_driver's action does not publish there); whether one ran is read off the arm's state at
+its end (ExecutionRefused if not). The unrecorded moves between lines go through the
+controller's FollowJointTrajectory action, which answers a refusal.
 A line per execution then goes to `<out>/manifest.jsonl` (fsynced): the setting, what was
 heard on /slip_events and, on the mock, the ground truth.
 
@@ -58,9 +62,11 @@ from tray_transport.ros.driver_client import (
     set_node_parameters,
     wait_until,
 )
+from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY, ExecutionRefused
 
 TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"  # names relative: in the node's namespace
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
+ARRIVAL_TOLERANCE = 1e-3  # rad: the arm this close to a line's last point has executed it
 HEARING_GRACE = 2.0  # s the detector may lag the simulation before a slid execution counts as unheard
 
 
@@ -89,7 +95,8 @@ class GridCollector:
         self.out_dir = Path(out_dir)
         self.mock, self.detector, self.driver_name = mock, detector, driver
         self.progress, self.ask = progress, ask
-        self.client = client or DriverClient(node, keep_history=False)
+        # Moves through the controller's FollowJointTrajectory (a refused one raises ExecutionRefused).
+        self.client = client or DriverClient(node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY)
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
@@ -264,6 +271,16 @@ class GridCollector:
         """An unrecorded, slow move to q_target (rad), if the arm is not there already."""
         self.client.move_to(q_target, REPOSITION_SPEED, start_in=self.grid.start_delay, settle=self.grid.settle_time)
 
+    def _check_arrived(self, execution: GridExecution, trajectory: JointTrajectoryData) -> None:
+        """ExecutionRefused unless the arm is at the line's end: the command topic has no answer, so its state
+        tells whether the driver executed the line (the moves between lines go through the action instead)."""
+        off = float(np.abs(self.client.wait_for_joint_state() - trajectory.positions[-1]).max())
+        if off > ARRIVAL_TOLERANCE:
+            raise ExecutionRefused(
+                f"execution {execution.id} did not run: the arm is {off:.4f} rad from the line's end (see the "
+                "driver's log for why it refused the trajectory)"
+            )
+
     def _line_start(self, execution: GridExecution) -> np.ndarray:
         """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""
         start_position = self.grid.endpoints(execution.direction)[0]
@@ -298,6 +315,7 @@ class GridCollector:
             recorder.write(self.trajectory_topic, self.node.get_clock().now().nanoseconds, serialize_message(msg))
         end_ns = start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9)
         wait_until(self.node, end_ns)
+        self._check_arrived(execution, trajectory)
         with self._lock:
             self._recorder = None
             onsets, truth = list(self._truth_onsets), self._truth

@@ -56,6 +56,7 @@ from tray_transport.physics.tilt import measure_static_friction
 from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, transport_object_to_msg
 from tray_transport.ros.driver_client import DriverClient, call_service, set_node_parameters, wait_until
+from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
 
 START_DELAY = 0.5  # s from sending a trajectory to its start: the driver refuses one that arrives late
 SETTLE = 0.2  # s after a motion before the objects are read (then until none slides)
@@ -74,7 +75,8 @@ class DemoSession:
 
     def __init__(self, node: Node, robot: TrayRobot):
         self.node, self.robot = node, robot
-        self.client = DriverClient(node, keep_history=False)
+        # Motions through the controller's FollowJointTrajectory: a refused one is reported, not lost.
+        self.client = DriverClient(node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY)
         self._lock = threading.Lock()
         self._truth: ObjectTruth | None = None
         node.create_subscription(
@@ -234,9 +236,10 @@ def run_transports(
                 plan.trajectory.header.stamp = nanoseconds_to_time(
                     session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9)
                 )
-                session.client.publish(plan.trajectory)
+                goal = session.client.send_goal(plan.trajectory)  # ExecutionRefused: the demo stops, reported
                 end_ns = time_to_nanoseconds(plan.trajectory.header.stamp) + int((plan.duration + SETTLE) * 1e9)
                 wait_until(session.node, end_ns)
+                session.client.wait_for_result(goal)
                 truth = session.truth_at_rest(end_ns)
                 transports.append(
                     {

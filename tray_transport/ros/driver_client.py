@@ -2,7 +2,11 @@
 
 Library-style, like nav2_simple_commander: plain methods that block, for the command-line
 tool, data collection and tests. The caller owns the node and spins it (for example with
-`spin_in_background`). Names are relative, as the driver's: a client node in namespace /cell1
+`spin_in_background`). With `follow_joint_trajectory` (the controller's action name) the
+motions go through control_msgs/action/FollowJointTrajectory instead of the topic: `send`
+raises ExecutionRefused when the controller rejects the trajectory, and `move_to` when it does
+not end it SUCCEEDED, so a refused motion is seen as refused rather than lost.
+Names are relative, as the driver's: a client node in namespace /cell1
 talks to /cell1/joint_states and /cell1/scaled_joint_trajectory_controller/joint_trajectory.
 """
 
@@ -13,6 +17,7 @@ import time
 from collections import deque
 
 import numpy as np
+from action_msgs.msg import GoalStatus
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
@@ -27,6 +32,7 @@ from tray_transport.model.description import UR_JOINT_NAMES
 from tray_transport.model.trajectory import JointTrajectoryData, minimum_jerk
 from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, trajectory_to_msg
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.transport_client import ExecutionRefused, FollowJointTrajectoryClient
 
 
 class JointStateRecord:
@@ -73,6 +79,7 @@ class DriverClient:
         trajectory_topic: str = "scaled_joint_trajectory_controller/joint_trajectory",
         joint_names=UR_JOINT_NAMES,
         keep_history: bool = True,
+        follow_joint_trajectory: str | None = None,
     ):
         self.node, self.joint_states_topic = node, joint_states_topic
         self.record = JointStateRecord(joint_names)
@@ -86,6 +93,10 @@ class DriverClient:
         else:
             create_draining_subscription(node, JointState, joint_states_topic, self._keep_latest, states_qos, raw=True)
         self._trajectory_pub = node.create_publisher(JointTrajectory, trajectory_topic, reliable)
+        self._action = (
+            None if follow_joint_trajectory is None else FollowJointTrajectoryClient(node, follow_joint_trajectory)
+        )
+        self._last_goal = None  # the latest FollowJointTrajectory goal handle sent by `send`
 
     def add_raw_listener(self, listener) -> None:
         """Also hand every joint state, as received (CDR bytes), to `listener` (needs keep_history=False)."""
@@ -121,11 +132,46 @@ class DriverClient:
             time.sleep(0.01)
 
     def send(self, trajectory: JointTrajectoryData, start_in: float = 0.3) -> int:
-        """Publish `trajectory` stamped to start `start_in` s from now; returns the start time (ns)."""
-        self.wait_for_trajectory_subscriber()
+        """Send `trajectory` stamped to start `start_in` s from now; returns the start time (ns).
+
+        Through the action: once the controller has accepted it (ExecutionRefused if it rejects it).
+        """
         start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
-        self.publish(trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns)))
+        msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
+        if self._action is not None:
+            self.send_goal(msg)
+            return start_ns
+        self.wait_for_trajectory_subscriber()
+        self.publish(msg)
         return start_ns
+
+    def send_goal(self, msg: JointTrajectory):
+        """Send `msg` as a FollowJointTrajectory goal (needs follow_joint_trajectory); its accepted goal handle.
+
+        ExecutionRefused if the controller rejects it.
+        """
+        handle = self._action.send(msg)
+        if not handle.accepted:
+            raise ExecutionRefused("the controller rejected the trajectory (its log says why)")
+        self._last_goal = handle
+        return handle
+
+    def wait_for_result(self, handle=None, timeout: float = 30.0):
+        """The result of `handle` (default: the latest goal sent); ExecutionRefused unless it SUCCEEDED."""
+        handle = handle or self._last_goal
+        future = handle.get_result_async()
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no result from the controller within {timeout} s")
+            time.sleep(0.005)
+        answer = future.result()
+        if answer.status != GoalStatus.STATUS_SUCCEEDED:
+            raise ExecutionRefused(
+                f"the controller ended the trajectory with status {answer.status}, error {answer.result.error_code}: "
+                f"{answer.result.error_string}"
+            )
+        return answer.result
 
     def move_to(
         self, q_target, peak_speed: float, duration: float | None = None, start_in: float = 0.3, settle: float = 0.05
@@ -146,6 +192,8 @@ class DriverClient:
         move = minimum_jerk(self.record.joint_names, q_now, q_target, duration)
         end_ns = self.send(move.with_start_state(q_now), start_in=start_in) + int(duration * 1e9)
         wait_until(self.node, end_ns + int(settle * 1e9))
+        if self._action is not None:
+            self.wait_for_result()
         return end_ns
 
     def publish(self, msg: JointTrajectory) -> None:
@@ -214,6 +262,7 @@ def wait_until(node: Node, t_ns: int) -> None:
 
 __all__ = [
     "DriverClient",
+    "ExecutionRefused",
     "JointStateRecord",
     "call_service",
     "get_node_parameter",
