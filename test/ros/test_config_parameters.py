@@ -29,6 +29,11 @@ NODES = {  # config file -> (node name, module, the line it prints once up)
     "slip_detector.yaml": ("slip_detector", "tray_transport.ros.slip_detector_node", "slip detector up"),
     "mic_capture.yaml": ("mic_capture", "tray_transport.ros.mic_capture_node", "mic capture up"),
     "mock_ur5e_driver.yaml": ("mock_ur5e_driver", "tray_transport.ros.mock_ur5e_driver_node", "mock ur5e driver up"),
+    "transport_executor.yaml": (
+        "transport_executor",
+        "tray_transport.ros.transport_executor_node",
+        "transport executor up",
+    ),
 }
 NAMESPACE = "/cfg_cell"
 
