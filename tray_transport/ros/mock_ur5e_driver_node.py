@@ -71,7 +71,7 @@ from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
@@ -406,9 +406,9 @@ class MockUR5eDriver(Node):
         self._sim_ns = 1_000_000_000_000
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._state_pub = self.create_publisher(JointState, joint_states_topic, reliable)
-        # The controller cycle's timers in a group of their own: on the multi-threaded executor a 500 Hz timer
-        # sharing a group with the subscription and services would keep them waiting (the group is busy
-        # whenever they are ready). Those, in the node's default group, take the arm's lock where they touch it.
+        # The controller cycle's timers in a group of their own (on a multi-threaded executor a 500 Hz timer
+        # sharing a group with the subscription and services keeps them waiting); the services take the arm's
+        # lock where they touch what the cycle steps.
         self._control_group = MutuallyExclusiveCallbackGroup()
         # Received trajectories (CDR bytes, arrival ns) for the worker thread, and how many it has still to finish.
         self._inbox: queue.Queue = queue.Queue()
@@ -423,13 +423,28 @@ class MockUR5eDriver(Node):
         self.parameters.on_change(self._take_disturbance)
         self._take_disturbance(settings, {"position_disturbance"})
         self.follow_joint_trajectory = FollowJointTrajectoryServer(self, settings.action_monitor_rate)
+        # The action on a node of its own in this process (its name resolved here, remaps applied), spun by a
+        # multi-threaded executor in its own thread, its callbacks in a reentrant group: a goal's checks and a
+        # running goal's loop never wait for each other, and the 500 Hz timer keeps this node's single-threaded
+        # executor (rclpy's multi-threaded one costs the timer ~20 % more CPU per state; measured, bench/).
+        self._action_node = Node(
+            f"{self.get_name()}_follow_joint_trajectory",
+            namespace=self.get_namespace(),
+            context=self.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+        )
         self._action_server = ActionServer(
-            self,
+            self._action_node,
             FollowJointTrajectory,
-            settings.follow_joint_trajectory_action,
+            self.resolve_topic_name(settings.follow_joint_trajectory_action),
             **self.follow_joint_trajectory.callbacks(),
             callback_group=ReentrantCallbackGroup(),
         )
+        self._action_executor = MultiThreadedExecutor(num_threads=3, context=self.context)
+        self._action_executor.add_node(self._action_node)
+        self._action_thread = threading.Thread(target=self._spin_actions, name="action", daemon=True)
+        self._action_thread.start()
 
         self._friction_check = settings.reject_friction_violations
         self._friction_tolerance = settings.friction_tolerance
@@ -493,6 +508,12 @@ class MockUR5eDriver(Node):
         if tick > self._last_tick:
             self._last_tick = tick
             self._publish_state(self._grid_origin_ns + tick * self._period_ns)
+
+    def _spin_actions(self) -> None:
+        try:
+            self._action_executor.spin()
+        except ExternalShutdownException:  # Ctrl-C shut the context down: destroy_node follows
+            pass
 
     # For the FollowJointTrajectory server ----------------------------------------------------
     def now_ns(self) -> int:
@@ -754,7 +775,10 @@ class MockUR5eDriver(Node):
         return response
 
     def destroy_node(self) -> None:
+        self._action_executor.shutdown()  # out of its wait before its entities are freed
+        self._action_thread.join(timeout=5.0)
         self._action_server.destroy()
+        self._action_node.destroy_node()
         self._inbox.put(None)
         self._checker.join(timeout=10)
         self._parser.close()
@@ -765,9 +789,7 @@ def main(args=None):
     if sys.argv[1:2] == [PARSER_FLAG]:
         serve_trajectory_parsing()
         return
-    # The action's callbacks (a goal's checks, a running goal's loop) in a reentrant group, beside the
-    # 500 Hz timer in the node's default group: neither waits for the other.
-    run_node(MockUR5eDriver, args, make_executor=lambda: MultiThreadedExecutor(num_threads=4))
+    run_node(MockUR5eDriver, args)
 
 
 if __name__ == "__main__":
