@@ -36,7 +36,15 @@ STARTS = {  # each arm's pose at start-up (rad), a few tenths of a radian apart
 MODELS = {"/cell1": "cell1_model", "/cell2": "cell2_model"}
 # Global by ROS convention: the log, parameter events, diagnostics (the aggregator's) and the sim clock.
 GLOBAL = {"/rosout", "/parameter_events", "/diagnostics", "/clock"}
-NODE_NAMES = ("mock_ur5e_driver", "mic_capture", "slip_detector", "trainer", "planner", "planner_joint_states")
+NODE_NAMES = (
+    "mock_ur5e_driver",
+    "mock_ur5e_driver_follow_joint_trajectory",  # the driver's FollowJointTrajectory, a node of its own
+    "mic_capture",
+    "slip_detector",
+    "trainer",
+    "planner",
+    "planner_joint_states",
+)
 WAIT = 60.0  # s: a generous deadline for conditions on a loaded machine
 
 
