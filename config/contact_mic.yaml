@@ -16,3 +16,30 @@ burst_gain: 0.03                            # click peak per N of normal force, 
 burst_duration: 0.004                       # s
 highpass_hz: 30.0                           # piezo
 noise_floor_dbfs: -70.0
+# What a real tray adds (all off here: the workcell's microphone as it has been; config/contact_mic_realistic.yaml
+# turns them on). See tray_transport/sim/contact_mic.py for each.
+background_gain: 0.0                        # structure-borne background in 2-12 kHz: RMS per (m/s)^exponent
+background_speed_exponent: 1.0
+background_acceleration_gain: 0.0           # RMS per m/s^2
+background_jerk_gain: 0.0                   # RMS per m/s^3
+background_band: [1500.0, 14000.0]          # Hz, its broadband part
+background_resonances: [2300.0, 3700.0, 5200.0, 7900.0, 10400.0]   # Hz
+background_resonance_quality: [12.0, 10.0, 14.0, 9.0, 11.0]
+background_resonance_gains: [1.0, 0.8, 0.6, 0.5, 0.4]
+background_fluctuation_db: 0.0              # slow level wander, dB (standard deviation)
+background_fluctuation_s: 0.1               # its correlation time, s
+gear_hz_per_rad_s: 1800.0                   # gear whine: Hz per rad/s of the fastest joint, with harmonics
+gear_gain: 0.0                              # its amplitude per rad/s (0: none)
+gear_harmonics: [1.0, 0.5, 0.25]
+slip_to_background_db: null                 # the slip's level against the background, dB (null: friction_gain)
+slip_reference_drive: 0.1                   # N (m/s)^0.75 at which that holds
+sbr_window_s: 0.05                          # s, the background's running mean
+gain_db: 0.0                                # microphone chain gain, dB
+gain_drift_db: 0.0                          # slow drift, dB (standard deviation)
+gain_drift_s: 30.0                          # its correlation time, s
+knock_rate_hz: 0.0                          # knocks without slips, per second
+knock_peak: [0.02, 0.2]                     # full scale, log-uniform
+knock_decay_s: 0.0015                       # s
+noise_burst_rate_hz: 0.0                    # noise bursts without slips, per second
+noise_burst_rms: [0.002, 0.02]              # full scale RMS, log-uniform
+noise_burst_duration_s: [0.02, 0.15]        # s

@@ -1,0 +1,178 @@
+"""The streaming slip detector on synthetic executions whose every sound is known (tests/synthetic.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hearing import synthetic
+from tray_transport.hearing.detector_settings import DetectorSettings, GainEstimate
+
+FS = 44100
+
+
+@pytest.fixture(scope="module")
+def calibration():
+    return synthetic.calibration(FS)
+
+
+@pytest.fixture(scope="module")
+def calibration48():
+    return synthetic.calibration(48000)
+
+
+def run(calibration, states, audio, audio_start, sample_rate=FS, chunk=1024, gain_prior=GainEstimate()):
+    detector = calibration.detector(states, sample_rate, int(round(-audio_start * sample_rate)), gain_prior)
+    for begin in range(0, len(audio), chunk):
+        if detector.feed(begin, audio[begin : begin + chunk]) is not None:
+            break
+    detector.finish()
+    return detector
+
+
+def test_a_sustained_slide_is_heard_at_its_onset_with_the_objects_demand(calibration):
+    states = synthetic.states(1.0, 0.8, ratio=lambda t: np.clip(t, 0, None) * 1.2)  # ratio grows with time
+    audio, start = synthetic.background(states, FS, seed=1)
+    onset = 0.5
+    audio = synthetic.add_slide(audio, start, FS, onset, 0.3, sbr_db=3.0, seed=1, states_=states)
+    detector = run(calibration, states, audio, start)
+    event = detector.event
+    assert event is not None, detector.rejected
+    assert abs(event.onset_s - onset) <= 0.008
+    # alpha is the object's demand ratio at the onset: 1.2 t there.
+    assert event.alpha == pytest.approx(1.2 * event.onset_s, abs=1e-9)
+    assert event.object_name == "cube" and event.demand_ratios == {"cube": event.alpha}
+    assert 0.0 < event.confidence <= 1.0
+    assert event.speed == pytest.approx(0.8 * np.sin(np.pi * event.onset_s / 1.0), rel=0.02)
+
+
+def test_nothing_is_heard_in_object_free_audio(calibration):
+    for seed in range(3):
+        states = synthetic.states(1.0, 0.9)
+        audio, start = synthetic.background(states, FS, seed=50 + seed)
+        assert run(calibration, states, audio, start).event is None
+
+
+def test_the_gate_refuses_a_slide_where_the_motion_demands_little_friction(calibration):
+    states = synthetic.states(1.0, 0.8, ratio=0.1)  # below the gate everywhere
+    audio, start = synthetic.background(states, FS, seed=2)
+    audio = synthetic.add_slide(audio, start, FS, 0.5, 0.3, sbr_db=6.0, seed=2, states_=states)
+    detector = run(calibration, states, audio, start)
+    assert detector.event is None
+    assert any(why.startswith("gate") for _, why in detector.rejected)
+    # The same audio with the demand high enough is heard: the gate, not the audio, refused it.
+    heard = run(calibration, synthetic.states(1.0, 0.8, ratio=0.8), audio, start)
+    assert heard.event is not None and abs(heard.event.onset_s - 0.5) <= 0.008
+
+
+def test_a_knock_is_not_a_slide(calibration):
+    import dataclasses
+
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=3)
+    short = synthetic.add_knock(audio, start, FS, 0.45, peak=40 * synthetic.BASE, seed=3)
+    assert run(calibration, states, short, start).event is None  # its few bins of evidence are capped
+    ringing = synthetic.add_knock(audio, start, FS, 0.45, peak=100 * synthetic.BASE, seed=3, decay=0.02)
+    detector = run(calibration, states, ringing, start)
+    assert detector.event is None
+    assert any(why.startswith(("impulsive", "not sustained", "decaying")) for _, why in detector.rejected)
+    # Without those checks the ringing knock would have been taken for a slide.
+    unchecked = dataclasses.replace(
+        calibration.settings, max_impulsiveness=1.0, max_decay_db=100.0, confirm_s=0.0, min_confirm_s=0.0
+    )
+    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
+    bare.feed(0, ringing)
+    assert bare.event is not None and abs(bare.event.onset_s - 0.45) < 0.01
+
+
+def test_a_burst_that_stops_while_the_motion_still_drives_a_slide_is_not_a_slide(calibration):
+    import dataclasses
+
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=4)
+    burst = synthetic.add_burst(audio, start, FS, 0.4, 0.04, rms=4 * synthetic.BASE, seed=4)
+    detector = run(calibration, states, burst, start)
+    assert detector.event is None
+    assert any(why.startswith("not sustained") for _, why in detector.rejected)
+    # Without the confirmation it would have been taken for a slide.
+    unchecked = dataclasses.replace(calibration.settings, confirm_s=0.0, min_confirm_s=0.0)
+    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
+    bare.feed(0, burst)
+    assert bare.event is not None and abs(bare.event.onset_s - 0.4) < 0.01
+
+
+def test_a_gain_change_does_not_move_the_score(calibration):
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=5)
+    audio = synthetic.add_slide(audio, start, FS, 0.6, 0.3, sbr_db=0.0, seed=5, states_=states)
+    plain = run(calibration, states, audio, start)
+    louder = run(calibration, states, audio * 10 ** (3 / 20), start)
+    quieter = run(calibration, states, audio * 10 ** (-3 / 20), start)
+    assert plain.event is not None
+    for other, gain in ((louder, 3.0), (quieter, -3.0)):
+        heard = ~np.isnan(plain.scorer.record.evidence)
+        np.testing.assert_allclose(other.scorer.record.evidence[heard], plain.scorer.record.evidence[heard], atol=1e-9)
+        np.testing.assert_allclose(
+            other.scorer.record.gain_db[heard] - plain.scorer.record.gain_db[heard], gain, atol=1e-9
+        )
+        assert other.event.onset_s == plain.event.onset_s and other.event.alpha == plain.event.alpha
+
+
+def test_a_gain_change_without_tracking_would_move_it(calibration):
+    """The regression the tracker exists for: with level tracking off the +3 dB audio scores higher."""
+    import dataclasses
+
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=6)
+    untracked = dataclasses.replace(calibration.settings, tracking_quiet_s=0.0, tracking_open_s=0.0)
+    plain = calibration.detector(states, FS, int(round(-start * FS)), settings=untracked)
+    louder = calibration.detector(states, FS, int(round(-start * FS)), settings=untracked)
+    plain.feed(0, audio)
+    louder.feed(0, audio * 10 ** (3 / 20))
+    assert plain.event is None
+    assert louder.event is not None  # without tracking, +3 dB of gain is heard as a slide
+
+
+def test_chunk_size_does_not_change_what_is_heard(calibration):
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=7)
+    audio = synthetic.add_slide(audio, start, FS, 0.55, 0.3, sbr_db=0.0, seed=7, states_=states)
+    events = [run(calibration, states, audio, start, chunk=chunk).event for chunk in (1024, 333, 4096)]
+    assert events[0] is not None
+    assert all(e.onset_s == events[0].onset_s and e.alpha == events[0].alpha for e in events)
+
+
+def test_it_works_at_48_khz(calibration48):
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, 48000, seed=8)
+    audio = synthetic.add_slide(audio, start, 48000, 0.5, 0.3, sbr_db=3.0, seed=8, states_=states)
+    event = run(calibration48, states, audio, start, sample_rate=48000).event
+    assert event is not None and abs(event.onset_s - 0.5) <= 0.008
+
+
+def test_a_calibration_at_44_1_khz_scores_48_khz_audio_alike(calibration):
+    """Band powers do not depend on the sample rate: the same white noise scores the same at either rate."""
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    evidence = []
+    for rate in (44100, 48000):
+        audio, start = synthetic.background(states, rate, seed=9)
+        detector = run(calibration, states, audio, start, sample_rate=rate)
+        assert detector.event is None
+        evidence.append(np.nanmean(detector.scorer.record.evidence[states.times > 0]))
+    assert abs(evidence[0] - evidence[1]) < 0.3
+
+
+def test_the_session_gain_estimate_weighs_executions_by_their_tracked_bins():
+    merged = GainEstimate(1.0, 100.0).merged(GainEstimate(3.0, 300.0), keep=1.0)
+    assert merged.gain_db == pytest.approx(2.5) and merged.bins == pytest.approx(400.0)
+    # An execution that tracked nothing leaves the estimate, its weight discounted by `keep`.
+    assert GainEstimate(1.0, 10.0).merged(GainEstimate(0.0, 0.0), keep=0.9) == GainEstimate(1.0, 9.0)
+
+
+def test_settings_are_range_checked():
+    with pytest.raises(ValueError, match="gate_ratio"):
+        DetectorSettings(gate_ratio=-1.0)
+    with pytest.raises(ValueError, match="onset_method"):
+        DetectorSettings(onset_method="guess")
+    with pytest.raises(ValueError, match="cusum_drift"):
+        DetectorSettings(cusum_drift=float("nan"))

@@ -1,0 +1,52 @@
+"""Where a confirmed excursion of slip evidence began: the change point of the evidence and the ramp start.
+
+Both work on one execution's per-bin records (2 ms bins, `detector_settings.BinRecord`) over a
+window [low, end] of bin indices and return a bin index. The slip detector (`slip_detector`)
+calls them once a CUSUM excursion has been confirmed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def change_point(evidence: np.ndarray, low: int, end: int, cap: float) -> int:
+    """The split of the evidence (normalised units, clipped to +-cap) over bins [low, end] into a before
+    and an after of the most different means (after higher): the first bin of the after."""
+    x = np.clip(np.nan_to_num(evidence[low : end + 1]), -cap, cap)
+    n = len(x)
+    split = low
+    if n >= 4:
+        cumulative = np.concatenate([[0.0], np.cumsum(x)])
+        k = np.arange(2, n - 1)  # before: x[:k], after: x[k:], two bins each at least
+        before, after = cumulative[k] / k, (cumulative[n] - cumulative[k]) / (n - k)
+        gain = np.where(after > before, k * (n - k) / n * (after - before) ** 2, -1.0)
+        if np.max(gain) > 0.0:
+            split = low + int(k[np.argmax(gain)])
+    return split
+
+
+def ramp_start(excess_db: np.ndarray, low: int, split: int, end: int) -> int:
+    """t0 (a bin in [low, split]) of the excess power ratio R = 10^(excess/10) - 1 ~ c + A max(0, t - t0),
+    least squares over bins [low, end] with A > 0 (a slide's sound follows its sliding speed, which grows
+    from zero at the breakaway). R is clipped to twice its 80th percentile there, so that a transient does
+    not pull the fit. `excess_db`: the precision-weighted band excess over the background, dB, per bin."""
+    excess = np.nan_to_num(excess_db[low : end + 1])
+    ratio = 10.0 ** (excess / 10.0) - 1.0
+    ratio = np.minimum(ratio, 2.0 * max(float(np.percentile(ratio, 80)), 0.1))
+    n = len(ratio)
+    index = np.arange(n, dtype=float)
+    best, best_error = split, math.inf
+    ones = np.ones(n)
+    for t0 in range(0, split - low + 1):
+        ramp = np.maximum(0.0, index - t0 + 0.5)
+        design = np.column_stack([ones, ramp])
+        coefficients, *_ = np.linalg.lstsq(design, ratio, rcond=None)
+        if coefficients[1] <= 0.0:
+            continue
+        error = float(np.sum((ratio - design @ coefficients) ** 2))
+        if error < best_error:
+            best, best_error = low + t0, error
+    return best
