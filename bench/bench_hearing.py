@@ -6,7 +6,7 @@ other planner transports (seed 2), none of them in the calibration. Objects on t
 and their tray physics: bench/scenarios.py (vibration alpha_true falling with speed; slides as
 the tray physics computes them).
 
-Microphones: 'sim' = tray_transport.sim.contact_mic with research/hearing/config/contact_mic.yaml
+Microphones: 'sim' = tray_transport.sim.contact_mic with config/contact_mic_realistic.yaml
 (what the detector was tuned on: parameters chosen on the separate dev motions, seed 3); 'independent'
 = bench/independent_mic.py (other code, other spectra, never used for tuning). Each is calibrated
 on its own object-free audio of the calibration motions (44.1 kHz, and 48 kHz for the 48 kHz
@@ -20,8 +20,8 @@ detector's speed (1024-frame chunks, one thread) and, with --study, recall and f
 against the seconds of calibration audio; with --legacy, the new detector on the project's
 original microphone over the collection grid (the existing online/offline figures' setting).
 
-Run:  PYTHONPATH=. .venv/bin/python research/hearing/bench/bench_hearing.py [--reps 2] [--study] [--legacy]
-Writes research/hearing/bench/results/hearing.json.
+Run:  PYTHONPATH=. .venv/bin/python bench/bench_hearing.py [--reps 2] [--study] [--legacy]
+Writes bench/results/hearing.json (and hearing_trials.json, every trial's outcome).
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: bench.hearing
+
 import numpy as np  # noqa: E402
 
 from bench.hearing.harness import listen, score, summarise  # noqa: E402
@@ -55,12 +57,12 @@ from tray_transport.hearing.motion_calibration import (  # noqa: E402
 )
 from tray_transport.hearing.motion_state import bin_times, motion_states  # noqa: E402
 from tray_transport.model.robot import TrayRobot  # noqa: E402
+from tray_transport.resources import CONFIG_DIR  # noqa: E402
 from tray_transport.sim.contact_mic import ContactMicConfig  # noqa: E402
 from tray_transport.sim.slip_trial import render_sim_trial, simulate_physics  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results"
-SIM_CONFIG = HERE.parent / "config" / "contact_mic.yaml"
+RESULTS = Path(__file__).resolve().parent / "results"
+SIM_CONFIG = CONFIG_DIR / "contact_mic_realistic.yaml"
 
 
 class SimMicrophone:
@@ -222,15 +224,22 @@ def main(argv=None) -> dict:
     parser.add_argument("--microphones", nargs="+", default=["sim", "independent"], choices=list(MICROPHONES))
     parser.add_argument("--study", action="store_true", help="performance against seconds of calibration audio")
     parser.add_argument("--legacy", action="store_true", help="the original microphone over the collection grid")
+    parser.add_argument("--conditions", nargs="+", default=None, help="run only these conditions (default: all)")
+    parser.add_argument("--dev", action="store_true", help="the dev motions (seed 3, for tuning) instead of the test")
+    parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="detector settings to change")
     parser.add_argument("--out", default=str(RESULTS / "hearing.json"))
     args = parser.parse_args(argv)
     started = time.time()
     robot = TrayRobot()
-    settings = DetectorSettings()
+    fields = {f.name: f.type for f in dataclasses.fields(DetectorSettings)}
+    changes = dict(item.split("=", 1) for item in args.set)
+    settings = DetectorSettings.from_dict(
+        {k: (v if fields[k] == "str" else int(v) if fields[k] == "int" else float(v)) for k, v in changes.items()}
+    )
     calibration_motions = motion_set("calibration", lines=16, arcs=32, seed=1, with_grid=True)
-    test = motion_set("test", lines=24, arcs=48, seed=2)
-    if args.test_motions:
-        test = test[: args.test_motions]
+    test = motion_set("dev", lines=12, arcs=28, seed=3) if args.dev else motion_set("test", lines=24, arcs=48, seed=2)
+    if args.test_motions:  # evenly spread over the set (lines first, then planner motions)
+        test = [test[int(i)] for i in np.linspace(0, len(test) - 1, args.test_motions).round().astype(int)]
     physics = [physics_for(robot, m, objects_for(m, k)) for k, m in enumerate(test)]
     free_physics = [simulate_physics(robot, m.executed, [], lead=PHYSICS_LEAD_S, tail=PHYSICS_TAIL_S) for m in test]
     for run, m, k in zip(free_physics, test, range(len(test))):
@@ -240,12 +249,14 @@ def main(argv=None) -> dict:
         for k, m in enumerate(test)
     ]
     report = {
-        "benchmark": "slip detector on held-out motions (research/hearing)",
+        "benchmark": "slip detector on held-out motions (tray_transport.hearing.slip_detector)",
         "command": " ".join([Path(sys.executable).name] + sys.argv),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
         "cpu_count": os.cpu_count(),
         "load_average_start": list(os.getloadavg()),
         "python": platform.python_version(),
+        "machine": platform.machine(),
+        "processor": _cpu_model(),
         "settings": settings.to_dict(),
         "motions": {
             "calibration": len(calibration_motions),
@@ -267,87 +278,38 @@ def main(argv=None) -> dict:
             "wall_s": round(time.perf_counter() - clock, 1),
             "threshold": calibration.normalisation.threshold,
         }
-        microphone48 = MICROPHONES[mic_name](48000)
-        calibration48, _ = calibrate_on(microphone48, robot, calibration_motions, 1, settings)
         conditions = {}
         plan = [
-            ("sbr+10", dict(sbr_db=10.0)),
-            ("sbr0", dict(sbr_db=0.0)),
-            ("sbr-5", dict(sbr_db=-5.0)),
-            ("sbr-10", dict(sbr_db=-10.0)),
-            ("sbr0_gain+3", dict(sbr_db=0.0, gain_db=3.0)),
-            ("sbr0_gain-3", dict(sbr_db=0.0, gain_db=-3.0)),
-            ("free", dict(slip=False)),
-            ("free_knock", dict(slip=False, event="knock")),
-            ("free_burst", dict(slip=False, event="burst")),
-            ("free_gain+3", dict(slip=False, gain_db=3.0)),
-            ("free_gain-3", dict(slip=False, gain_db=-3.0)),
+            ("sbr+10", dict(sbr_db=10.0), 10),
+            ("sbr0", dict(sbr_db=0.0), 11),
+            ("sbr-5", dict(sbr_db=-5.0), 12),
+            ("sbr-10", dict(sbr_db=-10.0), 13),
+            ("sbr0_gain+3", dict(sbr_db=0.0, gain_db=3.0), 14),
+            ("sbr0_gain-3", dict(sbr_db=0.0, gain_db=-3.0), 15),
+            ("free", dict(slip=False), 16),
+            ("free_knock", dict(slip=False, event="knock"), 17),
+            ("free_burst", dict(slip=False, event="burst"), 18),
+            ("free_gain+3", dict(slip=False, gain_db=3.0), 19),
+            ("free_gain-3", dict(slip=False, gain_db=-3.0), 20),
+            ("sbr0_48k", dict(sbr_db=0.0), 40),
+            ("free_48k", dict(slip=False), 41),
         ]
-        for index, (name, options) in enumerate(plan):
+        plan = [step for step in plan if args.conditions is None or step[0] in args.conditions]
+        heard_by = {44100: (microphone, calibration)}
+        if any(name.endswith("_48k") for name, _, _ in plan):
+            microphone48 = MICROPHONES[mic_name](48000)
+            heard_by[48000] = (microphone48, calibrate_on(microphone48, robot, calibration_motions, 1, settings)[0])
+        for name, options, seed in plan:
+            mic, calibrated = heard_by[48000 if name.endswith("_48k") else 44100]
             summary, records = run_condition(
-                name,
-                microphone,
-                calibration,
-                robot,
-                test,
-                physics,
-                free_physics,
-                states,
-                args.reps,
-                10 + index,
-                timing,
-                **options,
+                name, mic, calibrated, robot, test, physics, free_physics, states, args.reps, seed, timing, **options
             )
             conditions[name] = summary
             all_records += [{"microphone": mic_name, **r} for r in records]
-            print(
-                mic_name,
-                name,
-                {
-                    k: summary[k]
-                    for k in (
-                        "recall",
-                        "onset_error_median_ms",
-                        "onset_error_p95_ms",
-                        "false_alarms",
-                        "alpha_error_median",
-                    )
-                },
-                flush=True,
-            )
-        summary, records = run_condition(
-            "sbr0_48k",
-            microphone48,
-            calibration48,
-            robot,
-            test,
-            physics,
-            free_physics,
-            states,
-            args.reps,
-            40,
-            timing,
-            sbr_db=0.0,
-        )
-        conditions["sbr0_48k"] = summary
-        all_records += [{"microphone": mic_name, **r} for r in records]
-        summary, records = run_condition(
-            "free_48k",
-            microphone48,
-            calibration48,
-            robot,
-            test,
-            physics,
-            free_physics,
-            states,
-            args.reps,
-            41,
-            timing,
-            slip=False,
-        )
-        conditions["free_48k"] = summary
-        all_records += [{"microphone": mic_name, **r} for r in records]
+            shown = ("recall", "onset_error_median_ms", "onset_error_p95_ms", "false_alarms", "alpha_error_median")
+            print(mic_name, name, {k: summary[k] for k in shown}, flush=True)
         free_names = ("free", "free_knock", "free_burst")
+        free_names = [n for n in free_names if n in conditions]
         entry["false_alarm_rate_object_free"] = round(
             sum(conditions[n]["false_alarms"] for n in free_names)
             / max(1, sum(conditions[n]["executions_without_slip"] for n in free_names)),
@@ -384,6 +346,16 @@ def main(argv=None) -> dict:
     (out.parent / (out.stem + "_trials.json")).write_text(json.dumps(all_records) + "\n")
     print(json.dumps({k: v for k, v in report.items() if k != "microphones"}, indent=1))
     return report
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 def calibration_study(microphone, robot, calibration_motions, test, physics, free_physics, states, settings, timing):

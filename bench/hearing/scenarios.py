@@ -10,7 +10,9 @@ scored against. Physics runs are cached under cache/physics/ (pickle), keyed by 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 import pickle
 
 import numpy as np
@@ -35,9 +37,8 @@ def objects_for(motion: Motion, index: int) -> list[TransportedObject]:
 
 
 def physics_for(robot: TrayRobot, motion: Motion, objects, vibration: VibrationModel = VibrationModel()) -> PhysicsRun:
-    key = hashlib.sha1(
-        pickle.dumps((motion.name, motion.executed.positions.tobytes(), objects, vibration))
-    ).hexdigest()[:16]
+    described = json.dumps([[dataclasses.asdict(o) for o in objects], dataclasses.asdict(vibration)], sort_keys=True)
+    key = hashlib.sha1(motion.executed.positions.tobytes() + described.encode()).hexdigest()[:16]
     path = CACHE_DIR / "physics" / f"{motion.name}_{key}.pkl"
     if path.exists():
         with open(path, "rb") as stream:

@@ -116,6 +116,18 @@ def _cmd_collect(args) -> int:
     return 0 if summary["ran"] + summary["already_recorded"] == summary["executions"] else 1
 
 
+def _cmd_calibrate(args) -> int:
+    from tray_transport.apps.hearing_bags import run_calibrate
+
+    return run_calibrate(args)
+
+
+def _cmd_detect(args) -> int:
+    from tray_transport.apps.hearing_bags import run_detect
+
+    return run_detect(args)
+
+
 def _cmd_demo(args) -> int:
     from tray_transport.apps.demo import run_demo
 
@@ -329,6 +341,21 @@ def build_parser() -> argparse.ArgumentParser:
         default="audio/contact_mic",
         help="microphone topic to record (with --start-mock: the simulated microphone's)",
     )
+
+    bags = dict(nargs="+", metavar="BAG", help="recorded bags (the collector's layout) or recording folders")
+    calibrate = command(
+        "calibrate", _cmd_calibrate, "calibrate the slip detector on object-free bags of any motions (no ROS)"
+    )
+    calibrate.add_argument("--out", required=True, type=_output_folder, help="folder for slip_calibration.npz")
+    calibrate.add_argument("bags", **bags)
+    detect = command(
+        "detect", _cmd_detect, "hear the first slide in each bag; one JSON object per bag per line (no ROS)"
+    )
+    detect.add_argument("--calibration", required=True, help="folder written by tray-transport calibrate")
+    detect.add_argument("--mu-s", type=_positive_float, default=0.21, help="the object's static friction")
+    detect.add_argument("--centroid", **point, default=[0.0, 0.0, 0.025], help="the object's centroid, tray frame, m")
+    detect.add_argument("--object-name", default="object", help="the object's name in the output")
+    detect.add_argument("bags", **bags)
 
     demo = command(
         "demo", _cmd_demo, "the whole workcell loop and the paper's evaluation on the simulated workcell, with a report"

@@ -59,13 +59,14 @@ class DetectorSettings:
     )
     max_impulsiveness: float = _setting(0.4, "Largest share of an excess's energy one 2 ms bin may hold", 0.0, 1.0)
     max_reference_z: float = _setting(
-        2.0,
-        "Mean z-score below the sliding band (reference band) from which an excess is broadband, not friction noise",
+        0.5,
+        "Median z-score of the reference band (below the sliding band) from onset to decision above which an excess "
+        "is broadband, not friction noise (a burst)",
         0.0,
         1e3,
     )
     reference_fraction: float = _setting(
-        0.3, "... when also above this fraction of the sliding band's evidence", 0.0, 10.0
+        0.0, "... when also above this fraction of the sliding band's median evidence there", 0.0, 10.0
     )
     max_decay_db: float = _setting(
         6.0,

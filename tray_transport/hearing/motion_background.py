@@ -51,6 +51,8 @@ from tray_transport.hearing.motion_state import MotionStates
 
 LOG_CHI2_BIAS = -1.2704  # E[log z^2] for z ~ N(0, 1): log sigma^2 = E[log e^2] + 1.2704
 POWER_FLOOR = 1e-16  # full scale^2 (-160 dB): below any int16 recording's
+MAX_SPECTRUM_DB = 10.0  # dB full scale^2: above any bin's power of a full-scale recording
+MAX_SPREAD_DB = 30.0  # dB: a band level's spread is never predicted above this
 RIDGE_WEIGHTS = (1e-2, 1e-1, 1.0, 10.0)  # per sample, on standardised functions
 
 
@@ -235,8 +237,10 @@ class MotionBackground:
     def predict(self, states: MotionStates) -> BackgroundPrediction:
         phi = self.basis(states)
         log_variance = self.spread_fit.predict(phi) - LOG_CHI2_BIAS
-        spread = np.maximum(np.exp(0.5 * log_variance), self.spread_floor_db)
-        return BackgroundPrediction(self.spectrum_fit.predict(phi), self.band_fit.predict(phi), spread)
+        spread = np.maximum(np.exp(0.5 * np.minimum(log_variance, 2 * np.log(MAX_SPREAD_DB))), self.spread_floor_db)
+        # A state far outside the calibrated range extrapolates; no bin of an int16 recording lies outside these.
+        spectrum = np.clip(self.spectrum_fit.predict(phi), spectrum_db(0.0), MAX_SPECTRUM_DB)
+        return BackgroundPrediction(spectrum, self.band_fit.predict(phi), spread)
 
     @classmethod
     def fit(

@@ -211,11 +211,12 @@ class StreamingSlipDetector:
         return min(last, end_of_listening)
 
     def _band_contrast(self, start: int, end: int) -> tuple[float, float]:
-        """Mean z of the reference band and mean evidence of the sliding band over [start, end]."""
+        """Median z of the reference band and of the sliding band's evidence over [start, end] (medians: a
+        breakaway click, broadband but over within a few ms, does not make a slide broadband)."""
         reference = self.scorer.record.reference_z[start : end + 1]
         if not np.any(np.isfinite(reference)):
             return -math.inf, 0.0
-        return float(np.nanmean(reference)), float(np.nanmean(self.scorer.record.evidence[start : end + 1]))
+        return float(np.nanmedian(reference)), float(np.nanmedian(self.scorer.record.evidence[start : end + 1]))
 
     def _decay(self, start: int, end: int) -> float:
         """dB the excess's median falls from the first to the last third of [start, end]."""
