@@ -1,7 +1,7 @@
 """Synthetic executions for the detector's tests: known motion states and audio whose every part is known.
 
 The background is white noise whose RMS follows the tray speed, RMS = BASE * (0.2 + v / (1 m/s));
-a slide adds white noise from its onset at a given slip-to-background ratio; a knock is a 1.5 ms
+a slide adds white noise above 1 kHz from its onset at a given slip-to-background ratio; a knock is a 1.5 ms
 decaying click; a burst is a stretch of white noise. States are made directly (no robot), with
 one object whose demand ratio is given per bin.
 """
@@ -9,12 +9,14 @@ one object whose demand ratio is given per bin.
 from __future__ import annotations
 
 import numpy as np
+from scipy import signal
 
 from tray_transport.hearing.band_features import BandLayout, band_features
 from tray_transport.hearing.motion_calibration import LEAD_S, TAIL_S, CalibrationExecution, calibrate
 from tray_transport.hearing.motion_state import MotionStates, bin_times
 
 BASE = 1e-3  # full scale RMS of the background at rest-ish
+FRICTION_LOW_HZ = 1000.0  # Hz, the lower edge of a slide's noise
 
 
 def states(duration: float, peak_speed: float, ratio=0.8, name: str = "cube") -> MotionStates:
@@ -52,13 +54,18 @@ def background(states_: MotionStates, sample_rate: int, seed: int) -> tuple[np.n
 
 
 def add_slide(audio, audio_start, sample_rate, onset: float, duration: float, sbr_db: float, seed: int, states_):
-    """White noise from `onset` for `duration` s at sbr_db against the background's expected power."""
+    """Friction noise from `onset` for `duration` s at sbr_db against the background's expected power in the
+    sliding band: white noise above FRICTION_LOW_HZ (friction noise is heard above the arm's band; the
+    detector's reference band below it tells a broadband burst from a slide)."""
     rng = np.random.default_rng(seed + 1000)
     out = audio.copy()
     a, b = int(round((onset - audio_start) * sample_rate)), int(round((onset + duration - audio_start) * sample_rate))
     t = audio_start + np.arange(a, b) / sample_rate
     rms = BASE * (0.2 + np.interp(t, states_.times, states_.tray_speed))
-    out[a:b] += rms * 10 ** (sbr_db / 20) * rng.standard_normal(b - a)
+    highpass = signal.butter(4, FRICTION_LOW_HZ, btype="highpass", fs=sample_rate, output="sos")
+    kept = 1.0 - FRICTION_LOW_HZ / (sample_rate / 2)  # of white noise's power, above the cut
+    noise = signal.sosfilt(highpass, rng.standard_normal(b - a)) / np.sqrt(kept)
+    out[a:b] += rms * 10 ** (sbr_db / 20) * noise
     return out
 
 

@@ -75,10 +75,15 @@ def test_a_knock_is_not_a_slide(calibration):
     ringing = synthetic.add_knock(audio, start, FS, 0.45, peak=100 * synthetic.BASE, seed=3, decay=0.02)
     detector = run(calibration, states, ringing, start)
     assert detector.event is None
-    assert any(why.startswith(("impulsive", "not sustained", "decaying")) for _, why in detector.rejected)
+    assert any(why.startswith(("impulsive", "not sustained", "decaying", "broadband")) for _, why in detector.rejected)
     # Without those checks the ringing knock would have been taken for a slide.
     unchecked = dataclasses.replace(
-        calibration.settings, max_impulsiveness=1.0, max_decay_db=100.0, confirm_s=0.0, min_confirm_s=0.0
+        calibration.settings,
+        max_impulsiveness=1.0,
+        max_decay_db=100.0,
+        confirm_s=0.0,
+        min_confirm_s=0.0,
+        max_reference_z=1e3,
     )
     bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
     bare.feed(0, ringing)
@@ -93,9 +98,9 @@ def test_a_burst_that_stops_while_the_motion_still_drives_a_slide_is_not_a_slide
     burst = synthetic.add_burst(audio, start, FS, 0.4, 0.04, rms=4 * synthetic.BASE, seed=4)
     detector = run(calibration, states, burst, start)
     assert detector.event is None
-    assert any(why.startswith("not sustained") for _, why in detector.rejected)
-    # Without the confirmation it would have been taken for a slide.
-    unchecked = dataclasses.replace(calibration.settings, confirm_s=0.0, min_confirm_s=0.0)
+    assert any(why.startswith(("not sustained", "broadband")) for _, why in detector.rejected)
+    # Without the confirmation and the reference band it would have been taken for a slide.
+    unchecked = dataclasses.replace(calibration.settings, confirm_s=0.0, min_confirm_s=0.0, max_reference_z=1e3)
     bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
     bare.feed(0, burst)
     assert bare.event is not None and abs(bare.event.onset_s - 0.4) < 0.01
@@ -124,13 +129,35 @@ def test_a_gain_change_without_tracking_would_move_it(calibration):
 
     states = synthetic.states(1.0, 0.8, ratio=0.9)
     audio, start = synthetic.background(states, FS, seed=6)
-    untracked = dataclasses.replace(calibration.settings, tracking_quiet_s=0.0, tracking_open_s=0.0)
+    untracked = dataclasses.replace(
+        calibration.settings, tracking_quiet_s=0.0, tracking_open_s=0.0, max_reference_z=1e3
+    )
     plain = calibration.detector(states, FS, int(round(-start * FS)), settings=untracked)
     louder = calibration.detector(states, FS, int(round(-start * FS)), settings=untracked)
     plain.feed(0, audio)
     louder.feed(0, audio * 10 ** (3 / 20))
     assert plain.event is None
     assert louder.event is not None  # without tracking, +3 dB of gain is heard as a slide
+
+
+def test_a_sustained_broadband_burst_is_told_from_a_slide_by_the_band_below(calibration):
+    """A burst as long as a slide passes the confirmation; its noise below the sliding band gives it away."""
+    import dataclasses
+
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=9)
+    burst = synthetic.add_burst(audio, start, FS, 0.4, 0.3, rms=4 * synthetic.BASE, seed=9)
+    detector = run(calibration, states, burst, start)
+    assert detector.event is None
+    assert any(why.startswith("broadband") for _, why in detector.rejected)
+    blind = dataclasses.replace(calibration.settings, max_reference_z=1e3)
+    unchecked = calibration.detector(states, FS, int(round(-start * FS)), settings=blind)
+    unchecked.feed(0, burst)
+    assert unchecked.event is not None and abs(unchecked.event.onset_s - 0.4) < 0.01
+    # The same level of friction noise (above 1 kHz) for as long is a slide.
+    slide = synthetic.add_slide(audio, start, FS, 0.4, 0.3, sbr_db=6.0, seed=9, states_=states)
+    heard = run(calibration, states, slide, start)
+    assert heard.event is not None and abs(heard.event.onset_s - 0.4) < 0.01
 
 
 def test_chunk_size_does_not_change_what_is_heard(calibration):

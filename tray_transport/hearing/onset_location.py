@@ -1,8 +1,10 @@
-"""Where a confirmed excursion of slip evidence began: the change point of the evidence and the ramp start.
+"""Where a confirmed excursion of slip evidence began, and what it sounded like from there.
 
-Both work on one execution's per-bin records (2 ms bins, `detector_settings.BinRecord`) over a
-window [low, end] of bin indices and return a bin index. The slip detector (`slip_detector`)
-calls them once a CUSUM excursion has been confirmed.
+Each works on one execution's per-bin records (2 ms bins, `detector_settings.BinRecord`) over a
+window of bin indices: the change point of the evidence and the ramp start (the onset, a bin
+index), the decay of the excess and the reference band's contrast (the checks that tell a knock
+or a burst from a slide). The slip detector (`slip_detector`) calls them once a CUSUM excursion
+has been confirmed.
 """
 
 from __future__ import annotations
@@ -10,6 +12,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from tray_transport.hearing.band_features import BandLayout
+from tray_transport.hearing.detector_settings import BinRecord
+from tray_transport.hearing.motion_background import BackgroundPrediction
 
 
 def change_point(evidence: np.ndarray, low: int, end: int, cap: float) -> int:
@@ -50,3 +56,30 @@ def ramp_start(excess_db: np.ndarray, low: int, split: int, end: int) -> int:
         if error < best_error:
             best, best_error = low + t0, error
     return best
+
+
+def excess_decay(excess_db: np.ndarray, start: int, end: int) -> float:
+    """dB the excess's median falls from the first to the last third of bins [start, end] (a knock's
+    ringing decays; a slide's noise does not while it slides)."""
+    excess = excess_db[start : end + 1]
+    third = len(excess) // 3
+    if third < 2:
+        return 0.0
+    return float(np.median(excess[:third]) - np.median(excess[-third:]))
+
+
+def band_contrast(record: BinRecord, start: int, end: int) -> tuple[float, float]:
+    """Median z of the reference band and of the sliding band's evidence over bins [start, end] (medians: a
+    breakaway click, broadband but over within a few ms, does not make a slide broadband); -inf, 0 without
+    a reference band."""
+    reference = record.reference_z[start : end + 1]
+    if not np.any(np.isfinite(reference)):
+        return -math.inf, 0.0
+    return float(np.nanmedian(reference)), float(np.nanmedian(record.evidence[start : end + 1]))
+
+
+def expected_band_energy(prediction: BackgroundPrediction, layout: BandLayout) -> np.ndarray:
+    """(T,) expected background power in the sliding band, full scale^2 (the mean of an exponential is
+    e^gamma times the exponential of its mean log)."""
+    spectrum = prediction.spectrum_db[:, : layout.frequency_bins]
+    return np.sum(10.0 ** (spectrum / 10.0), axis=1) * math.exp(0.5772156649)

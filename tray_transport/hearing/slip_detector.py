@@ -65,7 +65,13 @@ from tray_transport.hearing.detector_settings import DetectorSettings, GainEstim
 from tray_transport.hearing.evidence_scorer import ExecutionScorer
 from tray_transport.hearing.motion_background import BackgroundPrediction
 from tray_transport.hearing.motion_state import MotionStates
-from tray_transport.hearing.onset_location import change_point, ramp_start
+from tray_transport.hearing.onset_location import (
+    band_contrast,
+    change_point,
+    excess_decay,
+    expected_band_energy,
+    ramp_start,
+)
 
 
 @dataclasses.dataclass
@@ -101,7 +107,7 @@ class StreamingSlipDetector:
         self.frames = FrameStream(
             layout, sample_rate, frame_ends(states.times, motion_start_index, sample_rate, layout)
         )
-        self._expected_energy = self._expected_band_energy(prediction, layout)
+        self._expected_energy = expected_band_energy(prediction, layout)
         self._recent = np.zeros(len(states))
         self._candidate: _Candidate | None = None
         self.event: HeardSlip | None = None
@@ -116,13 +122,6 @@ class StreamingSlipDetector:
         self._gate_bins = int(round(settings.gate_window_s / layout.bin_s))
         self._confirm_bins = int(round(settings.confirm_s / layout.bin_s))
         self._min_confirm_bins = int(round(settings.min_confirm_s / layout.bin_s))
-
-    @staticmethod
-    def _expected_band_energy(prediction: BackgroundPrediction, layout: BandLayout) -> np.ndarray:
-        """(T,) expected background power in the sliding band, full scale^2 (the mean of an
-        exponential is e^gamma times the exponential of its mean log)."""
-        spectrum = prediction.spectrum_db[:, : layout.frequency_bins]
-        return np.sum(10.0 ** (spectrum / 10.0), axis=1) * math.exp(0.5772156649)
 
     @property
     def done(self) -> bool:
@@ -210,22 +209,6 @@ class StreamingSlipDetector:
         end_of_listening = int(np.flatnonzero(self.scorer.listened)[-1])
         return min(last, end_of_listening)
 
-    def _band_contrast(self, start: int, end: int) -> tuple[float, float]:
-        """Median z of the reference band and of the sliding band's evidence over [start, end] (medians: a
-        breakaway click, broadband but over within a few ms, does not make a slide broadband)."""
-        reference = self.scorer.record.reference_z[start : end + 1]
-        if not np.any(np.isfinite(reference)):
-            return -math.inf, 0.0
-        return float(np.nanmedian(reference)), float(np.nanmedian(self.scorer.record.evidence[start : end + 1]))
-
-    def _decay(self, start: int, end: int) -> float:
-        """dB the excess's median falls from the first to the last third of [start, end]."""
-        excess = self.scorer.record.excess_db[start : end + 1]
-        third = len(excess) // 3
-        if third < 2:
-            return 0.0
-        return float(np.median(excess[:third]) - np.median(excess[-third:]))
-
     def _impulsiveness(self, start: int, end: int) -> float:
         gain = 10.0 ** (self.scorer.gain / 10.0)
         excess = np.maximum(0.0, self._recent[start : end + 1] - gain * self._expected_energy[start : end + 1])
@@ -258,11 +241,11 @@ class StreamingSlipDetector:
         if candidate.impulsiveness > settings.max_impulsiveness:
             self._reject(onset, f"impulsive: {candidate.impulsiveness:.2f} of its energy in one 2 ms bin (a knock)")
             return
-        decay = self._decay(onset, i)
+        decay = excess_decay(scorer.record.excess_db, onset, i)
         if decay > settings.max_decay_db:
             self._reject(onset, f"decaying: its excess fell {decay:.1f} dB from onset to decision (a knock ringing)")
             return
-        reference, sliding = self._band_contrast(onset, i)
+        reference, sliding = band_contrast(scorer.record, onset, i)
         if reference > settings.max_reference_z and reference > settings.reference_fraction * sliding:
             self._reject(
                 onset,
