@@ -19,7 +19,7 @@ EXECUTABLES = {
     "python -m tray_transport.apps.cli": [sys.executable, "-m", "tray_transport.apps.cli"],
     "installed": [str(INSTALLED)],
 }
-SUBCOMMANDS = ("urdf", "ik", "plan", "sample-run", "collect", "demo")
+SUBCOMMANDS = ("urdf", "ik", "plan", "sample-run", "collect", "calibrate", "detect", "demo")
 
 
 def run(executable, *args, cwd=None):
@@ -56,6 +56,8 @@ MISSING = [
     (("ik",), "tray-transport ik", "the following arguments are required: X, Y, Z"),
     (("ik", "0.75", "0.30"), "tray-transport ik", "the following arguments are required: Z"),
     (("collect",), "tray-transport collect", "the following arguments are required: --out"),
+    (("calibrate", "--out", "x"), "tray-transport calibrate", "the following arguments are required: BAG"),
+    (("detect", "bag"), "tray-transport detect", "the following arguments are required: --calibration"),
 ]
 
 
@@ -121,6 +123,9 @@ INVALID = [
     ),
     (("collect", "--out", "{tmp}/data", "--audio-topic", "audio//mic"), "", "argument --audio-topic: Invalid topic"),
     (("collect", "--out", "{tmp}/data", "--real-time"), "", "--real-time applies only with --start-mock"),
+    (("calibrate", "--out", "{file}/calibration", "bag"), "", "argument --out: cannot make the folder"),
+    (("detect", "--calibration", "{tmp}", "--mu-s", "0", "bag"), "", "argument --mu-s: must be > 0, got 0"),
+    (("detect", "--calibration", "{tmp}", "--centroid", "0", "0", "bag"), "", "argument --centroid: not a number"),
     (("demo", "--out", "{file}"), "", "argument --out: cannot make the folder"),
     (("demo", "--quick", "extra"), "", "unrecognized arguments: extra"),
 ]
