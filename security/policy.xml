@@ -9,7 +9,8 @@
   Names are fully qualified ROS names. DDS names: topic /x -> rt/x; a served service /s ->
   subscribe rq/sRequest, publish rr/sReply; a called service the other way round.
   Only the planner enclave may publish the controller's trajectory topic; the driver and the
-  slip detector subscribe to it. Every node also publishes /rosout and /parameter_events and
+  slip detector subscribe to it. /friction_model has two publishers: the trainer (learned models)
+  and the mock driver (the simulator's own law, 'sim_truth'; a real driver has none). Every node also publishes /rosout and /parameter_events and
   serves its parameter and type-description services (`ros2 param` from the operator enclave).
   Topics are those of tray_transport/ros/*_node.py and config/*.yaml (test/system/test_security.py
   checks them against the sources).
@@ -59,6 +60,7 @@
             <topic>/mock/contact_mic</topic>
             <topic>/mock/object_truth</topic>
             <topic>/mock/slip_onsets</topic>
+            <topic>/friction_model</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>

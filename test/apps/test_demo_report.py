@@ -34,7 +34,9 @@ def outcome(configuration: str, method: str, count: int) -> tuple[list[float], l
         return [FELL_MM] * count, [True] * count
     if configuration == "glass_small_x4" and method == "coulomb":  # one of four falls; the others moved 10 mm
         return [FELL_MM] + [10.0] * (count - 1), [True] + [False] * (count - 1)
-    displacement = {"coulomb": 30.0, "learned_pla": 20.0, "learned_glass": 12.0, "as_coulomb": 25.0}[method]
+    displacement = {"coulomb": 30.0, "learned_pla": 20.0, "learned_glass": 12.0, "as_coulomb": 25.0, "oracle": 0.5}[
+        method
+    ]
     return [displacement] * count, [False] * count
 
 

@@ -150,17 +150,18 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
         ),
         (
             "rt/friction_model",
-            "/tray_transport/trainer_node",
+            {"/tray_transport/trainer_node", "/tray_transport/mock_ur5e_driver_node"},
             {"/tray_transport/planner_node", "/tray_transport/operator"},
         ),
     ],
 )
-def test_the_state_and_the_models_the_planner_trusts_have_one_publisher(keystore, topic, publisher, subscribers):
+def test_the_state_and_the_models_the_planner_trusts_have_their_publishers(keystore, topic, publisher, subscribers):
     """The planner starts from /joint_states and plans with /friction_model: without DDS security any local
-    participant may publish them; with it, only the driver may publish the joint states and only the trainer
-    the models."""
+    participant may publish them; with it, only the driver may publish the joint states, and only the trainer
+    (learned models) and the mock driver (the simulator's own law, sim_truth) the models."""
     allowed = grants(keystore)
-    assert {e for e, g in allowed.items() if topic in g["publish"]} == {publisher}
+    publishers = {publisher} if isinstance(publisher, str) else publisher
+    assert {e for e, g in allowed.items() if topic in g["publish"]} == publishers
     assert {e for e, g in allowed.items() if topic in g["subscribe"]} == subscribers
 
 

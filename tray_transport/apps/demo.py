@@ -13,7 +13,8 @@ services only:
    measured mu_s;
 4. the transports: every configuration from (0.75, 0.30, 0.20) to (0.15, 0.80, 0.20) m with no
    constraint, Coulomb, Learned-PLA, Learned-Glass and the ablations at the Learned-Glass
-   duration (AS-No Constraints, AS-Coulomb), each planned once by /plan_transport (from the
+   duration (AS-No Constraints, AS-Coulomb) and the Oracle (the mock's own alpha_true, published
+   as the model 'sim_truth', with the true mu_s), each planned once by /plan_transport (from the
    arm at the start) and executed `executions` times; displacement and falls from the mock;
 5. the report (tray_transport.apps.demo_protocol.write_report): Markdown and PNG plots.
 
@@ -43,10 +44,13 @@ from tray_transport.apps.collect import GridCollector
 from tray_transport.apps.demo_protocol import (
     CAPPED_AT,
     METHODS,
+    ORACLE,
     DemoProtocol,
+    against_oracle,
     alpha_against_truth,
     load_average,
     machine_context,
+    summarise,
     write_report,
 )
 from tray_transport.data.collection import CollectionGrid
@@ -216,7 +220,7 @@ def run_transports(
             request = PlanTransport.Request(
                 start_from_current_state=True,
                 goal=pose_msg(protocol.goal),
-                objects=[transport_object_to_msg(o) for o in believed],
+                objects=[transport_object_to_msg(o) for o in (true_objects if method == ORACLE else believed)],
                 friction_model=model,
                 duration=capped if is_capped else 0.0,
             )
@@ -386,6 +390,14 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             session, protocol, results["mu_s"], progress, results["planning_failures"]
         )
         phase_done("transports")
+        table = summarise(results["transports"])
+        keys = ("duration_s", "mean_displacement_mm", "falls")
+        results["oracle"] = {
+            name: dict(zip(("duration_s", "displacement_mm", "falls"), (m[ORACLE][k] for k in keys)))
+            for name, m in table.items()
+            if ORACLE in m
+        }
+        results["against_oracle"] = against_oracle(table)
         results["wall_time_s"] = time.monotonic() - started
         results["machine"] = machine_context(load_at_start)
         (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")

@@ -2,8 +2,10 @@
 
 Configurations of objects on the tray, the six methods of Tables I and II (no constraint,
 Coulomb, Learned-PLA, Learned-Glass, and the two ablations capped at the Learned-Glass
-duration), the summary of executed transports (mean displacement in mm, falls, durations,
-planning times), and the Markdown report with PNG plots beside the paper's figures.
+duration) and the Oracle (the simulator's own alpha_true, sim.truth_model, with the true mu_s:
+the yardstick every method is reported against), the summary of executed transports (mean
+displacement in mm, falls, durations, planning times), and the Markdown report with PNG plots
+beside the paper's figures.
 
 Every wall-clock time in the results carries the machine it was taken on (`machine_context`):
 the CPU count and the load average, since on a shared machine a planning time says little
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.friction import SIM_TRUTH_NAME
 
 # method -> (friction model asked of the planner, whether its duration is the Learned-Glass one)
 METHODS = {
@@ -29,7 +32,9 @@ METHODS = {
     "learned_glass": ("learned_glass", False),
     "as_none": ("none", True),
     "as_coulomb": ("coulomb", True),
+    "oracle": (SIM_TRUTH_NAME, False),
 }
+ORACLE = "oracle"  # the simulator's own alpha_true and the true mu_s: the fastest transports that do not slide
 METHOD_LABELS = {
     "none": "No constraint",
     "coulomb": "Coulomb",
@@ -37,6 +42,7 @@ METHOD_LABELS = {
     "learned_glass": "Learned-Glass",
     "as_none": "AS-No Constraints",
     "as_coulomb": "AS-Coulomb",
+    "oracle": "Oracle",
 }
 CAPPED_AT = "learned_glass"  # the ablations run at this method's duration
 
@@ -214,6 +220,30 @@ def reductions(table: dict) -> dict:
     return out
 
 
+def against_oracle(table: dict) -> dict:
+    """Per configuration and method: duration / the oracle's, mean displacement (mm) and falls.
+
+    The oracle plans with the simulator's own friction law and the true mu_s, so its duration is
+    the shortest that does not slide (up to the planner's optimality) and its displacement how
+    close that comes to zero. Configurations without an oracle transport are left out.
+    """
+    out: dict = {}
+    for configuration, methods in table.items():
+        oracle = methods.get(ORACLE)
+        if oracle is None:
+            continue
+        out[configuration] = {
+            method: {
+                "duration_ratio": cell["duration_s"] / oracle["duration_s"],
+                "duration_s": cell["duration_s"],
+                "displacement_mm": cell["mean_displacement_mm"],
+                "falls": cell["falls"],
+            }
+            for method, cell in methods.items()
+        }
+    return out
+
+
 PAPER_REDUCTIONS = {"learned_pla": (-53.9, 12.6), "learned_glass": (-86.0, 27.0)}  # displacement, duration change %
 
 
@@ -306,7 +336,7 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         header,
         rule,
     ]
-    for method in ("none", "coulomb", "learned_pla", "learned_glass"):
+    for method in ("none", "coulomb", "learned_pla", "learned_glass", ORACLE):
         row = [
             f"{table[c.name][method]['duration_s']:.3f} / {c.paper_duration_s.get(method, '–')}"
             if method in table[c.name]
@@ -329,6 +359,28 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
             + (f"{paper[0]:+.1f} % / {paper[1]:+.1f} %" if paper else "–")
             + " |"
         )
+    oracle = against_oracle(table)
+    if oracle:
+        lines += [
+            "",
+            "## Against the oracle (the simulator's own α_true and the true mu_s)",
+            "",
+            "Duration / the oracle's, and mean displacement [mm]; the oracle's row is its own duration [s].",
+            "",
+            header,
+            rule,
+        ]
+        for method, label in METHOD_LABELS.items():
+            row = []
+            for c in configurations:
+                cell = oracle.get(c.name, {}).get(method)
+                if cell is None:
+                    row.append("–")
+                    continue
+                first = f"{cell['duration_s']:.3f} s" if method == ORACLE else f"×{cell['duration_ratio']:.3f}"
+                fell = f", {cell['falls']} fell" if cell["falls"] else ""
+                row.append(f"{first}, {cell['displacement_mm']:.2f} mm{fell}")
+            lines.append(f"| {label} | " + " | ".join(row) + " |")
     cpus = (results.get("machine") or {}).get("cpus")
     lines += [
         "",

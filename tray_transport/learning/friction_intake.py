@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tray_transport.physics.friction import FrictionModel, FrictionScale
+from tray_transport.physics.friction import SIM_TRUTH_NAME, FrictionModel, FrictionScale
 
 MAX_WEIGHTS_BYTES = 4 * 1024 * 1024  # a saved alpha MLP (32 hidden units) is about 10 KB
 MAX_MODELS = 8  # names kept (a 4096-point curve holds 0.36 MB); a new name beyond them drops the oldest
@@ -143,6 +143,9 @@ class FrictionModelTable:
     the same name was taken first, and it becomes current only if no later message did.
     Only the latest model of each name is kept, for at most `max_models` names: a new name
     beyond them drops the name whose model arrived longest ago (never the current one).
+    The simulator's own law (SIM_TRUTH_NAME) is taken by name only, never as the current model:
+    a request for 'learned' gets a model learned from the cell, not the oracle that happened to
+    arrive last.
     """
 
     def __init__(self, max_models: int = MAX_MODELS):
@@ -162,10 +165,11 @@ class FrictionModelTable:
                 return False
             self._models[model.name] = (sequence, model)
             self._models = collections.OrderedDict(sorted(self._models.items(), key=lambda item: item[1][0]))
-            if self._current is None or sequence > self._current[0]:
+            if model.name != SIM_TRUTH_NAME and (self._current is None or sequence > self._current[0]):
                 self._current = (sequence, model.name)
             while len(self._models) > self.max_models:
-                oldest = next(iter(self._models))  # the current model has the highest sequence: never this one
+                current = self._current[1] if self._current else None
+                oldest = next(name for name in self._models if name != current)
                 del self._models[oldest]
                 self.dropped = (self.dropped + [oldest])[-self.max_models :]
             return True

@@ -37,6 +37,7 @@ from tray_transport.physics.inertial import InertialKinematics, inertial_kinemat
 
 STANDARD_GRAVITY = 9.81  # m/s^2, as in the Pinocchio model and the paper
 LIFT_OFF_EPSILON = 0.5  # m/s^2, default lower bound on a . n (the object stays pressed)
+SIM_TRUTH_NAME = "sim_truth"  # the simulated cell's own alpha_true (sim.truth_model): never trained, never the default
 
 
 class FrictionScale(Protocol):

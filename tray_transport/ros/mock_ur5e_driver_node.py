@@ -31,7 +31,8 @@ needs the CPU for a while (the demo, while it plans) sets it to 1, real time.
 With `simulate_workcell` (default) it also runs the simulated tray in step with the motion:
 objects set through mock/set_objects slide under the tray physics, a synthetic contact
 microphone streams AudioChunk on `audio_topic` (stamped on the joint_states clock), and the
-ground truth is published under mock/ (object_truth, slip_onsets).
+ground truth is published under mock/ (object_truth, slip_onsets), and the simulator's own friction law
+on friction_model as the model 'sim_truth' (tray_transport.sim.truth_model; latched): the oracle.
 
 Friction check (`reject_friction_violations`, default true, read-only: set at start-up): a
 trajectory whose executed motion, sampled at 500 Hz from the state it starts from, breaks the
@@ -62,13 +63,13 @@ import time
 import numpy as np
 from geometry_msgs.msg import Point
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
-from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
+from tray_transport_interfaces.msg import AudioChunk, FrictionModel, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
@@ -90,6 +91,7 @@ from tray_transport.ros.runner import run_node
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import VibrationModel
+from tray_transport.sim.truth_model import SIM_TRUTH_MU_S, SIM_TRUTH_NAME, sim_truth_curve
 from tray_transport.sim.workcell import WorkcellSimulation
 
 MAX_TRAJECTORY_BYTES = 8 * 1024 * 1024  # a message of MAX_TRAJECTORY_POINTS 6-joint points (positions,
@@ -464,6 +466,15 @@ class MockUR5eDriver(Node):
         self.create_service(SetObjects, "mock/set_objects", self._on_set_objects)
         self.create_service(Trigger, "mock/reset_objects", self._on_reset_objects)
         self.create_timer(1.0 / settings.truth_rate, self._publish_truth)
+        # The oracle: the simulator's own alpha_true(v) (simulation only), latched like the trainer's models.
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self._oracle_pub = self.create_publisher(FrictionModel, "friction_model", latched)
+        speeds, alphas = sim_truth_curve(vibration)
+        oracle = FrictionModel(name=SIM_TRUTH_NAME, version=1, material="simulated", mu_s=SIM_TRUTH_MU_S)
+        oracle.speeds, oracle.alphas = speeds.tolist(), alphas.tolist()
+        self._oracle_pub.publish(oracle)
 
     # Driver interface ---------------------------------------------------------------------------
     def _seconds(self, nanoseconds: int) -> float:

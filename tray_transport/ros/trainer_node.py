@@ -63,13 +63,13 @@ from tray_transport.learning.alpha_model import (
     train_alpha,
 )
 from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
-from tray_transport.physics.friction import STANDARD_GRAVITY
+from tray_transport.physics.friction import SIM_TRUTH_NAME, STANDARD_GRAVITY
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
 
-RESERVED_NAMES = ("none", "coulomb", "learned")
+RESERVED_NAMES = ("none", "coulomb", "learned", SIM_TRUTH_NAME)  # SIM_TRUTH_NAME: the simulator's own law
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
 _MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
 
@@ -254,7 +254,7 @@ class TrainerNode(Node):
         saved: dict[str, list[tuple[int, Path]]] = {}
         for path in self.models_dir.glob("*.pt"):
             match = _VERSIONED.match(path.name)
-            if match:
+            if match and match["name"] not in RESERVED_NAMES:  # a file dropped under a reserved name is no model
                 saved.setdefault(match["name"], []).append((int(match["version"]), path))
         return {name: sorted(items) for name, items in saved.items()}
 
