@@ -9,6 +9,10 @@
     epochs: 1500                        # full-batch training epochs
     seed: 0                             # split, initialisation and dropout
     max_validation_rmse: 0.2            # models are published only if their validation RMSE of alpha is <= this
+    # The published alpha is the safe one (learning.safe_alpha): beyond the fastest heard slip it falls
+    # to its floor over safe_speed_margin m/s ('speed_limit'), or as a power-law lower bound ('power').
+    safe_extrapolation: speed_limit
+    safe_speed_margin: 0.1              # m/s
     max_pending_events: 10000           # slip events held while the log cannot be written (full, read-only disk)
     retry_period: 1.0                   # s between tries to write the held events
     report_period: 1.0                  # s between /diagnostics reports

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tray_transport.physics.friction import SampledFrictionScale
+
 MODEL_FORMAT = "tray_transport.alpha_mlp/1"
 
 
@@ -118,13 +120,38 @@ class ExportedAlpha:
         return speeds, self(speeds)[0]
 
 
+class SafeCurve(SampledFrictionScale):
+    """The safe alpha(v) published with a model (learning.safe_alpha): non-increasing samples from 0 m/s,
+    PCHIP between them, held at the last beyond (the floor: the cone nearly closed)."""
+
+    @property
+    def high(self) -> float:
+        """The fastest sampled speed (m/s)."""
+        return float(self.speeds[-1])
+
+    def curve(self, points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The samples themselves (for the FrictionModel message)."""
+        return self.speeds, self.alphas
+
+
 @dataclasses.dataclass
 class TrainedAlpha:
+    """A trained model: the paper's MLP and, when the trainer made it safe (with_safe_alpha), the safe
+    curve the planner gets instead of the MLP's own extrapolation."""
+
     info: ModelInfo
     state: dict  # torch state_dict
     speed_scale: float
+    safe_curve: tuple[list[float], list[float]] | None = None  # (speeds m/s, alphas) of learning.safe_alpha
 
-    def exported(self) -> ExportedAlpha:
+    def exported(self) -> ExportedAlpha | SafeCurve:
+        """What the planner plans with: the safe curve when there is one, else the MLP."""
+        if self.safe_curve is not None:
+            return SafeCurve(*self.safe_curve)
+        return self.network()
+
+    def network(self) -> ExportedAlpha:
+        """The MLP itself (NumPy), whatever the planner gets."""
         keys = sorted({k.rsplit(".", 1)[0] for k in self.state}, key=lambda k: int(k.split(".")[-1]))
         layers = [(self.state[f"{k}.weight"].numpy(), self.state[f"{k}.bias"].numpy()) for k in keys]
         return ExportedAlpha(layers, self.speed_scale, self.info.speed_range)
@@ -144,6 +171,8 @@ class TrainedAlpha:
             "state": self.state,
             "speed_scale": self.speed_scale,
         }
+        if self.safe_curve is not None:
+            payload["safe_curve"] = [[float(x) for x in self.safe_curve[0]], [float(x) for x in self.safe_curve[1]]]
         buffer = io.BytesIO()  # serialised in memory: torch reports a failed file write as RuntimeError
         torch.save(payload, buffer)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -254,7 +283,7 @@ def train_alpha(
         state,
         speed_scale,
     )
-    model = trained.exported()
+    model = trained.network()
     rmse = lambda index: float(np.sqrt(np.mean((model(speeds[index])[0] - alphas[index]) ** 2)))  # noqa: E731
     with np.errstate(over="ignore"):  # samples the network cannot fit give inf, which check_fit refuses
         trained.info.validation_rmse, trained.info.train_rmse = rmse(validation), rmse(training)
@@ -274,9 +303,12 @@ def load_alpha(path) -> TrainedAlpha:
     try:
         info = payload["info"]
         info["speed_range"] = tuple(info["speed_range"])
-        trained = TrainedAlpha(ModelInfo(**info), payload["state"], float(payload["speed_scale"]))
+        safe = payload.get("safe_curve")
+        safe_curve = None if safe is None else (list(map(float, safe[0])), list(map(float, safe[1])))
+        trained = TrainedAlpha(ModelInfo(**info), payload["state"], float(payload["speed_scale"]), safe_curve)
+        trained.network()(np.array([0.0]))
         trained.exported()(np.array([0.0]))
-    except (KeyError, TypeError, ValueError, RuntimeError) as error:
+    except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as error:
         raise ValueError(f"friction model {path} is incomplete: {error}") from None
     return trained
 

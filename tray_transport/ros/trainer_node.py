@@ -16,11 +16,15 @@ The events waiting are lost if the node dies, unless the detector's history stil
 
 train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
 (tray_transport.learning.alpha_model), checks the fit (alpha_model.check_fit: finite weights, validation RMSE
-finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), saves the weights
-atomically and publishes a FrictionModel on friction_model (reliable, transient local), which
-the planner takes without a restart. Degenerate data, a failed fit or a model that cannot be
-saved (full disk) is refused with the reason and the previous model stays in force. At start
-the latest saved version of every model that passes the same check is published again.
+finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), makes it safe
+(tray_transport.learning.safe_alpha: non-increasing, below the heard slips, conservative beyond the
+fastest of them as `safe_extrapolation` says; refused if it claims more friction than the events
+allow), saves the weights with the safe curve atomically and publishes a FrictionModel on
+friction_model (reliable, transient local) whose curve, and what the planner loads from the
+weights file, is the safe alpha; the planner takes it without a restart. Degenerate data, a
+failed fit or a model that cannot be saved (full disk) is refused with the reason and the
+previous model stays in force. At start the latest saved version of every model that passes the
+same check is published again (a model saved before the safe alpha existed: its MLP).
 
 Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/slip_events,
 /cell1/friction_model, /cell1/train_friction_model); /diagnostics is global, by ROS convention.
@@ -63,6 +67,14 @@ from tray_transport.learning.alpha_model import (
     train_alpha,
 )
 from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.learning.safe_alpha import (
+    EXTRAPOLATIONS,
+    SPEED_LIMIT,
+    SafeAlphaSettings,
+    TooFewOnsets,
+    UnsafeModel,
+    with_safe_alpha,
+)
 from tray_transport.physics.friction import SIM_TRUTH_NAME, STANDARD_GRAVITY
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
@@ -89,6 +101,19 @@ class TrainerSettings:
     max_validation_rmse: float = setting(
         MAX_VALIDATION_RMSE, "No model validating worse (RMSE of alpha) is published", low=0.0, high=1.0
     )
+    safe_extrapolation: str = setting(
+        SPEED_LIMIT,
+        "What the published alpha does beyond the fastest heard slip: 'speed_limit' (falls to its floor over "
+        "safe_speed_margin, so the planner stays within the trained speeds plus that margin) or 'power' (a "
+        "falling power-law lower confidence bound)",
+    )
+    safe_speed_margin: float = setting(
+        0.1,
+        "speed_limit: how far beyond the trained speeds the published alpha falls to its floor",
+        unit="m/s",
+        low=0.01,
+        high=2.0,
+    )
     max_pending_events: int = setting(
         10000, "Slip events held in memory while the log cannot be written; more are dropped", low=1, high=10_000_000
     )
@@ -108,6 +133,16 @@ class TrainerSettings:
         high=3600.0,
         read_only=f"{FIXED_AT_START} (the timer is made)",
     )
+
+    def __post_init__(self):
+        if self.safe_extrapolation not in EXTRAPOLATIONS:
+            raise ValueError(f"safe_extrapolation must be one of {EXTRAPOLATIONS}, got {self.safe_extrapolation!r}")
+
+    def safe_alpha(self) -> SafeAlphaSettings:
+        """How the published alpha is made safe (learning.safe_alpha)."""
+        return SafeAlphaSettings(
+            extrapolation=self.safe_extrapolation, speed_margin=self.safe_speed_margin, min_onsets=self.min_samples
+        )
 
 
 class TrainerNode(Node):
@@ -338,6 +373,10 @@ class TrainerNode(Node):
                 f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
             )
         try:
+            trained, safe = with_safe_alpha(trained, speeds, alphas, settings.safe_alpha())
+        except (TooFewOnsets, UnsafeModel) as error:
+            return refuse(f"the model is not published: {error} (its safe alpha, from {len(chosen)} events)")
+        try:
             path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
         except OSError as error:
             return refuse(f"cannot save the model: {error}")
@@ -347,7 +386,8 @@ class TrainerNode(Node):
         response.message = (
             f"model '{request.name}' v{version} from {len(chosen)} events: validation RMSE "
             f"{trained.info.validation_rmse:.4f}, "
-            f"alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}"
+            f"alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}, safe alpha trained to "
+            f"{safe.speed_range[1]:.2f} m/s ({settings.safe_extrapolation} beyond)"
         )
         self.get_logger().info(response.message)
         return response

@@ -1,0 +1,50 @@
+"""trainer_node publishes the safe alpha (issue #17): the FrictionModel's curve never lies above the
+simulator's alpha_true, at the trained speeds or beyond them, falls with speed, and stays in (0, 1]."""
+
+import time
+
+import numpy as np
+from tray_transport_interfaces.msg import SlipEvent
+from tray_transport_interfaces.srv import TrainFrictionModel
+
+from helpers.ros import NodeProcess
+from ros.test_trainer_node import N_EVENTS, call_service, slip_events
+from tray_transport.learning.event_log import SlipLog
+from tray_transport.physics.friction import SampledFrictionScale
+from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.sim.tray_physics import VibrationModel
+
+
+def test_the_published_model_is_below_the_truth_at_every_speed(ros_node, tmp_path):
+    trainer = NodeProcess.module(
+        "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={tmp_path}", "-p", "epochs:=300"
+    )
+    publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
+    try:
+        trainer.wait_for_line("trainer up", timeout=60)
+        deadline = time.monotonic() + 30
+        while publisher.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, "the trainer does not subscribe /slip_events"
+            time.sleep(0.05)
+        events = list(slip_events())  # alpha_true of the mock's law + 0.01 noise, 0.15-0.9 m/s
+        for event in events:
+            publisher.publish(event)
+        deadline = time.monotonic() + 60
+        while len(SlipLog.read(tmp_path / "slip_events.jsonl")[0]) < N_EVENTS:
+            assert time.monotonic() < deadline, "events not logged"
+            time.sleep(0.05)
+        request = TrainFrictionModel.Request(name="pla", material="PLA", mu_s=0.21)
+        answer = call_service(ros_node, TrainFrictionModel, "train_friction_model", request, timeout=120)
+        assert answer.success, answer.message
+        alpha = SampledFrictionScale(answer.model.speeds, answer.model.alphas)
+        speeds = np.linspace(0.0, 2.0, 401)
+        truth = np.clip(VibrationModel().alpha_true(speeds, 0.21), 0.0, 1.0)
+        values = alpha(speeds)[0]
+        # 0.01 noise on the slips: within two of it, never beyond; alpha_true reaches 0 at 2 m/s, the model its floor
+        assert np.all(values <= np.maximum(truth, 0.05) + 0.02)
+        fastest = max(e.speed for e in events)
+        assert np.all(values[speeds > fastest + 0.15] <= 0.05 + 1e-9)  # a speed limit past the slips heard
+        assert np.all(np.diff(answer.model.alphas) <= 0.0) and min(answer.model.alphas) > 0.0
+    finally:
+        ros_node.destroy_publisher(publisher)
+        assert trainer.stop() == 0
