@@ -4,6 +4,7 @@ simulator's alpha_true, at the trained speeds or beyond them, falls with speed, 
 import time
 
 import numpy as np
+import pytest
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
@@ -45,6 +46,53 @@ def test_the_published_model_is_below_the_truth_at_every_speed(ros_node, tmp_pat
         fastest = max(e.speed for e in events)
         assert np.all(values[speeds > fastest + 0.15] <= 0.05 + 1e-9)  # a speed limit past the slips heard
         assert np.all(np.diff(answer.model.alphas) <= 0.0) and min(answer.model.alphas) > 0.0
+    finally:
+        ros_node.destroy_publisher(publisher)
+        assert trainer.stop() == 0
+
+
+def test_a_slip_on_a_tilted_tray_is_logged_with_its_normal_and_tangential_force(ros_node, tmp_path):
+    """The tray tilted by 0.2 rad about its x axis while accelerating at 3 m/s^2 along base y: the trainer
+    logs s and ||t|| of f = a - g across the tilted normal (what it trains on), not ||a|| alone."""
+    import math
+
+    from sensor_msgs.msg import JointState
+
+    from tray_transport.model.description import PAPER_START_POSITIONS
+    from tray_transport.model.robot import TrayRobot, level_tray_pose
+
+    robot = TrayRobot()
+    tilt = np.eye(4)
+    tilt[1:3, 1:3] = [[math.cos(0.2), -math.sin(0.2)], [math.sin(0.2), math.cos(0.2)]]
+    q = robot.ik_tray_nearest(level_tray_pose((0.5, 0.4, 0.3)) @ tilt, seed=np.array(PAPER_START_POSITIONS))
+    normal = robot.tray_normal(q, "base")
+    acceleration = np.array([0.0, 3.0, 0.0])
+    force = acceleration + np.array([0.0, 0.0, 9.81])
+    expected_s = float(force @ normal)
+    expected_t = float(np.linalg.norm(force - expected_s * normal))
+    assert abs(expected_t - 3.0) > 0.5  # the tilt matters here
+    trainer = NodeProcess.module("tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={tmp_path}")
+    publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
+    try:
+        trainer.wait_for_line("trainer up", timeout=60)
+        deadline = time.monotonic() + 30
+        while publisher.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, "the trainer does not subscribe /slip_events"
+            time.sleep(0.05)
+        event = next(slip_events(1))
+        event.joint_state = JointState(name=list(robot.joint_names), position=[float(x) for x in q])
+        event.tray_linear_acceleration.x, event.tray_linear_acceleration.y, event.tray_linear_acceleration.z = (
+            acceleration.tolist()
+        )
+        event.acceleration = 3.0
+        publisher.publish(event)
+        deadline = time.monotonic() + 60
+        while not SlipLog.read(tmp_path / "slip_events.jsonl")[0]:
+            assert time.monotonic() < deadline, "event not logged"
+            time.sleep(0.05)
+        logged = SlipLog.read(tmp_path / "slip_events.jsonl")[0][0]
+        assert logged.normal_force == pytest.approx(expected_s, rel=1e-6)
+        assert logged.tangential_force == pytest.approx(expected_t, rel=1e-6)
     finally:
         ros_node.destroy_publisher(publisher)
         assert trainer.stop() == 0

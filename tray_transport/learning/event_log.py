@@ -26,6 +26,19 @@ class LoggedSlip:
     acceleration: float  # m/s^2, tray acceleration norm at the onset
     alpha: float  # as computed by the detector with its mu_s
     score: float
+    # m/s^2: the specific force at the tray origin along the tray's normal and across it, from the
+    # event's tray acceleration and joint state (physics.tray_motion.specific_force_split); None where
+    # the event carried no joint state (then the tray counts as level: s = g, ||t|| = acceleration)
+    normal_force: float | None = None
+    tangential_force: float | None = None
+
+
+def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float:
+    """alpha of a slip with static coefficient mu_s: ||t|| / (mu_s s) at the onset, the friction the
+    object had at most; ||a|| / (mu_s g) for an event without the split (a level tray)."""
+    if event.normal_force is not None and event.tangential_force is not None:
+        return event.tangential_force / (mu_s * event.normal_force)
+    return event.acceleration / (mu_s * gravity)
 
 
 def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
@@ -63,6 +76,14 @@ def check_slip(event: LoggedSlip) -> None:
         value = getattr(event, field)
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"{field} must be finite and > 0 (no slip without acceleration), got {value}")
+    if (event.normal_force is None) != (event.tangential_force is None):
+        raise ValueError("normal_force and tangential_force are both given or both None")
+    if event.normal_force is not None and not (math.isfinite(event.normal_force) and event.normal_force > 0.0):
+        raise ValueError(f"normal_force must be > 0 (the object pressed on the tray), got {event.normal_force}")
+    if event.tangential_force is not None and not (
+        math.isfinite(event.tangential_force) and event.tangential_force > 0.0
+    ):
+        raise ValueError(f"tangential_force must be > 0 (no slip without it), got {event.tangential_force}")
     if not 0.0 < event.mu_s <= 2.0:  # False for NaN too
         raise ValueError(f"mu_s must be in (0, 2], got {event.mu_s}")
     if math.isnan(event.score):

@@ -44,3 +44,20 @@ def robot_tray_motion(robot, q, qd, qdd) -> TrayMotionSample:
         angular_velocity=twist.angular.copy(),
         angular_acceleration=spatial.angular.copy(),
     )
+
+
+def specific_force_split(
+    tray_normal: np.ndarray, acceleration: np.ndarray, gravity: float = 9.81
+) -> tuple[float, float]:
+    """(s, ||t||) in m/s^2: the specific force f = a - g at the tray origin split along the tray's outward
+    normal (s = f . n) and across it (t = f - s n); `tray_normal` and the classical `acceleration` in one
+    frame whose z is up (`base` or `base_link`).
+
+    The demand ratio an object at the tray origin feels is ||t|| / (mu_s s): for a level tray (n = z, no
+    vertical acceleration) ||a|| / (mu_s g), the paper's alpha of a collection line; for a tray tilted
+    into its acceleration (the planner's transports) far less than ||a|| / (mu_s g).
+    """
+    normal = np.asarray(tray_normal, dtype=float)
+    force = np.asarray(acceleration, dtype=float) + np.array([0.0, 0.0, gravity])
+    s = float(force @ normal)
+    return s, float(np.linalg.norm(force - s * normal))

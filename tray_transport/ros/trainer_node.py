@@ -1,11 +1,14 @@
 """trainer_node: logs every slip event durably and trains friction models on request.
 
-Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history
-brings the events published while this node was down) and appends each event to a JSON-lines
-log, fsynced per event; an event the log already holds (tray_transport.learning.event_log.slip_identity)
-is not appended again, so a restart never logs one twice. An event that cannot be trained on
-(tray_transport.learning.event_log.check_slip: NaN, no acceleration, an object name or material over
-MAX_NAME_LENGTH characters, ...) is refused with a rate-limited warning.
+Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history brings the
+events published while this node was down) and appends each event to a JSON-lines log, with the
+specific force at the tray origin split along the tray's normal and across it (from the event's tray
+acceleration and joint state: a slip heard on a tilted tray is trained on ||t|| / (mu_s s), not on
+||a|| / (mu_s g)), fsynced per event; an event the log already holds
+(tray_transport.learning.event_log.slip_identity) is not appended again, so a restart never logs one
+twice. An event that cannot be trained on (tray_transport.learning.event_log.check_slip: NaN, no
+acceleration, an object name or material over MAX_NAME_LENGTH characters, ...) is refused with a
+rate-limited warning.
 
 A full or read-only disk does not stop the node: an append that fails is undone (no torn line)
 and the event waits, in arrival order, in a queue in memory (at most `max_pending_events`;
@@ -66,7 +69,7 @@ from tray_transport.learning.alpha_model import (
     load_alpha,
     train_alpha,
 )
-from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, demand_ratio, slip_identity
 from tray_transport.learning.safe_alpha import (
     EXTRAPOLATIONS,
     SPEED_LIMIT,
@@ -75,7 +78,9 @@ from tray_transport.learning.safe_alpha import (
     UnsafeModel,
     with_safe_alpha,
 )
+from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.friction import SIM_TRUTH_NAME, STANDARD_GRAVITY
+from tray_transport.physics.tray_motion import specific_force_split
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
@@ -154,6 +159,7 @@ class TrainerNode(Node):
         self.log_path = data_dir / "slip_events.jsonl"
         self.models_dir = data_dir / "models"
         self.log = SlipLog(self.log_path)
+        self._robot = TrayRobot()  # the tray's normal at an event's joint state
         events, torn = SlipLog.read(self.log_path)
         # What the log holds or will hold (the events waiting in _pending): the detector's
         # transient-local history sends a restarted trainer every event it still keeps, logged or
@@ -203,6 +209,7 @@ class TrainerNode(Node):
             acceleration=msg.acceleration,
             alpha=msg.alpha,
             score=msg.score,
+            **self._specific_force(msg),
         )
         try:
             check_slip(event)
@@ -234,6 +241,21 @@ class TrainerNode(Node):
         self._known.add(identity)
         if not self._write_error:  # while the log fails, the retry timer tries it, not each event
             self._write_pending()
+
+    def _specific_force(self, msg: SlipEvent) -> dict[str, float | None]:
+        """normal_force and tangential_force (m/s^2) of the event's tray acceleration (`base`) at its joint
+        state, the tray's normal from the arm's kinematics; None where the event has no usable joint state."""
+        names, positions = list(msg.joint_state.name), list(msg.joint_state.position)
+        missing: dict[str, float | None] = {"normal_force": None, "tangential_force": None}
+        if len(names) != len(positions) or not set(self._robot.joint_names) <= set(names):
+            return missing
+        q = np.array([positions[names.index(name)] for name in self._robot.joint_names], dtype=float)
+        a = msg.tray_linear_acceleration
+        acceleration = np.array([a.x, a.y, a.z], dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(acceleration))):
+            return missing
+        normal, tangential = specific_force_split(self._robot.tray_normal(q, "base"), acceleration, STANDARD_GRAVITY)
+        return {"normal_force": normal, "tangential_force": tangential}
 
     def _write_pending(self) -> None:
         """Append the waiting events, oldest first, until one fails (it stays first in line)."""
@@ -348,7 +370,7 @@ class TrainerNode(Node):
             and e.stamp_ns >= since
         ]
         speeds = np.array([e.speed for e in chosen])
-        alphas = np.array([e.acceleration / (request.mu_s * STANDARD_GRAVITY) for e in chosen])
+        alphas = np.array([demand_ratio(e, request.mu_s, STANDARD_GRAVITY) for e in chosen])
         previous = self._saved().get(request.name, [])
         version = previous[-1][0] + 1 if previous else 1
         try:

@@ -1,0 +1,57 @@
+"""alpha of a heard slip from the motion: ||t|| / (mu_s s) of the specific force at the tray origin, so that
+a slip on a tilted tray (the planner's arcs) is not trained on ||a|| / (mu_s g)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tray_transport.learning.event_log import LoggedSlip, check_slip, demand_ratio
+from tray_transport.physics.tray_motion import specific_force_split
+
+G = 9.81
+
+
+def event(**fields) -> LoggedSlip:
+    values = dict(
+        stamp_ns=1, onset_ns=1, object_name="g", material="glass", mu_s=0.17, speed=1.0, acceleration=3.0, alpha=1.8
+    )
+    values.update(fields)
+    return LoggedSlip(score=5.0, **values)
+
+
+def test_a_level_tray_gives_the_papers_alpha():
+    s, t = specific_force_split(np.array([0.0, 0.0, 1.0]), np.array([1.2, -0.5, 0.0]), G)
+    assert s == pytest.approx(G) and t == pytest.approx(1.3)
+
+
+def test_a_tray_tilted_into_its_acceleration_feels_no_tangential_force():
+    """Accelerating at a along x, tilted so that its normal lies along f = (a, 0, g): ||t|| = 0."""
+    a = 4.0
+    normal = np.array([a, 0.0, G]) / math.hypot(a, G)
+    s, t = specific_force_split(normal, np.array([a, 0.0, 0.0]), G)
+    assert s == pytest.approx(math.hypot(a, G)) and t == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_tilt_angle_splits_the_force_by_its_sine_and_cosine():
+    theta, a = 0.2, 3.0  # tray normal tilted by theta about y, towards +x
+    normal = np.array([math.sin(theta), 0.0, math.cos(theta)])
+    s, t = specific_force_split(normal, np.array([a, 0.0, 0.0]), G)
+    assert s == pytest.approx(a * math.sin(theta) + G * math.cos(theta))
+    assert t == pytest.approx(abs(a * math.cos(theta) - G * math.sin(theta)))
+
+
+def test_demand_ratio_uses_the_split_when_the_event_has_it():
+    tilted = event(normal_force=14.0, tangential_force=1.19)
+    assert demand_ratio(tilted, 0.17, G) == pytest.approx(1.19 / (0.17 * 14.0))
+    assert demand_ratio(event(), 0.17, G) == pytest.approx(3.0 / (0.17 * G))  # no joint state: a level tray
+
+
+def test_check_slip_refuses_a_split_that_cannot_be_trained_on():
+    check_slip(event(normal_force=10.0, tangential_force=1.0))
+    check_slip(event())
+    for bad in (dict(normal_force=-1.0, tangential_force=1.0), dict(normal_force=10.0, tangential_force=0.0)):
+        with pytest.raises(ValueError, match="_force"):
+            check_slip(event(**bad))
+    with pytest.raises(ValueError, match="both"):
+        check_slip(event(normal_force=10.0))
