@@ -13,3 +13,11 @@ settle_time: 0.3                # s
 objects:
   - {name: cube, material: PLA, mu_s: 0.21, mass: 0.1, centroid: [0.0, 0.0, 0.025]}
   - {name: small_glass, material: glass, mu_s: 0.17, mass: 0.15, centroid: [0.0, 0.0, 0.04]}
+# Two planner arcs (see config/collection.yaml): slips of the glass at ~1.0 and ~1.5 m/s.
+arcs:
+  start: [0.75, 0.30, 0.20]
+  goal: [0.15, 0.80, 0.20]
+  levels: [0.75, 0.45]
+  reference_object: small_glass
+  executions_per_direction: 1
+  calibrations_per_direction: 3

@@ -45,7 +45,7 @@ def test_grid_from_config_runs_every_setting_and_chains_the_moves():
     from tray_transport.resources import DEFAULT_COLLECTION_GRID
 
     grid = CollectionGrid.load(DEFAULT_COLLECTION_GRID)
-    runs = grid.executions()
+    runs = [r for r in grid.executions() if r.kind == "line"]  # the arcs: test_collection_arcs.py
     settings = grid.settings()
     assert len(settings) == len(grid.acceleration_limits) * len(grid.jerk_limits)
     per_setting = (

@@ -62,6 +62,7 @@ def collection(tmp_path_factory):
     detector builds its references); then resumed to the end."""
     root = tmp_path_factory.mktemp("collect")
     raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
+    raw.pop("arcs", None)  # lines only
     raw.update(acceleration_limits=[2.5], jerk_limits=[10.0], executions_per_direction=3, objects=raw["objects"][:1])
     grid_path = root / "grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
@@ -131,6 +132,7 @@ def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
 
 def test_kill_stops_the_nodes_it_started_and_keeps_what_was_recorded(tmp_path):
     raw = yaml.safe_load(DEFAULT_COLLECTION_GRID.read_text())
+    raw.pop("arcs", None)  # lines only
     raw.update(acceleration_limits=[2.5], jerk_limits=[10.0], executions_per_direction=3, objects=[])
     grid_path = tmp_path / "grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))

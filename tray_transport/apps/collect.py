@@ -2,12 +2,14 @@
 
 For every execution of the grid (tray_transport.data.collection.CollectionGrid, in its order) the
 collector puts the tray in the right state (on the mock driver through /mock/set_objects and
-/mock/reset_objects, on a real robot by asking the operator), sends the Ruckig line move as a
-JointTrajectory on the driver's trajectory topic and records, from just before the start to
-`settle_time` after the end, the microphone's AudioChunks, /joint_states and the planned
-trajectory into a rosbag2 bag of its own (`<out>/bags/<id>`, mcap, complete once closed).
-A line per execution then goes to `<out>/manifest.jsonl` (fsynced): the setting, what was
-heard on /slip_events and, on the mock, the ground truth.
+/mock/reset_objects, on a real robot by asking the operator), sends the Ruckig line move (or, for
+the grid's arcs, the planner's transport at a constant friction scale, planned here once per level
+and direction: tray_transport.planning.collection_arcs) as a JointTrajectory on the driver's
+trajectory topic and records, from just before the start to `settle_time` after the end, the
+microphone's AudioChunks, /joint_states and the planned trajectory into a rosbag2 bag of its own
+(`<out>/bags/<id>`, mcap, complete once closed). A line per execution then goes to
+`<out>/manifest.jsonl` (fsynced): the setting, what was heard on /slip_events and, on the mock, the
+ground truth.
 
 Resuming: executions in the manifest are skipped, a half-written bag is discarded, so a crash
 loses at most the execution in flight. The slip detector keeps its calibration executions on
@@ -39,11 +41,13 @@ from std_srvs.srv import SetBool, Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
-from tray_transport.data.collection import CollectionGrid, GridExecution, line_joint_trajectory
+from tray_transport.data.collection import ARC, LINE, CollectionGrid, GridExecution, line_joint_trajectory
 from tray_transport.data.jsonl import JsonLinesLog
 from tray_transport.data.recording import BagRecorder
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import JointTrajectoryData
+from tray_transport.planning.collection_arcs import constant_alpha_arc
+from tray_transport.planning.time_search import TransportPlanner
 from tray_transport.ros.conversions import (
     nanoseconds_to_time,
     time_to_nanoseconds,
@@ -97,6 +101,7 @@ class GridCollector:
         self._truth_onsets: list[SlipEvent] = []
         self._truth: ObjectTruth | None = None
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
+        self._planner: TransportPlanner | None = None  # for the grid's arcs, made at the first arc
         self._last_summary = ""
         # Recorded under their names as resolved in the node's namespace (/audio/contact_mic, /cell1/...).
         self.audio_topic = node.resolve_topic_name(audio_topic)
@@ -253,8 +258,16 @@ class GridCollector:
             call_service(self.node, SetBool, f"{self.detector}/calibrate", SetBool.Request(data=True))
 
     def _trajectory(self, execution: GridExecution, q_now: np.ndarray) -> JointTrajectoryData:
-        key = (execution.acceleration_limit, execution.jerk_limit, execution.direction)
-        if key not in self._trajectories:  # the same points every time: the detector knows it by them
+        key = (execution.setting, execution.direction)
+        if key in self._trajectories:  # the same points every time: the detector knows it by them
+            return self._trajectories[key]
+        if execution.kind == ARC:  # planned here, once per level and direction (seconds each)
+            if self._planner is None:
+                self._planner = TransportPlanner(self.robot)
+            goal = self.grid.endpoints(execution.direction, ARC)[1]
+            reference = self.grid.arcs.reference(self.grid.objects, execution.level)
+            self._trajectories[key] = constant_alpha_arc(self._planner, q_now, goal, reference)
+        else:
             self._trajectories[key] = line_joint_trajectory(
                 self.robot, self.grid.profile(execution), q_now, self.grid.yaw
             )
@@ -266,10 +279,9 @@ class GridCollector:
 
     def _line_start(self, execution: GridExecution) -> np.ndarray:
         """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""
-        start_position = self.grid.endpoints(execution.direction)[0]
-        return self.robot.ik_tray_nearest(
-            level_tray_pose(start_position, self.grid.yaw), seed=self.client.wait_for_joint_state()
-        )
+        start_position = self.grid.endpoints(execution.direction, execution.kind)[0]
+        yaw = self.grid.yaw if execution.kind == LINE else 0.0
+        return self.robot.ik_tray_nearest(level_tray_pose(start_position, yaw), seed=self.client.wait_for_joint_state())
 
     def _execute(self, execution: GridExecution) -> dict:
         wall_start = time.monotonic()
@@ -311,6 +323,8 @@ class GridCollector:
             "id": execution.id,
             "acceleration_limit": execution.acceleration_limit,
             "jerk_limit": execution.jerk_limit,
+            "kind": execution.kind,
+            "level": execution.level,
             "direction": execution.direction,
             "purpose": execution.purpose,
             "repetition": execution.repetition,
@@ -361,17 +375,8 @@ def _blocks(executions: list[GridExecution]) -> list[list[GridExecution]]:
     """Consecutive executions of one setting, purpose and object."""
     blocks: list[list[GridExecution]] = []
     for execution in executions:
-        key = (execution.acceleration_limit, execution.jerk_limit, execution.purpose, execution.object)
-        if (
-            blocks
-            and (
-                blocks[-1][0].acceleration_limit,
-                blocks[-1][0].jerk_limit,
-                blocks[-1][0].purpose,
-                blocks[-1][0].object,
-            )
-            == key
-        ):
+        key = (execution.setting, execution.purpose, execution.object)
+        if blocks and (blocks[-1][0].setting, blocks[-1][0].purpose, blocks[-1][0].object) == key:
             blocks[-1].append(execution)
         else:
             blocks.append([execution])

@@ -10,7 +10,9 @@ quintic through the points follows the line.
 `CollectionGrid` is the grid of acceleration and jerk limits (config/collection.yaml) and the
 order its executions run in: per setting, the object-free executions (which calibrate the
 slip detector), then the object-free checks, then each object's executions, alternating out
-and back so that every execution starts where the previous one ended.
+and back so that every execution starts where the previous one ended. Its optional `arcs`
+(ArcSettings) add the planner's own motions at constant friction levels after the lines, in the
+same order per level: they slide at the tray speeds transports reach.
 
 Positions in `base` (m), velocities m/s, accelerations m/s^2.
 """
@@ -106,22 +108,78 @@ def line_joint_trajectory(robot: TrayRobot, profile: LineProfile, seed, yaw: flo
     return JointTrajectoryData(robot.joint_names, profile.times[1:], positions[1:], velocities[1:], accelerations[1:])
 
 
+LINE = "line"
+ARC = "arc"
+
+
 @dataclasses.dataclass(frozen=True)
 class GridExecution:
-    """One execution of the collection grid."""
+    """One execution of the collection grid: a Ruckig line (acceleration and jerk limits) or a planner arc
+    (kind ARC: the planner's transport at the constant friction scale `level`, see ArcSettings)."""
 
-    acceleration_limit: float  # m/s^2
-    jerk_limit: float  # m/s^3
+    acceleration_limit: float  # m/s^2 (0 for an arc)
+    jerk_limit: float  # m/s^3 (0 for an arc)
     direction: str  # "out": line start to goal; "back": goal to start
     purpose: str  # "calibration" (object-free, teaches the detector), "check" (object-free), "object"
     repetition: int
     object: TransportedObject | None = None
+    kind: str = LINE
+    level: float = 0.0  # an arc's constant alpha
+
+    @property
+    def setting(self) -> tuple:
+        """What one trajectory is planned for: executions of one setting and direction move alike."""
+        return (self.kind, self.acceleration_limit, self.jerk_limit, self.level)
 
     @property
     def id(self) -> str:
         """A name unique within the grid, usable as a file name."""
         what = self.object.name if self.object else self.purpose
+        if self.kind == ARC:
+            return f"arc_c{self.level:.2f}_{self.direction}_{what}_{self.repetition}"
         return f"a{self.acceleration_limit:.2f}_j{self.jerk_limit:.2f}_{self.direction}_{what}_{self.repetition}"
+
+
+@dataclasses.dataclass(frozen=True)
+class ArcSettings:
+    """Planner arcs of the collection (the `arcs` block of config/collection.yaml).
+
+    The collection lines are 0.5 m long: an object that does not slide early on them never gets fast,
+    so they hear slips at 0.13-0.46 m/s only, while transports reach tray speeds of ~1.6 m/s, tilting
+    the tray into the acceleration. An arc is the planner's own time-optimal transport between two
+    level tray positions (m, `base`) for the reference object with alpha held at `level` at every
+    speed (Coulomb with mu_s scaled by level): the planner keeps the demand near level * mu_s wherever
+    it is fast, and the object slides where the vibration has brought alpha_true below that, which is
+    at a higher speed for a lower level. Each level runs `calibrations_per_direction` object-free
+    executions (the detector's references of that trajectory) and then each object's.
+    """
+
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    levels: tuple[float, ...]
+    reference_object: str  # the object the arcs are planned for (the most slippery: the others slide later)
+    executions_per_direction: int = 3
+    calibrations_per_direction: int = 3
+
+    def check(self, objects: tuple[TransportedObject, ...]) -> None:
+        """Raises ValueError naming the first bad field."""
+        if not self.levels or min(self.levels) <= 0.0 or max(self.levels) > 1.0:
+            raise ValueError("arcs: levels must be a non-empty list of friction scales in (0, 1]")
+        if len(set(self.levels)) != len(self.levels):
+            raise ValueError("arcs: levels must differ")
+        if self.reference_object not in {o.name for o in objects}:
+            raise ValueError(f"arcs: reference_object {self.reference_object!r} is not one of the objects")
+        if self.executions_per_direction < 1:
+            raise ValueError("arcs: executions_per_direction must be >= 1")
+        if self.calibrations_per_direction < 3:
+            raise ValueError("arcs: calibrations_per_direction must be >= 3 (the detector calibrates on them)")
+        if np.allclose(self.start, self.goal):
+            raise ValueError("arcs: start and goal must differ")
+
+    def reference(self, objects: tuple[TransportedObject, ...], level: float) -> TransportedObject:
+        """The reference object with mu_s scaled by `level`: what the planner plans an arc for."""
+        obj = next(o for o in objects if o.name == self.reference_object)
+        return dataclasses.replace(obj, mu_s=obj.mu_s * level)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,6 +196,7 @@ class CollectionGrid:
     object_free_checks_per_direction: int = 0
     start_delay: float = 0.3  # s
     settle_time: float = 0.3  # s
+    arcs: ArcSettings | None = None
 
     @classmethod
     def load(cls, path) -> CollectionGrid:
@@ -166,6 +225,7 @@ class CollectionGrid:
             int(raw.get("object_free_checks_per_direction", 0)),
             float(raw.get("start_delay", 0.3)),
             float(raw.get("settle_time", 0.3)),
+            _arcs(raw.get("arcs")),
         )
         grid.check()
         return grid
@@ -182,6 +242,8 @@ class CollectionGrid:
             raise ValueError("line start and goal must differ")
         if len({o.name for o in self.objects}) != len(self.objects):
             raise ValueError("object names must be unique")
+        if self.arcs is not None:
+            self.arcs.check(self.objects)
 
     def settings(self) -> list[tuple[float, float]]:
         return [(a, j) for a in self.acceleration_limits for j in self.jerk_limits]
@@ -197,15 +259,38 @@ class CollectionGrid:
                 for repetition in range(count):
                     for direction in ("out", "back"):
                         runs.append(GridExecution(a, j, direction, purpose, repetition, obj))
+        for level in self.arcs.levels if self.arcs else ():
+            blocks = [("calibration", None, self.arcs.calibrations_per_direction)]
+            blocks += [("object", o, self.arcs.executions_per_direction) for o in self.objects]
+            for purpose, obj, count in blocks:
+                for repetition in range(count):
+                    for direction in ("out", "back"):
+                        runs.append(GridExecution(0.0, 0.0, direction, purpose, repetition, obj, ARC, level))
         return runs
 
-    def endpoints(self, direction: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        return (self.line_start, self.line_goal) if direction == "out" else (self.line_goal, self.line_start)
+    def endpoints(self, direction: str, kind: str = LINE) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        start, goal = (self.arcs.start, self.arcs.goal) if kind == ARC else (self.line_start, self.line_goal)
+        return (start, goal) if direction == "out" else (goal, start)
 
     def profile(self, execution: GridExecution, rate: float = 500.0) -> LineProfile:
+        if execution.kind == ARC:
+            raise ValueError(f"{execution.id} is a planner arc: it has no line profile")
         return straight_line_profile(
             *self.endpoints(execution.direction), execution.acceleration_limit, execution.jerk_limit, rate=rate
         )
+
+
+def _arcs(raw: dict | None) -> ArcSettings | None:
+    if raw is None:
+        return None
+    return ArcSettings(
+        tuple(float(x) for x in raw["start"]),
+        tuple(float(x) for x in raw["goal"]),
+        tuple(float(x) for x in raw["levels"]),
+        str(raw["reference_object"]),
+        int(raw.get("executions_per_direction", 3)),
+        int(raw.get("calibrations_per_direction", 3)),
+    )
 
 
 @dataclasses.dataclass
