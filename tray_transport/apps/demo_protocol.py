@@ -45,6 +45,7 @@ METHOD_LABELS = {
     "oracle": "Oracle",
 }
 CAPPED_AT = "learned_glass"  # the ablations run at this method's duration
+TRANSPORT_SPEED = 1.6  # m/s: about the fastest tray speed of the demo's transports
 
 
 def load_average() -> list[float]:
@@ -139,7 +140,9 @@ class DemoProtocol:
 
 
 def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
-    """A trained model against the simulator's alpha_true(v) over the model's trained speeds.
+    """A trained model against the simulator's alpha_true(v): its MLP over the model's trained speeds (the
+    paper's Fig. 5), and the alpha the planner gets (the safe curve, learning.safe_alpha) inside them and
+    up to TRANSPORT_SPEED, where it must never lie above the truth.
 
     The vibration is the mock driver's (its parameters file, `driver_config`); alpha_true is
     taken at the simulator's mu_s of the material (tray_physics.VibrationModel.alpha_true).
@@ -159,8 +162,18 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     trained = load_alpha(weights_path)
     low, high = trained.info.speed_range
     speeds = np.linspace(low, high, 100)
-    error = trained.exported()(speeds)[0] - vibration.alpha_true(speeds, mu_s_true)
-    return {"rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))), "speed_range_m_s": [float(low), float(high)]}
+    error = trained.network()(speeds)[0] - vibration.alpha_true(speeds, mu_s_true)
+    # The published (safe) alpha against the truth over the speeds the transports use.
+    transport = np.linspace(0.0, TRANSPORT_SPEED, 321)
+    truth = np.maximum(vibration.alpha_true(transport, mu_s_true), 0.0)
+    published = trained.exported()(transport)[0] - truth
+    inside = (transport >= low) & (transport <= high)
+    return {
+        "rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))),
+        "speed_range_m_s": [float(low), float(high)],
+        "published_rmse_in_range": float(np.sqrt(np.mean(published[inside] ** 2))),
+        "published_max_above_alpha_true": float(published.max()),  # up to TRANSPORT_SPEED m/s; > 0: unsafe
+    }
 
 
 def summarise(transports: list[dict]) -> dict:
@@ -309,15 +322,21 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "## Friction models learned from heard slips",
         "",
         "| model | material | slip events | trained speeds | validation RMSE "
-        "| RMSE vs the simulator's α_true | α range |",
-        "|---|---|---|---|---|---|---|",
+        "| RMSE vs the simulator's α_true | α range | published α: RMSE in range, most above α_true "
+        f"(0–{TRANSPORT_SPEED} m/s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, model in results["models"].items():
         low, high = model["speed_range_m_s"]
+        published = (
+            f"{model['published_rmse_in_range']:.4f}, {model['published_max_above_alpha_true']:+.3f}"
+            if "published_max_above_alpha_true" in model
+            else "–"
+        )
         lines.append(
             f"| {name} | {model['material']} | {model['samples']} | {low:.2f}–{high:.2f} m/s | "
             f"{model['validation_rmse']:.4f} | {model['rmse_vs_alpha_true']:.4f} | "
-            f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} |"
+            f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} | {published} |"
         )
     header = "| method | " + " | ".join(c.label for c in configurations) + " |"
     rule = "|---|" + "---|" * len(configurations)
