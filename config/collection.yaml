@@ -22,11 +22,16 @@ objects:
 # Arcs: the planner's time-optimal transport between the demo's start and goal (m in `base`, tray
 # level) for the reference object with alpha = level at every speed, planned once per level and
 # direction. The tray reaches ~1.6 m/s on each; the glass slides where alpha_true(v) falls below the
-# level (0.95: ~0.45 m/s, 0.75: ~1.0, 0.55: ~1.3, 0.35: ~1.55), the cube (mu_s 0.21) later.
+# level (0.95: ~0.45 m/s, 0.75: ~0.95, 0.55: ~1.3, 0.45: ~1.45), the PLA (mu_s 0.21) later. The arcs
+# carry flat coupons: the tray rotates on an arc, and the detector reports the tray origin's motion,
+# which is the demand on a coupon at the centre but not on an object 4 cm above it.
 arcs:
   start: [0.75, 0.30, 0.20]
   goal: [0.15, 0.80, 0.20]
   levels: [0.95, 0.85, 0.75, 0.65, 0.55, 0.45, 0.35]
-  reference_object: small_glass
+  reference_object: glass_coupon
   executions_per_direction: 3     # per level and object
   calibrations_per_direction: 3   # object-free, first: the detector's references of each arc
+  objects:                        # flat coupons at the tray centre: the tray origin's demand is theirs
+    - {name: pla_coupon, material: PLA, mu_s: 0.21, mass: 0.02, centroid: [0.0, 0.0, 0.001]}
+    - {name: glass_coupon, material: glass, mu_s: 0.17, mass: 0.03, centroid: [0.0, 0.0, 0.001]}

@@ -18,6 +18,9 @@ arcs:
   start: [0.75, 0.30, 0.20]
   goal: [0.15, 0.80, 0.20]
   levels: [0.75, 0.45]
-  reference_object: small_glass
+  reference_object: glass_coupon
   executions_per_direction: 1
   calibrations_per_direction: 3
+  objects:                        # flat coupons at the tray centre: the tray origin's demand is theirs
+    - {name: pla_coupon, material: PLA, mu_s: 0.21, mass: 0.02, centroid: [0.0, 0.0, 0.001]}
+    - {name: glass_coupon, material: glass, mu_s: 0.17, mass: 0.03, centroid: [0.0, 0.0, 0.001]}

@@ -19,7 +19,7 @@ def test_arcs_follow_the_lines_each_level_calibrated_before_its_objects(grid):
     kinds = [r.kind for r in runs]
     assert kinds == sorted(kinds, key=lambda k: k != LINE)  # every line first, then the arcs
     arcs = [r for r in runs if r.kind == ARC]
-    per_level = 2 * (grid.arcs.calibrations_per_direction + grid.arcs.executions_per_direction * len(grid.objects))
+    per_level = 2 * (grid.arcs.calibrations_per_direction + grid.arcs.executions_per_direction * len(grid.arcs.objects))
     assert len(arcs) == len(grid.arcs.levels) * per_level
     assert len({r.id for r in runs}) == len(runs)  # ids name bags and manifest lines
     for level in grid.arcs.levels:
@@ -29,7 +29,7 @@ def test_arcs_follow_the_lines_each_level_calibrated_before_its_objects(grid):
             2 * grid.arcs.calibrations_per_direction
         )
         assert [r.direction for r in mine] == ["out", "back"] * (len(mine) // 2)  # each starts where the last ended
-        assert {r.object.name for r in mine if r.object} == {o.name for o in grid.objects}
+        assert {r.object.name for r in mine if r.object} == {o.name for o in grid.arcs.objects}
         assert len({r.setting for r in mine}) == 1  # one trajectory per direction: the detector knows it
 
 
@@ -37,8 +37,8 @@ def test_an_arc_is_planned_between_the_arc_endpoints_for_the_reference_at_its_le
     assert grid.endpoints("out", ARC) == (grid.arcs.start, grid.arcs.goal)
     assert grid.endpoints("back", ARC) == (grid.arcs.goal, grid.arcs.start)
     assert grid.endpoints("out") == (grid.line_start, grid.line_goal)
-    glass = next(o for o in grid.objects if o.name == grid.arcs.reference_object)
-    reference = grid.arcs.reference(grid.objects, 0.55)
+    glass = next(o for o in grid.arcs.objects if o.name == grid.arcs.reference_object)
+    reference = grid.arcs.reference(0.55)
     assert reference.mu_s == pytest.approx(0.55 * glass.mu_s) and reference.centroid == glass.centroid
     arc = next(r for r in grid.executions() if r.kind == ARC)
     with pytest.raises(ValueError, match="no line profile"):
@@ -64,6 +64,7 @@ def test_a_grid_without_arcs_is_the_lines_alone(tmp_path):
         (dict(calibrations_per_direction=2), "calibrations_per_direction"),
         (dict(executions_per_direction=0), "executions_per_direction"),
         (dict(goal=[0.75, 0.30, 0.20]), "start and goal"),
+        (dict(objects=[]), "objects"),
     ],
 )
 def test_bad_arcs_are_refused_naming_the_field(tmp_path, change, words):
@@ -78,4 +79,4 @@ def test_bad_arcs_are_refused_naming_the_field(tmp_path, change, words):
 def test_the_quick_grid_has_arcs_too():
     quick = CollectionGrid.load(CONFIG_DIR / "collection_quick.yaml")
     assert isinstance(quick.arcs, ArcSettings) and len(quick.arcs.levels) >= 2
-    assert dataclasses.asdict(quick)["arcs"]["reference_object"] == "small_glass"  # saved with the manifest
+    assert dataclasses.asdict(quick)["arcs"]["reference_object"] == "glass_coupon"  # saved with the manifest

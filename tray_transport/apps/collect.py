@@ -265,7 +265,7 @@ class GridCollector:
             if self._planner is None:
                 self._planner = TransportPlanner(self.robot)
             goal = self.grid.endpoints(execution.direction, ARC)[1]
-            reference = self.grid.arcs.reference(self.grid.objects, execution.level)
+            reference = self.grid.arcs.reference(execution.level)
             self._trajectories[key] = constant_alpha_arc(self._planner, q_now, goal, reference)
         else:
             self._trajectories[key] = line_joint_trajectory(

@@ -152,17 +152,27 @@ class ArcSettings:
     it is fast, and the object slides where the vibration has brought alpha_true below that, which is
     at a higher speed for a lower level. Each level runs `calibrations_per_direction` object-free
     executions (the detector's references of that trajectory) and then each object's.
+
+    The arcs carry objects of their own: flat coupons of the materials at the tray centre. The
+    tray rotates fast on an arc, and the demand on an object 4 cm above the tray (the collection's
+    glass) differs from the demand at the tray origin by more than the demand itself (at a glass
+    slip on a 0.45 arc: 0.45 at the centroid, 0.71 at the origin); the slip detector reports the
+    tray origin's motion, which is a coupon's (1 mm: within 0.02 of alpha about a slip).
     """
 
     start: tuple[float, float, float]
     goal: tuple[float, float, float]
     levels: tuple[float, ...]
-    reference_object: str  # the object the arcs are planned for (the most slippery: the others slide later)
+    reference_object: str  # of `objects`: the arcs are planned for it (the most slippery: the others slide later)
+    objects: tuple[TransportedObject, ...]
     executions_per_direction: int = 3
     calibrations_per_direction: int = 3
 
-    def check(self, objects: tuple[TransportedObject, ...]) -> None:
+    def check(self) -> None:
         """Raises ValueError naming the first bad field."""
+        objects = self.objects
+        if not objects or len({o.name for o in objects}) != len(objects):
+            raise ValueError("arcs: objects must be a non-empty list of objects with unique names")
         if not self.levels or min(self.levels) <= 0.0 or max(self.levels) > 1.0:
             raise ValueError("arcs: levels must be a non-empty list of friction scales in (0, 1]")
         if len(set(self.levels)) != len(self.levels):
@@ -176,9 +186,9 @@ class ArcSettings:
         if np.allclose(self.start, self.goal):
             raise ValueError("arcs: start and goal must differ")
 
-    def reference(self, objects: tuple[TransportedObject, ...], level: float) -> TransportedObject:
+    def reference(self, level: float) -> TransportedObject:
         """The reference object with mu_s scaled by `level`: what the planner plans an arc for."""
-        obj = next(o for o in objects if o.name == self.reference_object)
+        obj = next(o for o in self.objects if o.name == self.reference_object)
         return dataclasses.replace(obj, mu_s=obj.mu_s * level)
 
 
@@ -204,16 +214,7 @@ class CollectionGrid:
 
         with open(path, encoding="utf-8") as stream:
             raw = yaml.safe_load(stream)
-        objects = tuple(
-            TransportedObject(
-                o["name"],
-                tuple(float(c) for c in o["centroid"]),
-                float(o["mu_s"]),
-                float(o.get("mass", 0.1)),
-                o.get("material", ""),
-            )
-            for o in raw["objects"]
-        )
+        objects = _objects(raw["objects"])
         grid = cls(
             tuple(float(x) for x in raw["line"]["start"]),
             tuple(float(x) for x in raw["line"]["goal"]),
@@ -243,7 +244,7 @@ class CollectionGrid:
         if len({o.name for o in self.objects}) != len(self.objects):
             raise ValueError("object names must be unique")
         if self.arcs is not None:
-            self.arcs.check(self.objects)
+            self.arcs.check()
 
     def settings(self) -> list[tuple[float, float]]:
         return [(a, j) for a in self.acceleration_limits for j in self.jerk_limits]
@@ -261,7 +262,7 @@ class CollectionGrid:
                         runs.append(GridExecution(a, j, direction, purpose, repetition, obj))
         for level in self.arcs.levels if self.arcs else ():
             blocks = [("calibration", None, self.arcs.calibrations_per_direction)]
-            blocks += [("object", o, self.arcs.executions_per_direction) for o in self.objects]
+            blocks += [("object", o, self.arcs.executions_per_direction) for o in self.arcs.objects]
             for purpose, obj, count in blocks:
                 for repetition in range(count):
                     for direction in ("out", "back"):
@@ -280,6 +281,19 @@ class CollectionGrid:
         )
 
 
+def _objects(raw: list[dict]) -> tuple[TransportedObject, ...]:
+    return tuple(
+        TransportedObject(
+            o["name"],
+            tuple(float(c) for c in o["centroid"]),
+            float(o["mu_s"]),
+            float(o.get("mass", 0.1)),
+            o.get("material", ""),
+        )
+        for o in raw
+    )
+
+
 def _arcs(raw: dict | None) -> ArcSettings | None:
     if raw is None:
         return None
@@ -288,6 +302,7 @@ def _arcs(raw: dict | None) -> ArcSettings | None:
         tuple(float(x) for x in raw["goal"]),
         tuple(float(x) for x in raw["levels"]),
         str(raw["reference_object"]),
+        _objects(raw["objects"]),
         int(raw.get("executions_per_direction", 3)),
         int(raw.get("calibrations_per_direction", 3)),
     )
