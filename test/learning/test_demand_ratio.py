@@ -41,10 +41,15 @@ def test_the_tilt_angle_splits_the_force_by_its_sine_and_cosine():
     assert t == pytest.approx(abs(a * math.cos(theta) - G * math.sin(theta)))
 
 
-def test_demand_ratio_uses_the_split_when_the_event_has_it():
-    tilted = event(normal_force=14.0, tangential_force=1.19)
-    assert demand_ratio(tilted, 0.17, G) == pytest.approx(1.19 / (0.17 * 14.0))
-    assert demand_ratio(event(), 0.17, G) == pytest.approx(3.0 / (0.17 * G))  # no joint state: a level tray
+def test_demand_ratio_is_the_vibration_amplitude_over_g_off_the_split():
+    """A slip at ||t|| = mu_s (s - A_z): alpha = 1 - A_z / g whatever s (the planner's law takes s = g)."""
+    mu_s, amplitude = 0.17, 0.35 * 1.2**1.5 * G  # the mock's A_z at 1.2 m/s
+    for s in (0.9 * G, G, 1.5 * G):
+        slid = event(normal_force=s, tangential_force=mu_s * (s - amplitude))
+        assert demand_ratio(slid, mu_s, G) == pytest.approx(1.0 - 0.35 * 1.2**1.5)
+    level = event(normal_force=G, tangential_force=1.19)
+    assert demand_ratio(level, mu_s, G) == pytest.approx(1.19 / (mu_s * G))  # s = g: the paper's alpha
+    assert demand_ratio(event(), mu_s, G) == pytest.approx(3.0 / (mu_s * G))  # no joint state: a level tray
 
 
 def test_check_slip_refuses_a_split_that_cannot_be_trained_on():

@@ -34,10 +34,16 @@ class LoggedSlip:
 
 
 def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float:
-    """alpha of a slip with static coefficient mu_s: ||t|| / (mu_s s) at the onset, the friction the
-    object had at most; ||a|| / (mu_s g) for an event without the split (a level tray)."""
+    """alpha of a slip with static coefficient mu_s, as the planner's alpha(v) means it: at s = g.
+
+    The object slid where ||t|| reached mu_s (s - A_z), A_z the vibration's normal amplitude: the
+    friction scale it had is 1 - A_z / s, and the vibration's amplitude, what alpha(v) stands for,
+    is A_z = s - ||t|| / mu_s. A law of alpha in speed alone takes a tray that neither rises nor sinks
+    (s = g, sim.truth_model): alpha = 1 - A_z / g = 1 - (mu_s s - ||t||) / (mu_s g). For a level tray
+    (s = g) that is the paper's ||a|| / (mu_s g), which is also what an event without the split gives.
+    """
     if event.normal_force is not None and event.tangential_force is not None:
-        return event.tangential_force / (mu_s * event.normal_force)
+        return 1.0 - (mu_s * event.normal_force - event.tangential_force) / (mu_s * gravity)
     return event.acceleration / (mu_s * gravity)
 
 

@@ -3,8 +3,8 @@
 Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history brings the
 events published while this node was down) and appends each event to a JSON-lines log, with the
 specific force at the tray origin split along the tray's normal and across it (from the event's tray
-acceleration and joint state: a slip heard on a tilted tray is trained on ||t|| / (mu_s s), not on
-||a|| / (mu_s g)), fsynced per event; an event the log already holds
+acceleration and joint state: a slip heard on a tilted tray is trained on 1 - (mu_s s - ||t||) / (mu_s
+g), learning.event_log.demand_ratio, not on ||a|| / (mu_s g)), fsynced per event; an event the log already holds
 (tray_transport.learning.event_log.slip_identity) is not appended again, so a restart never logs one
 twice. An event that cannot be trained on (tray_transport.learning.event_log.check_slip: NaN, no
 acceleration, an object name or material over MAX_NAME_LENGTH characters, ...) is refused with a
