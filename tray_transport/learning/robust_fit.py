@@ -29,7 +29,14 @@ def hat_basis(knots: np.ndarray, speeds: np.ndarray) -> np.ndarray:
 
 
 def monotone_fit(
-    speeds, alphas, knots, smoothing: float, huber: float, iterations: int = 8, upper: float = 1.0, weights=None
+    speeds: np.ndarray,
+    alphas: np.ndarray,
+    knots: np.ndarray,
+    smoothing: float,
+    huber: float,
+    iterations: int = 8,
+    upper: float = 1.0,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """Knot values of the non-increasing piecewise-linear curve nearest (speeds, alphas), Huber loss.
 

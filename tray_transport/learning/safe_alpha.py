@@ -59,7 +59,7 @@ from tray_transport.learning.robust_fit import (
     monotone_fit,
     supported_top,
 )
-from tray_transport.physics.friction import SampledFrictionScale
+from tray_transport.physics.friction import FrictionScale, SampledFrictionScale
 
 SPEED_LIMIT = "speed_limit"
 POWER = "power"
@@ -94,7 +94,7 @@ class SafeAlphaSettings:
     floor: float = 0.05  # alpha never below this (the planner needs alpha > 0)
     min_onsets: int = 5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.extrapolation not in EXTRAPOLATIONS:
             raise ValueError(f"extrapolation must be one of {EXTRAPOLATIONS}, got {self.extrapolation!r}")
         for name in ("knot_spacing", "speed_margin", "huber"):
@@ -180,7 +180,13 @@ def _falloff(v_start: float, a_start: float, slope: float, width: float, floor: 
 
 
 def _curve(
-    knots, conservative, central, held_v, held_a, settings: SafeAlphaSettings, v_low: float
+    knots: np.ndarray,
+    conservative: np.ndarray,
+    central: np.ndarray,
+    held_v: np.ndarray,
+    held_a: np.ndarray,
+    settings: SafeAlphaSettings,
+    v_low: float,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """The published samples (CURVE_STEP apart from 0), and the top speed of the evidence used (m/s).
 
@@ -226,7 +232,7 @@ def fit_safe_alpha(
     onsets: Sequence[Sequence[float]],
     held: Sequence[tuple[float, float]] = (),
     settings: SafeAlphaSettings = SafeAlphaSettings(),
-    central_model=None,
+    central_model: FrictionScale | None = None,
 ) -> SafeAlpha:
     """The safe alpha(v) from onsets, (speed m/s, alpha) or (speed, alpha, uncertainty) triples, and held
     bounds, (speed, alpha) pairs; TooFewOnsets if fewer than settings.min_onsets onsets.
@@ -299,7 +305,7 @@ def fit_safe_alpha(
     )
 
 
-def below_fraction(model, onsets: Sequence[Sequence[float]], tolerance: float = 0.0) -> float:
+def below_fraction(model: FrictionScale, onsets: Sequence[Sequence[float]], tolerance: float = 0.0) -> float:
     """Fraction of onsets, (speed, alpha) or (speed, alpha, uncertainty), that lie below model(speed) by more
     than `tolerance` + 2 uncertainties (an onset heard while alpha swept fast contradicts little)."""
     onsets = np.asarray(onsets, dtype=float)
@@ -312,7 +318,7 @@ def below_fraction(model, onsets: Sequence[Sequence[float]], tolerance: float = 
 
 
 def check_conservative(
-    model,
+    model: FrictionScale,
     onsets: Sequence[Sequence[float]],
     max_below_fraction: float = 0.2,
     tolerance: float = 0.02,
