@@ -121,10 +121,10 @@ def test_report_shows_the_load_with_the_planning_times(demo):
 def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):
     """The MLP near alpha_true over the heard speeds (the arcs' slips, 1-1.6 m/s, are upper bounds: heard
     where the demand rose past the threshold, by up to ~0.1), and the alpha the planner gets never above
-    alpha_true at the speeds transports reach (the safe alpha: never more friction than there is)."""
+    alpha_true by more than 0.03 (the issue's bound) at the speeds transports reach."""
     _, results, _ = demo
     for name, model in results["models"].items():
         assert model["samples"] >= 5, name
         assert model["speed_range_m_s"][1] > 1.0, (name, model)  # the arcs reach transport speeds
         assert model["rmse_vs_alpha_true"] <= 0.12, (name, model)
-        assert model["published_max_above_alpha_true"] <= 0.02, (name, model)
+        assert model["published_max_above_alpha_true"] <= 0.03, (name, model)

@@ -86,6 +86,7 @@ from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, se
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
 
+MAX_EVIDENCE_ALPHA = 1.1  # a slip's alpha above this (more friction than Coulomb's) is left out of training
 RESERVED_NAMES = ("none", "coulomb", "learned", SIM_TRUTH_NAME)  # SIM_TRUTH_NAME: the simulator's own law
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
 _MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
@@ -369,8 +370,13 @@ class TrainerNode(Node):
             and (not request.object_name or e.object_name == request.object_name)
             and e.stamp_ns >= since
         ]
-        speeds = np.array([e.speed for e in chosen])
         alphas = np.array([demand_ratio(e, request.mu_s, STANDARD_GRAVITY) for e in chosen])
+        # alpha_true <= alpha is all a slip proves; above MAX_EVIDENCE_ALPHA (more than Coulomb's friction,
+        # beyond a tilt-measured mu_s's error) it proves nothing, and one such value ruins a least-squares fit.
+        informative = alphas <= MAX_EVIDENCE_ALPHA
+        vacuous = int(np.sum(~informative))
+        chosen, alphas = [e for e, keep in zip(chosen, informative) if keep], alphas[informative]
+        speeds = np.array([e.speed for e in chosen])
         previous = self._saved().get(request.name, [])
         version = previous[-1][0] + 1 if previous else 1
         try:
@@ -381,7 +387,8 @@ class TrainerNode(Node):
                 material=request.material,
                 mu_s=request.mu_s,
                 version=version,
-                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}",
+                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}"
+                + (f" ({vacuous} with alpha above {MAX_EVIDENCE_ALPHA} left out)" if vacuous else ""),
                 seed=settings.seed,
                 epochs=settings.epochs,
                 min_samples=settings.min_samples,
