@@ -96,3 +96,35 @@ def test_a_slip_on_a_tilted_tray_is_logged_with_its_normal_and_tangential_force(
     finally:
         ros_node.destroy_publisher(publisher)
         assert trainer.stop() == 0
+
+
+def test_slips_claiming_more_friction_than_coulomb_are_left_out(ros_node, tmp_path):
+    """alpha_true <= alpha is all a slip proves: three slips at alpha 2.5 (heard far past the threshold)
+    prove nothing and are not trained on; the other thirty are."""
+    trainer = NodeProcess.module(
+        "tray_transport.ros.trainer_node", "--ros-args", "-p", f"data_dir:={tmp_path}", "-p", "epochs:=300"
+    )
+    publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
+    try:
+        trainer.wait_for_line("trainer up", timeout=60)
+        deadline = time.monotonic() + 30
+        while publisher.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, "the trainer does not subscribe /slip_events"
+            time.sleep(0.05)
+        events = list(slip_events(N_EVENTS + 3, seed=4))
+        for vacuous in events[N_EVENTS:]:
+            vacuous.acceleration, vacuous.alpha = 2.5 * 0.21 * 9.81, 2.5
+        for event in events:
+            publisher.publish(event)
+        deadline = time.monotonic() + 60
+        while len(SlipLog.read(tmp_path / "slip_events.jsonl")[0]) < N_EVENTS + 3:
+            assert time.monotonic() < deadline, "events not logged"
+            time.sleep(0.05)
+        request = TrainFrictionModel.Request(name="pla", material="PLA", mu_s=0.21)
+        answer = call_service(ros_node, TrainFrictionModel, "train_friction_model", request, timeout=120)
+        assert answer.success, answer.message
+        assert answer.model.num_training_samples == N_EVENTS
+        assert max(answer.model.alphas) <= 1.0
+    finally:
+        ros_node.destroy_publisher(publisher)
+        assert trainer.stop() == 0
