@@ -2,8 +2,10 @@
 
 Configurations of objects on the tray, the six methods of Tables I and II (no constraint,
 Coulomb, Learned-PLA, Learned-Glass, and the two ablations capped at the Learned-Glass
-duration), the summary of executed transports (mean displacement in mm, falls, durations,
-planning times), and the Markdown report with PNG plots beside the paper's figures.
+duration) and the Oracle (the simulator's own alpha_true, sim.truth_model, with the true mu_s:
+the yardstick every method is reported against), the summary of executed transports (mean
+displacement in mm, falls, durations, planning times), and the Markdown report with PNG plots
+beside the paper's figures.
 
 Every wall-clock time in the results carries the machine it was taken on (`machine_context`):
 the CPU count and the load average, since on a shared machine a planning time says little
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from tray_transport.model.objects import TransportedObject
+from tray_transport.physics.friction import SIM_TRUTH_NAME
 
 # method -> (friction model asked of the planner, whether its duration is the Learned-Glass one)
 METHODS = {
@@ -29,7 +32,9 @@ METHODS = {
     "learned_glass": ("learned_glass", False),
     "as_none": ("none", True),
     "as_coulomb": ("coulomb", True),
+    "oracle": (SIM_TRUTH_NAME, False),
 }
+ORACLE = "oracle"  # the simulator's own alpha_true and the true mu_s: the fastest transports that do not slide
 METHOD_LABELS = {
     "none": "No constraint",
     "coulomb": "Coulomb",
@@ -37,8 +42,10 @@ METHOD_LABELS = {
     "learned_glass": "Learned-Glass",
     "as_none": "AS-No Constraints",
     "as_coulomb": "AS-Coulomb",
+    "oracle": "Oracle",
 }
 CAPPED_AT = "learned_glass"  # the ablations run at this method's duration
+TRANSPORT_SPEED = 1.6  # m/s: about the fastest tray speed of the demo's transports
 
 
 def load_average() -> list[float]:
@@ -133,7 +140,9 @@ class DemoProtocol:
 
 
 def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
-    """A trained model against the simulator's alpha_true(v) over the model's trained speeds.
+    """A trained model against the simulator's alpha_true(v): its MLP over the model's trained speeds (the
+    paper's Fig. 5), and the alpha the planner gets (the safe curve, learning.safe_alpha) inside them and
+    up to TRANSPORT_SPEED, where it must never lie above the truth.
 
     The vibration is the mock driver's (its parameters file, `driver_config`); alpha_true is
     taken at the simulator's mu_s of the material (tray_physics.VibrationModel.alpha_true).
@@ -153,8 +162,18 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     trained = load_alpha(weights_path)
     low, high = trained.info.speed_range
     speeds = np.linspace(low, high, 100)
-    error = trained.exported()(speeds)[0] - vibration.alpha_true(speeds, mu_s_true)
-    return {"rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))), "speed_range_m_s": [float(low), float(high)]}
+    error = trained.network()(speeds)[0] - vibration.alpha_true(speeds, mu_s_true)
+    # The published (safe) alpha against the truth over the speeds the transports use.
+    transport = np.linspace(0.0, TRANSPORT_SPEED, 321)
+    truth = np.maximum(vibration.alpha_true(transport, mu_s_true), 0.0)
+    published = trained.exported()(transport)[0] - truth
+    inside = (transport >= low) & (transport <= high)
+    return {
+        "rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))),
+        "speed_range_m_s": [float(low), float(high)],
+        "published_rmse_in_range": float(np.sqrt(np.mean(published[inside] ** 2))),
+        "published_max_above_alpha_true": float(published.max()),  # up to TRANSPORT_SPEED m/s; > 0: unsafe
+    }
 
 
 def summarise(transports: list[dict]) -> dict:
@@ -210,6 +229,30 @@ def reductions(table: dict) -> dict:
             "duration_change_pct": float(
                 np.mean([100.0 * (a["duration_s"] / c["duration_s"] - 1.0) for a, c in pairs])
             ),
+        }
+    return out
+
+
+def against_oracle(table: dict) -> dict:
+    """Per configuration and method: duration / the oracle's, mean displacement (mm) and falls.
+
+    The oracle plans with the simulator's own friction law and the true mu_s, so its duration is
+    the shortest that does not slide (up to the planner's optimality) and its displacement how
+    close that comes to zero. Configurations without an oracle transport are left out.
+    """
+    out: dict = {}
+    for configuration, methods in table.items():
+        oracle = methods.get(ORACLE)
+        if oracle is None:
+            continue
+        out[configuration] = {
+            method: {
+                "duration_ratio": cell["duration_s"] / oracle["duration_s"],
+                "duration_s": cell["duration_s"],
+                "displacement_mm": cell["mean_displacement_mm"],
+                "falls": cell["falls"],
+            }
+            for method, cell in methods.items()
         }
     return out
 
@@ -279,15 +322,21 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "## Friction models learned from heard slips",
         "",
         "| model | material | slip events | trained speeds | validation RMSE "
-        "| RMSE vs the simulator's α_true | α range |",
-        "|---|---|---|---|---|---|---|",
+        "| RMSE vs the simulator's α_true | α range | published α: RMSE in range, most above α_true "
+        f"(0–{TRANSPORT_SPEED} m/s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, model in results["models"].items():
         low, high = model["speed_range_m_s"]
+        published = (
+            f"{model['published_rmse_in_range']:.4f}, {model['published_max_above_alpha_true']:+.3f}"
+            if "published_max_above_alpha_true" in model
+            else "–"
+        )
         lines.append(
             f"| {name} | {model['material']} | {model['samples']} | {low:.2f}–{high:.2f} m/s | "
             f"{model['validation_rmse']:.4f} | {model['rmse_vs_alpha_true']:.4f} | "
-            f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} |"
+            f"{model['alpha_min']:.3f}–{model['alpha_max']:.3f} | {published} |"
         )
     header = "| method | " + " | ".join(c.label for c in configurations) + " |"
     rule = "|---|" + "---|" * len(configurations)
@@ -306,7 +355,7 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         header,
         rule,
     ]
-    for method in ("none", "coulomb", "learned_pla", "learned_glass"):
+    for method in ("none", "coulomb", "learned_pla", "learned_glass", ORACLE):
         row = [
             f"{table[c.name][method]['duration_s']:.3f} / {c.paper_duration_s.get(method, '–')}"
             if method in table[c.name]
@@ -329,6 +378,28 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
             + (f"{paper[0]:+.1f} % / {paper[1]:+.1f} %" if paper else "–")
             + " |"
         )
+    oracle = against_oracle(table)
+    if oracle:
+        lines += [
+            "",
+            "## Against the oracle (the simulator's own α_true and the true mu_s)",
+            "",
+            "Duration / the oracle's, and mean displacement [mm]; the oracle's row is its own duration [s].",
+            "",
+            header,
+            rule,
+        ]
+        for method, label in METHOD_LABELS.items():
+            row = []
+            for c in configurations:
+                cell = oracle.get(c.name, {}).get(method)
+                if cell is None:
+                    row.append("–")
+                    continue
+                first = f"{cell['duration_s']:.3f} s" if method == ORACLE else f"×{cell['duration_ratio']:.3f}"
+                fell = f", {cell['falls']} fell" if cell["falls"] else ""
+                row.append(f"{first}, {cell['displacement_mm']:.2f} mm{fell}")
+            lines.append(f"| {label} | " + " | ".join(row) + " |")
     cpus = (results.get("machine") or {}).get("cpus")
     lines += [
         "",

@@ -1,11 +1,14 @@
 """trainer_node: logs every slip event durably and trains friction models on request.
 
-Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history
-brings the events published while this node was down) and appends each event to a JSON-lines
-log, fsynced per event; an event the log already holds (tray_transport.learning.event_log.slip_identity)
-is not appended again, so a restart never logs one twice. An event that cannot be trained on
-(tray_transport.learning.event_log.check_slip: NaN, no acceleration, an object name or material over
-MAX_NAME_LENGTH characters, ...) is refused with a rate-limited warning.
+Subscribes slip_events (SlipEvent, reliable, transient local: the slip detector's history brings the
+events published while this node was down) and appends each event to a JSON-lines log, with the
+specific force at the tray origin split along the tray's normal and across it (from the event's tray
+acceleration and joint state: a slip heard on a tilted tray is trained on 1 - (mu_s s - ||t||) / (mu_s
+g), learning.event_log.demand_ratio, not on ||a|| / (mu_s g)), fsynced per event; an event the log already holds
+(tray_transport.learning.event_log.slip_identity) is not appended again, so a restart never logs one
+twice. An event that cannot be trained on (tray_transport.learning.event_log.check_slip: NaN, no
+acceleration, an object name or material over MAX_NAME_LENGTH characters, ...) is refused with a
+rate-limited warning.
 
 A full or read-only disk does not stop the node: an append that fails is undone (no torn line)
 and the event waits, in arrival order, in a queue in memory (at most `max_pending_events`;
@@ -16,11 +19,15 @@ The events waiting are lost if the node dies, unless the detector's history stil
 
 train_friction_model (TrainFrictionModel) selects logged events, fits alpha(|v|)
 (tray_transport.learning.alpha_model), checks the fit (alpha_model.check_fit: finite weights, validation RMSE
-finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), saves the weights
-atomically and publishes a FrictionModel on friction_model (reliable, transient local), which
-the planner takes without a restart. Degenerate data, a failed fit or a model that cannot be
-saved (full disk) is refused with the reason and the previous model stays in force. At start
-the latest saved version of every model that passes the same check is published again.
+finite and <= `max_validation_rmse`, alpha(v) finite and in (0, 1]), makes it safe
+(tray_transport.learning.safe_alpha: non-increasing, below the heard slips, conservative beyond the
+fastest of them as `safe_extrapolation` says; refused if it claims more friction than the events
+allow), saves the weights with the safe curve atomically and publishes a FrictionModel on
+friction_model (reliable, transient local) whose curve, and what the planner loads from the
+weights file, is the safe alpha; the planner takes it without a restart. Degenerate data, a
+failed fit or a model that cannot be saved (full disk) is refused with the reason and the
+previous model stays in force. At start the latest saved version of every model that passes the
+same check is published again (a model saved before the safe alpha existed: its MLP).
 
 Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/slip_events,
 /cell1/friction_model, /cell1/train_friction_model); /diagnostics is global, by ROS convention.
@@ -62,14 +69,25 @@ from tray_transport.learning.alpha_model import (
     load_alpha,
     train_alpha,
 )
-from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, slip_identity
-from tray_transport.physics.friction import STANDARD_GRAVITY
+from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, demand_ratio, slip_identity
+from tray_transport.learning.safe_alpha import (
+    EXTRAPOLATIONS,
+    SPEED_LIMIT,
+    SafeAlphaSettings,
+    TooFewOnsets,
+    UnsafeModel,
+    with_safe_alpha,
+)
+from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.friction import SIM_TRUTH_NAME, STANDARD_GRAVITY
+from tray_transport.physics.tray_motion import specific_force_split
 from tray_transport.ros.conversions import time_to_nanoseconds
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
 
-RESERVED_NAMES = ("none", "coulomb", "learned")
+MAX_EVIDENCE_ALPHA = 1.1  # a slip's alpha above this (more friction than Coulomb's) is left out of training
+RESERVED_NAMES = ("none", "coulomb", "learned", SIM_TRUTH_NAME)  # SIM_TRUTH_NAME: the simulator's own law
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
 _MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
 
@@ -88,6 +106,19 @@ class TrainerSettings:
     seed: int = setting(0, "Training seed (split, initialisation, dropout)", low=0, high=2**31 - 1)
     max_validation_rmse: float = setting(
         MAX_VALIDATION_RMSE, "No model validating worse (RMSE of alpha) is published", low=0.0, high=1.0
+    )
+    safe_extrapolation: str = setting(
+        SPEED_LIMIT,
+        "What the published alpha does beyond the fastest heard slip: 'speed_limit' (falls to its floor over "
+        "safe_speed_margin, so the planner stays within the trained speeds plus that margin) or 'power' (a "
+        "falling power-law lower confidence bound)",
+    )
+    safe_speed_margin: float = setting(
+        0.1,
+        "speed_limit: how far beyond the trained speeds the published alpha falls to its floor",
+        unit="m/s",
+        low=0.01,
+        high=2.0,
     )
     max_pending_events: int = setting(
         10000, "Slip events held in memory while the log cannot be written; more are dropped", low=1, high=10_000_000
@@ -109,6 +140,16 @@ class TrainerSettings:
         read_only=f"{FIXED_AT_START} (the timer is made)",
     )
 
+    def __post_init__(self):
+        if self.safe_extrapolation not in EXTRAPOLATIONS:
+            raise ValueError(f"safe_extrapolation must be one of {EXTRAPOLATIONS}, got {self.safe_extrapolation!r}")
+
+    def safe_alpha(self) -> SafeAlphaSettings:
+        """How the published alpha is made safe (learning.safe_alpha)."""
+        return SafeAlphaSettings(
+            extrapolation=self.safe_extrapolation, speed_margin=self.safe_speed_margin, min_onsets=self.min_samples
+        )
+
 
 class TrainerNode(Node):
     def __init__(self):
@@ -119,6 +160,7 @@ class TrainerNode(Node):
         self.log_path = data_dir / "slip_events.jsonl"
         self.models_dir = data_dir / "models"
         self.log = SlipLog(self.log_path)
+        self._robot = TrayRobot()  # the tray's normal at an event's joint state
         events, torn = SlipLog.read(self.log_path)
         # What the log holds or will hold (the events waiting in _pending): the detector's
         # transient-local history sends a restarted trainer every event it still keeps, logged or
@@ -168,6 +210,7 @@ class TrainerNode(Node):
             acceleration=msg.acceleration,
             alpha=msg.alpha,
             score=msg.score,
+            **self._specific_force(msg),
         )
         try:
             check_slip(event)
@@ -199,6 +242,21 @@ class TrainerNode(Node):
         self._known.add(identity)
         if not self._write_error:  # while the log fails, the retry timer tries it, not each event
             self._write_pending()
+
+    def _specific_force(self, msg: SlipEvent) -> dict[str, float | None]:
+        """normal_force and tangential_force (m/s^2) of the event's tray acceleration (`base`) at its joint
+        state, the tray's normal from the arm's kinematics; None where the event has no usable joint state."""
+        names, positions = list(msg.joint_state.name), list(msg.joint_state.position)
+        missing: dict[str, float | None] = {"normal_force": None, "tangential_force": None}
+        if len(names) != len(positions) or not set(self._robot.joint_names) <= set(names):
+            return missing
+        q = np.array([positions[names.index(name)] for name in self._robot.joint_names], dtype=float)
+        a = msg.tray_linear_acceleration
+        acceleration = np.array([a.x, a.y, a.z], dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(acceleration))):
+            return missing
+        normal, tangential = specific_force_split(self._robot.tray_normal(q, "base"), acceleration, STANDARD_GRAVITY)
+        return {"normal_force": normal, "tangential_force": tangential}
 
     def _write_pending(self) -> None:
         """Append the waiting events, oldest first, until one fails (it stays first in line)."""
@@ -254,7 +312,7 @@ class TrainerNode(Node):
         saved: dict[str, list[tuple[int, Path]]] = {}
         for path in self.models_dir.glob("*.pt"):
             match = _VERSIONED.match(path.name)
-            if match:
+            if match and match["name"] not in RESERVED_NAMES:  # a file dropped under a reserved name is no model
                 saved.setdefault(match["name"], []).append((int(match["version"]), path))
         return {name: sorted(items) for name, items in saved.items()}
 
@@ -312,8 +370,13 @@ class TrainerNode(Node):
             and (not request.object_name or e.object_name == request.object_name)
             and e.stamp_ns >= since
         ]
+        alphas = np.array([demand_ratio(e, request.mu_s, STANDARD_GRAVITY) for e in chosen])
+        # alpha_true <= alpha is all a slip proves; above MAX_EVIDENCE_ALPHA (more than Coulomb's friction,
+        # beyond a tilt-measured mu_s's error) it proves nothing, and one such value ruins a least-squares fit.
+        informative = alphas <= MAX_EVIDENCE_ALPHA
+        vacuous = int(np.sum(~informative))
+        chosen, alphas = [e for e, keep in zip(chosen, informative) if keep], alphas[informative]
         speeds = np.array([e.speed for e in chosen])
-        alphas = np.array([e.acceleration / (request.mu_s * STANDARD_GRAVITY) for e in chosen])
         previous = self._saved().get(request.name, [])
         version = previous[-1][0] + 1 if previous else 1
         try:
@@ -324,7 +387,8 @@ class TrainerNode(Node):
                 material=request.material,
                 mu_s=request.mu_s,
                 version=version,
-                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}",
+                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}"
+                + (f" ({vacuous} with alpha above {MAX_EVIDENCE_ALPHA} left out)" if vacuous else ""),
                 seed=settings.seed,
                 epochs=settings.epochs,
                 min_samples=settings.min_samples,
@@ -338,6 +402,10 @@ class TrainerNode(Node):
                 f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
             )
         try:
+            trained, safe = with_safe_alpha(trained, speeds, alphas, settings.safe_alpha())
+        except (TooFewOnsets, UnsafeModel) as error:
+            return refuse(f"the model is not published: {error} (its safe alpha, from {len(chosen)} events)")
+        try:
             path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
         except OSError as error:
             return refuse(f"cannot save the model: {error}")
@@ -347,7 +415,8 @@ class TrainerNode(Node):
         response.message = (
             f"model '{request.name}' v{version} from {len(chosen)} events: validation RMSE "
             f"{trained.info.validation_rmse:.4f}, "
-            f"alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}"
+            f"alpha {min(response.model.alphas):.3f}-{max(response.model.alphas):.3f}, safe alpha trained to "
+            f"{safe.speed_range[1]:.2f} m/s ({settings.safe_extrapolation} beyond)"
         )
         self.get_logger().info(response.message)
         return response
