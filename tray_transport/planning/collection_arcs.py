@@ -9,6 +9,7 @@ brought alpha_true(v) below level, at the tray speeds transports reach (a lower 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import level_tray_pose
@@ -22,7 +23,7 @@ class ArcNotPlanned(RuntimeError):
 
 
 def constant_alpha_arc(
-    planner: TransportPlanner, q_start: np.ndarray, goal_position, reference: TransportedObject
+    planner: TransportPlanner, q_start: np.ndarray, goal_position: ArrayLike, reference: TransportedObject
 ) -> JointTrajectoryData:
     """The planner's fastest transport from the arm at rest at q_start (rad) to the level tray at
     goal_position (m, `base`) with `reference` on the tray under Coulomb friction (give it mu_s * level:
