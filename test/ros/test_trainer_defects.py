@@ -216,9 +216,10 @@ def test_a_read_only_disk_at_start_and_later_keeps_the_trainer_up_and_loses_no_e
 
 
 def test_a_model_that_does_not_validate_is_never_published(ros_node, publisher, tmp_path):
-    """mu_s 1e-300 makes every alpha ~1e299: the fit's validation RMSE is inf, the training is
-    refused and nothing is saved or published; a normal training still is. A saved model that
-    fails the check (written by older code) is not republished at start: the version before is."""
+    """mu_s 1e-300 makes every alpha ~1e299: no slip is left to fit (each claims more friction than
+    Coulomb's), the training is refused and nothing is saved or published; a normal training still is.
+    A saved model that fails the check (written by older code) is not republished at start: the version
+    before is."""
     data = tmp_path / "data"
     latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     models = Topic(ros_node, FrictionModelMsg, "/friction_model", latched)
@@ -229,8 +230,9 @@ def test_a_model_that_does_not_validate_is_never_published(ros_node, publisher, 
             publisher.publish(event)
         wait_until(lambda: len(SlipLog.read(data / LOG)[0]) == 12, 30, "events not logged")
         refused = train(ros_node, mu_s=1e-300)
-        assert not refused.success and "not published" in refused.message, refused.message
-        assert "validation RMSE" in refused.message and list((data / "models").iterdir()) == []
+        # every alpha ~1e299 claims more friction than Coulomb's: left out, nothing left to fit
+        assert not refused.success and "12 more with alpha above 1.1 left out" in refused.message, refused.message
+        assert list((data / "models").iterdir()) == []
         trained = train(ros_node)
         assert trained.success and trained.model.version == 1, trained.message
         assert 0.0 <= trained.model.validation_error <= MAX_VALIDATION_RMSE

@@ -394,7 +394,8 @@ class TrainerNode(Node):
                 min_samples=settings.min_samples,
             )
         except DegenerateData as error:
-            return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events)")
+            left_out = f", {vacuous} more with alpha above {MAX_EVIDENCE_ALPHA} left out" if vacuous else ""
+            return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events{left_out})")
         try:
             check_fit(trained, settings.max_validation_rmse)
         except UnfitModel as error:
