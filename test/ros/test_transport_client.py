@@ -44,6 +44,18 @@ def client(cell):  # noqa: F811
         yield client
 
 
+def at_rest(driver, settle=0.3):
+    """Wait until the states received cover `settle` s of an arm at rest (the test's node may lag the driver)."""
+    deadline = time.monotonic() + DEADLINE
+    while time.monotonic() < deadline:
+        latest_ns = driver.record.latest()[0]
+        stamps, _, velocities = driver.record.between(latest_ns - int(settle * 1e9), latest_ns)
+        if len(stamps) > 10 and not np.any(velocities):
+            return
+        time.sleep(0.05)
+    pytest.fail("the arm did not come to rest")
+
+
 def wait_complete(client):
     deadline = time.monotonic() + DEADLINE
     while not client.is_task_complete():
@@ -56,10 +68,10 @@ def test_plan_then_execute_runs_the_plan_to_its_end(client, driver):
     target = GOAL if np.linalg.norm(here - np.array(START)) < 1e-2 else START
     plan = client.plan(goal=target, start=tuple(here), objects=[cube_object()], duration=1.5)
     assert plan.success, plan.message
-    assert client.execute(plan)
+    assert client.execute(plan, start_in=2.0)
     assert wait_complete(client) is TaskResult.SUCCEEDED
     assert client.result.error_code == 0
-    time.sleep(0.2)
+    at_rest(driver)
     np.testing.assert_allclose(driver.wait_for_joint_state(), trajectory_from_msg(plan.trajectory).positions[-1])
 
 
@@ -70,15 +82,12 @@ def test_a_rejected_execution_is_reported_and_cancel_stops_a_running_one(client,
     assert client.is_task_complete() and client.get_result() is TaskResult.UNKNOWN
 
     slow = minimum_jerk(UR_JOINT_NAMES, q0, q0 + [0.8, 0, 0, 0, 0, 0.8], 3.0)
-    assert client.execute(slow, start_in=0.5)
-    time.sleep(1.8)
+    assert client.execute(slow, start_in=2.0)
+    time.sleep(3.3)
     assert client.get_feedback() is not None
     client.cancel_task()
     assert wait_complete(client) is TaskResult.CANCELED
-    time.sleep(0.3)
-    latest_ns = driver.record.latest()[0]
-    velocities = driver.record.between(latest_ns - int(0.1e9), latest_ns)[2]
-    np.testing.assert_array_equal(velocities, 0.0)
+    at_rest(driver)
     moved = np.abs(driver.wait_for_joint_state() - q0)[[0, 5]]
     assert np.all(moved > 0.05) and np.all(moved < 0.75), moved
 
@@ -86,11 +95,11 @@ def test_a_rejected_execution_is_reported_and_cancel_stops_a_running_one(client,
 def test_the_blocking_client_raises_for_a_rejected_trajectory(driver):
     blocking = FollowJointTrajectoryClient(driver.node)
     q0 = driver.wait_for_joint_state()
-    start_ns = driver.node.get_clock().now().nanoseconds + int(0.5e9)
+    start_ns = driver.node.get_clock().now().nanoseconds + int(2e9)  # ahead enough for a loaded machine
     too_fast = trajectory_to_msg(minimum_jerk(UR_JOINT_NAMES, q0, q0 + 3.0, 0.5), nanoseconds_to_time(start_ns))
     with pytest.raises(ExecutionRefused, match="rejected"):
         blocking.execute(too_fast)
-    start_ns = driver.node.get_clock().now().nanoseconds + int(0.5e9)
+    start_ns = driver.node.get_clock().now().nanoseconds + int(2e9)
     back = trajectory_to_msg(minimum_jerk(UR_JOINT_NAMES, q0, q0 - 0.1, 0.6), nanoseconds_to_time(start_ns))
     execution = blocking.execute(back)
     assert execution.succeeded and execution.error_code == 0
