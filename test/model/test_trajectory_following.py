@@ -126,3 +126,14 @@ def test_a_stop_from_cruise_takes_the_closed_form_time():
     assert stop.duration == pytest.approx(v0 / a_max + a_max / j_max, abs=2e-4)
     # Distance: v0 T / 2 by the symmetry of the deceleration profile.
     assert stop.positions[-1, 0] == pytest.approx(v0 * (v0 / a_max + a_max / j_max) / 2, abs=1e-6)
+
+
+def test_a_stop_from_hard_acceleration_stays_inside_the_velocity_limit():
+    # 2.9 rad/s and still accelerating at 40 rad/s^2: at 200 rad/s^3 the speed would grow by 4 rad/s before
+    # the acceleration is gone; the jerk is raised so the stop stays under the 3.14 rad/s limit.
+    stop = smooth_stop(("x",), [0.0], [2.9], [40.0], 10.0, 200.0, velocity_limit=[3.14])
+    t = np.linspace(0.0, stop.duration, 4000)
+    _, qd, _ = sample(stop, t)
+    assert np.abs(qd).max() <= 3.14
+    np.testing.assert_array_equal(stop.velocities[-1], 0.0)
+    assert smooth_stop(("x",), [0.0], [2.9], [40.0], 10.0, 200.0).velocities.max() > 3.14  # without: over

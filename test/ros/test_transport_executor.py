@@ -51,7 +51,7 @@ def cell(tmp_path_factory):
     planner.wait_for_line("serving /plan_transport", timeout=60)
     executor.wait_for_line("transport executor up", timeout=60)
     yield driver, planner, executor
-    print("\n".join(executor.lines[-80:]))  # shown with a failure
+    print("\n".join(executor.lines[-40:] + driver.lines[-20:]))  # shown with a failure
     for process in (executor, planner, driver):
         assert process.stop() == 0, "a node did not exit cleanly on SIGINT"
 
@@ -118,6 +118,18 @@ def tray_position(client) -> np.ndarray:
     return TrayRobot().tray_pose(client.wait_for_joint_state(), "base")[:3, 3]
 
 
+def at_rest(client, settle=0.3):
+    """Wait until the states received cover `settle` s of an arm at rest (the test's node may lag the driver)."""
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        latest_ns = client.record.latest()[0]
+        stamps, _, velocities = client.record.between(latest_ns - int(settle * 1e9), latest_ns)
+        if len(stamps) > 10 and not np.any(velocities):
+            return
+        time.sleep(0.05)
+    pytest.fail("the arm did not come to rest")
+
+
 def slip_at(onset_ns: int, name: str) -> SlipEvent:
     event = SlipEvent(object_name=name, material="PLA", mu_s=0.21)
     event.header.stamp = event.onset_time = nanoseconds_to_time(onset_ns)
@@ -148,7 +160,7 @@ def test_a_transport_is_planned_executed_and_reported_with_the_slips_of_its_wind
     assert outcome.friction_model_name == "coulomb" and outcome.friction_model_version == 0
     # The arm is where the trajectory it reports ends, at rest.
     plan = trajectory_from_msg(outcome.trajectory)
-    time.sleep(0.3)
+    at_rest(client)
     np.testing.assert_allclose(client.wait_for_joint_state(), plan.positions[-1], atol=1e-9)
     np.testing.assert_allclose(tray_position(client), GOAL, atol=1e-3)
     # The slips: the one inside the window, not the one before it.
@@ -236,10 +248,7 @@ def test_cancel_while_executing_stops_the_arm_short_of_the_goal(client, action):
     assert answer.status == GoalStatus.STATUS_CANCELED, answer.result.message
     assert answer.result.outcome == Outcome.OUTCOME_CANCELED
     assert "while executing" in answer.result.message and "stopped smoothly" in answer.result.message
-    time.sleep(0.5)
-    latest_ns = client.record.latest()[0]
-    _, _, velocities = client.record.between(latest_ns - int(0.2e9), latest_ns)
-    np.testing.assert_array_equal(velocities, 0.0)
+    at_rest(client)
     position = tray_position(client)
     assert np.linalg.norm(position - np.array(target)) > 0.05, "the arm reached the goal: not stopped"
     assert np.linalg.norm(position - here) > 0.01, "the arm never moved"

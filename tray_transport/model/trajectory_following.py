@@ -204,6 +204,7 @@ def smooth_stop(
     max_acceleration: ArrayLike,
     max_jerk: ArrayLike,
     period: float = CONTROL_PERIOD,
+    velocity_limit: ArrayLike | None = None,
 ) -> JointTrajectoryData:
     """The motion from (position, velocity, acceleration) to rest, time-optimal under the bounds (Ruckig).
 
@@ -217,7 +218,14 @@ def smooth_stop(
     q, qd, qdd = (np.asarray(x, dtype=float) for x in (position, velocity, acceleration))
     n = len(q)
     a_max = np.maximum(np.broadcast_to(np.asarray(max_acceleration, dtype=float), (n,)), np.abs(qdd))
-    j_max = np.broadcast_to(np.asarray(max_jerk, dtype=float), (n,))
+    j_max = np.broadcast_to(np.asarray(max_jerk, dtype=float), (n,)).copy()
+    if velocity_limit is not None:
+        # A joint still accelerating away from rest keeps speeding up while its acceleration is brought to 0:
+        # by a0^2 / (2 j). The jerk is raised where that would pass the velocity limit (kept 10 % inside it).
+        v_max = np.broadcast_to(np.asarray(velocity_limit, dtype=float), (n,))
+        speeding_up = qd * qdd > 0.0
+        room = np.maximum(0.9 * v_max - np.abs(qd), 1e-3 * v_max)
+        j_max = np.where(speeding_up, np.maximum(j_max, qdd**2 / (2.0 * room)), j_max)
     params = ruckig.InputParameter(n)
     params.control_interface = ruckig.ControlInterface.Velocity
     params.current_position, params.current_velocity, params.current_acceleration = (
@@ -226,7 +234,7 @@ def smooth_stop(
         qdd.tolist(),
     )
     params.target_velocity, params.target_acceleration = [0.0] * n, [0.0] * n
-    params.max_velocity = (np.abs(qd) + 1.0).tolist()  # not binding: a stop only slows down
+    params.max_velocity = (np.abs(qd) + np.abs(qdd) ** 2 / (2.0 * j_max) + 1.0).tolist()  # not binding
     params.max_acceleration, params.max_jerk = a_max.tolist(), j_max.tolist()
     trajectory = ruckig.Trajectory(n)
     result = ruckig.Ruckig(n).calculate(params, trajectory)
@@ -271,17 +279,22 @@ def check_not_over(stamp: float, duration: float, now: float) -> None:
         )
 
 
-def _with_switching_times(grid: np.ndarray, trajectory, duration: float) -> np.ndarray:
-    """`grid` (s) with the instants where a joint's jerk switches added (grid points closer than 10 us dropped)."""
+def _with_switching_times(grid: np.ndarray, trajectory, duration: float, gap: float = 1e-4) -> np.ndarray:
+    """`grid` (s) with the instants where a joint's jerk switches added; instants closer than `gap` (s) to one
+    kept before them are dropped (the joints' synchronised profiles switch at nearly equal times: a segment of
+    nanoseconds would make the interpolation's polynomials blow up), the first and last kept."""
     switches = []
     for profile in trajectory.profiles[0]:
         brake = profile.brake.duration
         switches += list(np.cumsum(profile.brake.t)) if brake > 0 else []
         switches += list(brake + np.cumsum(profile.t))
-    switches = np.array([t for t in switches if 1e-5 < t < duration - 1e-5])
-    if len(switches):
-        near = np.min(np.abs(grid[:, None] - switches[None, :]), axis=1) < 1e-5
-        keep = ~near
-        keep[0] = True
-        grid = np.sort(np.concatenate([grid[keep], np.unique(switches)]))
-    return grid
+    inner = [t for t in switches if gap < t < grid[-1] - gap]
+    candidates = sorted(set(float(t) for t in grid[1:-1]) | set(inner))
+    kept = [float(grid[0])]
+    for t in candidates:
+        if t - kept[-1] >= gap:
+            kept.append(t)
+    if grid[-1] - kept[-1] < gap:
+        kept.pop()
+    kept.append(float(grid[-1]))
+    return np.array(kept)

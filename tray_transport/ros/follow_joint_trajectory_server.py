@@ -238,13 +238,19 @@ class FollowJointTrajectoryServer:
         for attempt in range(5):
             takeover_s = driver.driver_seconds() + driver.lead_s * (1 + attempt)
             q, qd, qdd = driver.arm.sample_at(takeover_s)
-            stop = smooth_stop(self.joint_names, q, qd, qdd, acceleration, jerk)
+            stop = smooth_stop(
+                self.joint_names, q, qd, qdd, acceleration, jerk, velocity_limit=driver.arm.velocity_limit
+            )
             takeover_ns = driver.seconds_to_ns(takeover_s)
             try:
                 driver.take_over(takeover_ns, stop, driver.now_ns(), owner=owner, check_friction=False)
             except TrajectoryRejected as rejection:
                 if any(late in str(rejection) for late in ("already over", "past", "keep ahead")):
                     continue  # the arm moved on while the stop was computed: from a later state
+                if jerk < 1e4:  # a stop within the driver's limits exists: harder, up to its acceleration limit
+                    driver.get_logger().warn(f"the smooth stop ({why}) was refused ({rejection}): a harder one")
+                    acceleration, jerk = driver.stop_limits(hardest=True)
+                    continue
                 driver.get_logger().error(f"the smooth stop ({why}) was refused: {rejection}")
                 return f"the smooth stop was refused ({rejection})"
             end_s = takeover_s + stop.duration

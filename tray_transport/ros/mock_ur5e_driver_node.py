@@ -531,8 +531,13 @@ class MockUR5eDriver(Node):
         """How far ahead of now a trajectory installed now can take over (s)."""
         return 2 * self._lead_ns * 1e-9
 
-    def stop_limits(self) -> tuple[float, float]:
-        """(acceleration, jerk) bounds of the smooth stop: never above the driver's acceleration limit."""
+    def stop_limits(self, hardest: bool = False) -> tuple[float, float]:
+        """(acceleration, jerk) bounds of the smooth stop: never above the driver's acceleration limit.
+
+        hardest: the driver's acceleration limit, reached in one cycle (a stop the gentle bounds cannot make).
+        """
+        if hardest:
+            return self._acceleration_limit, 1e4
         settings = self.parameters.settings
         return min(settings.stop_acceleration, self._acceleration_limit), settings.stop_jerk
 
