@@ -6,6 +6,7 @@
   ros__parameters:
     audio_topic: audio/contact_mic     # AudioChunk from mic_capture_node
     trajectory_topic: scaled_joint_trajectory_controller/joint_trajectory   # as ur_robot_driver
+    execution_topic: ~/executions       # trajectories sent through the action, announced by their sender
     sample_rate: 44100                  # Hz expected of the microphone
     channels: 0                         # expected channel count (0: any; the first is used)
     recent_audio_s: 9.0                 # s of the newest audio kept for executions registered late, 1-60

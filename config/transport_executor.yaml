@@ -8,6 +8,8 @@
     plan_service: plan_transport
     # The controller's action, as ur_robot_driver (the mock driver serves the same name)
     follow_joint_trajectory_action: scaled_joint_trajectory_controller/follow_joint_trajectory
+    # Each accepted trajectory is announced here, for the slip detector (the action publishes it nowhere)
+    detector_executions_topic: slip_detector/executions
     joint_states_topic: joint_states
     start_lead: 0.5             # s: a trajectory is stamped to start this long after it is sent
     start_position_tolerance: 0.002  # m: the tray's origin from the goal's start pose

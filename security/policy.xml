@@ -100,6 +100,7 @@
             <topic>/mock/contact_mic</topic>
             <topic>/joint_states</topic>
             <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>/slip_detector/executions</topic>
             <topic>/clock</topic>
           </topics>
           <services reply="ALLOW">
@@ -174,6 +175,7 @@
         <profile ns="/" node="transport_executor">
           <topics publish="ALLOW">
             <topic>/tray_objects</topic>
+            <topic>/slip_detector/executions</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
           </topics>
@@ -223,6 +225,7 @@
             <topic>/mock/object_truth</topic>
             <topic>/mock/slip_onsets</topic>
             <topic>/tray_objects</topic>
+            <topic>/slip_detector/executions</topic>
             <topic>/diagnostics</topic>
             <topic>/clock</topic>
             <topic>/rosout</topic>

@@ -4,13 +4,12 @@ For every execution of the grid (tray_transport.data.collection.CollectionGrid, 
 collector puts the tray in the right state (on the mock driver through /mock/set_objects and
 /mock/reset_objects, on a real robot by asking the operator), sends the Ruckig line move (or, for
 the grid's arcs, the planner's transport at a constant friction scale, planned here once per level
-and direction: tray_transport.planning.collection_arcs) as a JointTrajectory on the driver's
-trajectory topic and records, from just before the start to `settle_time` after the end, the
-microphone's AudioChunks, /joint_states and the planned trajectory into a rosbag2 bag of its own
-(`<out>/bags/<id>`, mcap, complete once closed). These moves stay on the trajectory topic, where the
-slip detector learns of an execution (ur_robot_driver's action does not publish there); whether one
-ran is read off the arm's state at its end (ExecutionRefused if not). The unrecorded moves between
-them go through the controller's FollowJointTrajectory action, which answers a refusal.
+and direction: tray_transport.planning.collection_arcs) through the controller's FollowJointTrajectory
+action, which answers a refusal, announces it to the slip detector on `<detector>/executions` (the
+action publishes it nowhere), and records, from just before the start to `settle_time` after the
+end, the microphone's AudioChunks, /joint_states and the trajectory (under the controller's topic
+name) into a rosbag2 bag of its own (`<out>/bags/<id>`, mcap, complete once closed). The moves
+between executions go through the action too.
 A line per execution then goes to `<out>/manifest.jsonl` (fsynced): the setting, what was heard on
 /slip_events and, on the mock, the ground truth.
 
@@ -41,6 +40,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
@@ -65,11 +65,10 @@ from tray_transport.ros.driver_client import (
     set_node_parameters,
     wait_until,
 )
-from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY, ExecutionRefused
+from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
 
 TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"  # names relative: in the node's namespace
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
-ARRIVAL_TOLERANCE = 1e-3  # rad: the arm this close to a line's last point has executed it
 HEARING_GRACE = 2.0  # s the detector may lag the simulation before a slid execution counts as unheard
 
 
@@ -116,6 +115,10 @@ class GridCollector:
         self._audio_arrived = threading.Event()  # the microphone's stream reaches this node
         self._detector_heard: dict[str, str] = {}  # the detector's latest /diagnostics values
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        # Each execution is announced to the detector, which cannot see a FollowJointTrajectory goal.
+        self._announce = (
+            node.create_publisher(JointTrajectory, f"{detector}/executions", reliable) if detector else None
+        )
         # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(
@@ -283,15 +286,13 @@ class GridCollector:
         """An unrecorded, slow move to q_target (rad), if the arm is not there already."""
         self.client.move_to(q_target, REPOSITION_SPEED, start_in=self.grid.start_delay, settle=self.grid.settle_time)
 
-    def _check_arrived(self, execution: GridExecution, trajectory: JointTrajectoryData) -> None:
-        """ExecutionRefused unless the arm is at the line's end: the command topic has no answer, so its state
-        tells whether the driver executed the line (the moves between lines go through the action instead)."""
-        off = float(np.abs(self.client.wait_for_joint_state() - trajectory.positions[-1]).max())
-        if off > ARRIVAL_TOLERANCE:
-            raise ExecutionRefused(
-                f"execution {execution.id} did not run: the arm is {off:.4f} rad from the line's end (see the "
-                "driver's log for why it refused the trajectory)"
-            )
+    def _wait_for_announcement_subscriber(self, timeout: float = 30.0) -> None:
+        """Until the detector listens to the announced executions (discovery may lag its start)."""
+        deadline = time.monotonic() + timeout
+        while self._announce.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"the slip detector does not listen to {self._announce.topic_name}")
+            time.sleep(0.05)
 
     def _line_start(self, execution: GridExecution) -> np.ndarray:
         """Joint positions (rad) of the tray at the start of the execution's line, nearest the arm's."""
@@ -320,13 +321,16 @@ class GridCollector:
             self._hearing = True
         start_ns = self.node.get_clock().now().nanoseconds + int(self.grid.start_delay * 1e9)
         msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
-        self.client.wait_for_trajectory_subscriber()
-        self.client.publish(msg)
+        if self._announce is not None:
+            self._wait_for_announcement_subscriber()
+        goal = self.client.send_goal(msg)  # ExecutionRefused if the controller rejects it
+        if self._announce is not None:
+            self._announce.publish(msg)
         with self._lock:
             recorder.write(self.trajectory_topic, self.node.get_clock().now().nanoseconds, serialize_message(msg))
         end_ns = start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9)
         wait_until(self.node, end_ns)
-        self._check_arrived(execution, trajectory)
+        self.client.wait_for_result(goal)  # ExecutionRefused unless it ran to its end
         with self._lock:
             self._recorder = None
             onsets, truth = list(self._truth_onsets), self._truth

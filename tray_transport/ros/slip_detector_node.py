@@ -1,16 +1,17 @@
 """slip_detector_node: hears the first slip of each execution and publishes it on slip_events.
 
 Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states and the
-trajectories sent to the controller. A trajectory is known by its points
-(tray_transport.hearing.calibration.trajectory_key). During calibration (`~/calibrate`,
-std_srvs/SetBool: true starts, false stops) each object-free execution's audio is stored under
-`data_dir` as soon as it ends, and stopping builds each trajectory's noise reference from them
-(tray_transport.hearing.calibration.ReferenceStore: a calibration interrupted by a crash goes on
-where it stopped). When a calibrated trajectory runs, its bins are scored causally
-(tray_transport.hearing.onset.StreamingOnset); the first onset before the planned peak speed
-becomes a SlipEvent: header stamp = the nearest joint_states stamp, that joint state, the
-planned tray velocity and acceleration at the onset (base frame), the score, and
-alpha = |a| / (mu_s g) for the configured object.
+trajectories sent to the controller: on its topic, or announced on `~/executions` by whoever
+sends them through its FollowJointTrajectory action (the transport executor, the collector). A
+trajectory is known by its points (tray_transport.hearing.calibration.trajectory_key). During
+calibration (`~/calibrate`, std_srvs/SetBool: true starts, false stops) each object-free
+execution's audio is stored under `data_dir` as soon as it ends, and stopping builds each
+trajectory's noise reference from them (tray_transport.hearing.calibration.ReferenceStore: a
+calibration interrupted by a crash goes on where it stopped). When a calibrated trajectory runs,
+its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the first onset
+before the planned peak speed becomes a SlipEvent: header stamp = the nearest joint_states
+stamp, that joint state, the planned tray velocity and acceleration at the onset (base frame),
+the score, and alpha = |a| / (mu_s g) for the configured object.
 slip_events is reliable and transient local: the last `slip_event_history` events are kept
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
@@ -138,6 +139,12 @@ class SlipDetectorSettings:
         "Executed trajectories, as ur_robot_driver's controller takes them (relative: in the node's namespace)",
         read_only=f"{AT_START} (the subscription is made)",
     )
+    execution_topic: str = setting(
+        "~/executions",
+        "Trajectories sent through the controller's FollowJointTrajectory action, announced here by their sender "
+        "(the action publishes them nowhere); listened to as those on trajectory_topic",
+        read_only=f"{AT_START} (the subscription is made)",
+    )
     # The object on the tray may change between executions: these three can be set at run time.
     object_name: str = setting("object", "Name of the object on the tray (for SlipEvent)")
     material: str = setting("", "Its material")
@@ -263,6 +270,7 @@ class SlipDetectorNode(Node):
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
         )
         self.create_subscription(JointTrajectory, settings.trajectory_topic, self._on_trajectory, reliable)
+        self.create_subscription(JointTrajectory, settings.execution_topic, self._on_trajectory, reliable)
         self.create_service(SetBool, "~/calibrate", self._on_calibrate)
         # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)

@@ -42,6 +42,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.action import ExecuteTransport
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent, TrayObjects
@@ -87,6 +88,11 @@ class TransportExecutorSettings:
         "scaled_joint_trajectory_controller/follow_joint_trajectory",
         "The controller's FollowJointTrajectory action, as ur_robot_driver (relative)",
         read_only=f"{AT_START} (the client is made)",
+    )
+    detector_executions_topic: str = setting(
+        "slip_detector/executions",
+        "Where each accepted trajectory is announced to the slip detector (the action publishes it nowhere)",
+        read_only=f"{AT_START} (the publisher is made)",
     )
     joint_states_topic: str = setting(
         "joint_states", "Joint state topic (relative)", read_only=f"{AT_START} (the subscription is made)"
@@ -169,6 +175,11 @@ class TransportExecutor(Node):
             TrayObjects,
             "tray_objects",
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        )
+        self._executions_pub = self.create_publisher(
+            JointTrajectory,
+            settings.detector_executions_topic,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
         clients = ReentrantCallbackGroup()
         self._planner = self.create_client(PlanTransport, settings.plan_service, callback_group=clients)
@@ -367,6 +378,7 @@ class TransportExecutor(Node):
                 "the controller rejected the trajectory (its log says why: 'goal rejected (<code>): ...'); "
                 "nothing moved",
             )
+        self._executions_pub.publish(trajectory)  # the detector listens to it as to the controller's topic
         answer = handle.get_result_async()
         cancel_sent = False
         window_end_ns = end_ns + int(settings.slip_latency * 1e9)
