@@ -73,6 +73,8 @@ from tray_transport.ros.runner import run_node
 
 AT_START = FIXED_AT_START
 
+JOINT_STATE_WAIT = 5.0  # s a goal waits for a recent joint state before it is refused as START_MISMATCH
+
 
 @dataclasses.dataclass
 class TransportExecutorSettings:
@@ -423,6 +425,10 @@ class TransportExecutor(Node):
 
     def _start_mismatch(self, start_pose, start_frame) -> str | None:
         state = self._joint_state()
+        deadline = time.monotonic() + JOINT_STATE_WAIT
+        while state is None and time.monotonic() < deadline:  # just started, or a state delayed by load
+            time.sleep(0.02)
+            state = self._joint_state()
         if state is None:
             return (
                 f"no recent {self.resolve_topic_name(self.parameters.settings.joint_states_topic)}: is the driver up?"
