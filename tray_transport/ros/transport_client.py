@@ -40,6 +40,7 @@ from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.action import ExecuteTransport
 from tray_transport_interfaces.srv import PlanTransport
@@ -57,6 +58,7 @@ from tray_transport.ros.conversions import (
 FOLLOW_JOINT_TRAJECTORY = "scaled_joint_trajectory_controller/follow_joint_trajectory"
 EXECUTE_TRANSPORT = "execute_transport"
 PLAN_TRANSPORT = "plan_transport"
+DETECTOR_EXECUTIONS = "slip_detector/executions"  # where an execution is announced to the slip detector
 
 
 class TaskResult(enum.Enum):
@@ -167,6 +169,10 @@ class TransportClient:
         self._planner = self.node.create_client(PlanTransport, PLAN_TRANSPORT)
         self._transport = ThreadSafeActionClient(self.node, ExecuteTransport, EXECUTE_TRANSPORT)
         self._controller = ThreadSafeActionClient(self.node, FollowJointTrajectory, FOLLOW_JOINT_TRAJECTORY)
+        # The action publishes a goal's trajectory nowhere: an accepted one is announced to the slip detector.
+        self._announce = self.node.create_publisher(
+            JointTrajectory, DETECTOR_EXECUTIONS, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self._lock = threading.Lock()
         self._handle = None  # the latest task's goal handle
         self._result_future = None
@@ -201,7 +207,10 @@ class TransportClient:
             trajectory = trajectory.trajectory
         msg = trajectory_to_msg(trajectory) if isinstance(trajectory, JointTrajectoryData) else trajectory
         msg.header.stamp = nanoseconds_to_time(self.node.get_clock().now().nanoseconds + int(start_in * 1e9))
-        return self._send(self._controller, FollowJointTrajectory.Goal(trajectory=msg))
+        accepted = self._send(self._controller, FollowJointTrajectory.Goal(trajectory=msg))
+        if accepted:
+            self._announce.publish(msg)
+        return accepted
 
     def transport(
         self,
