@@ -22,6 +22,10 @@ from pathlib import Path
 
 from tray_transport.resources import CONFIG_DIR
 
+# s for a node to say it is up: on a 2-core machine at load 10 its imports alone (scipy, torch, pinocchio)
+# can take over 60 s.
+NODE_START_TIMEOUT = 180.0
+
 
 def module_command(module: str, *args: str) -> list[str]:
     """`python -m module args...` with this interpreter."""
@@ -67,9 +71,10 @@ class NodeProcesses:
         ready: str,
         params_file: str | None = None,
         parameters: dict | None = None,
-        timeout: float = 60.0,
+        timeout: float = NODE_START_TIMEOUT,
     ) -> subprocess.Popen:
-        """Start `module` as node `name`; returns once a log line matches `ready` (RuntimeError if not)."""
+        """Start `module` as node `name`; returns once a log line matches `ready` within `timeout` s
+        (RuntimeError if not)."""
         log_path = self.log_dir / f"{name}.log"
         with open(log_path, "a", encoding="utf-8") as log:
             process = subprocess.Popen(
