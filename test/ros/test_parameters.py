@@ -168,4 +168,9 @@ def test_what_the_issue_asks_to_be_settable_is_and_the_safety_switches_are_not()
     driver = {s.name: s for s in specs(mock_ur5e_driver_node.DriverSettings)}
     for name in ("check_joint_limits", "acceleration_limit", "reject_friction_violations", "friction_tolerance"):
         assert driver[name].read_only == mock_ur5e_driver_node.SAFETY, name
-    assert [n for n, s in driver.items() if not s.read_only] == ["fast_mode_steps_per_tick"]
+    # Settable: the simulation's own knobs (a push on the measured joints for tolerance tests, the fast mode's
+    # pace), never a check of what the arm may do.
+    assert sorted(n for n, s in driver.items() if not s.read_only) == [
+        "fast_mode_steps_per_tick",
+        "position_disturbance",
+    ]
