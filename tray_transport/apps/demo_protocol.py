@@ -446,6 +446,19 @@ def _plot(configurations, table, out_dir: Path) -> None:
         plt.close(figure)
 
 
+def method_bar(axis, position: float, height: float, width: float, colour, hatched: bool) -> None:
+    """One method's bar of a configuration; hatched where some of its objects fell off."""
+    axis.bar(
+        position,
+        height,
+        width,
+        color=colour,
+        hatch="///" if hatched else None,
+        edgecolor="white" if hatched else None,
+        linewidth=0,
+    )
+
+
 def plot_figures(configurations, table) -> dict:
     """{'displacement', 'durations'}: matplotlib Figures of every method per configuration (summarise's
     table), the paper's values as black ticks.
@@ -525,15 +538,7 @@ def plot_figures(configurations, table) -> dict:
                 )
                 continue
             hatched = cell["falls"] > 0
-            axis.bar(
-                position,
-                cell["mean_displacement_on_tray_mm"],
-                width,
-                color=colours[method],
-                hatch="///" if hatched else None,
-                edgecolor="white" if hatched else None,
-                linewidth=0,
-            )
+            method_bar(axis, position, cell["mean_displacement_on_tray_mm"], width, colours[method], hatched)
             if hatched:
                 axis.text(
                     position,
@@ -583,16 +588,7 @@ def plot_figures(configurations, table) -> dict:
             cell = cells[(configuration.name, method)]
             if cell is None:
                 continue
-            hatched = cell["falls"] > 0
-            axis.bar(
-                position,
-                cell["duration_s"],
-                width,
-                color=colours[method],
-                hatch="///" if hatched else None,
-                edgecolor="white" if hatched else None,
-                linewidth=0,
-            )
+            method_bar(axis, position, cell["duration_s"], width, colours[method], cell["falls"] > 0)
         axis.scatter(positions, numeric(paper_values("paper_duration_s", method)), **paper_tick)
     axis.set_ylim(0, 1.1 * axis.get_ylim()[1])
     finish(
