@@ -15,6 +15,8 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 SLIP_EVENTS_TOPIC = "slip_events"  # relative: resolved in the node's namespace
+# The slip detector's `~/executions`, where a trajectory sent through the controller's action is announced.
+DETECTOR_EXECUTIONS_TOPIC = "slip_detector/executions"
 DEFAULT_SLIP_EVENT_HISTORY = 1000  # events kept for late joiners: days of executions at one slip each
 
 

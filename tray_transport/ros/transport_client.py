@@ -54,11 +54,11 @@ from tray_transport.ros.conversions import (
     trajectory_to_msg,
     transport_object_to_msg,
 )
+from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC
 
 FOLLOW_JOINT_TRAJECTORY = "scaled_joint_trajectory_controller/follow_joint_trajectory"
 EXECUTE_TRANSPORT = "execute_transport"
 PLAN_TRANSPORT = "plan_transport"
-DETECTOR_EXECUTIONS = "slip_detector/executions"  # where an execution is announced to the slip detector
 
 
 class TaskResult(enum.Enum):
@@ -171,7 +171,7 @@ class TransportClient:
         self._controller = ThreadSafeActionClient(self.node, FollowJointTrajectory, FOLLOW_JOINT_TRAJECTORY)
         # The action publishes a goal's trajectory nowhere: an accepted one is announced to the slip detector.
         self._announce = self.node.create_publisher(
-            JointTrajectory, DETECTOR_EXECUTIONS, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            JointTrajectory, DETECTOR_EXECUTIONS_TOPIC, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         )
         self._lock = threading.Lock()
         self._handle = None  # the latest task's goal handle

@@ -92,7 +92,7 @@ class TransportExecutorSettings:
         read_only=f"{AT_START} (the client is made)",
     )
     detector_executions_topic: str = setting(
-        "slip_detector/executions",
+        "slip_detector/executions",  # qos.DETECTOR_EXECUTIONS_TOPIC, as a literal the node-name checks can read
         "Where each accepted trajectory is announced to the slip detector (the action publishes it nowhere)",
         read_only=f"{AT_START} (the publisher is made)",
     )
