@@ -6,7 +6,9 @@ hypothesis, derandomised; the nodes are then fed the bad messages over DDS, one 
 for the whole module.
 """
 
+import itertools
 import math
+import threading
 import time
 
 import numpy as np
@@ -312,7 +314,24 @@ def test_bad_joint_states_and_models_leave_the_planner_serving(ros_node, nodes):
         states.publish(joint_state(3 * 10**12 + k * 2 * 10**6))
         time.sleep(0.002)
     states.publish(joint_state(3 * 10**12))  # out of order
-    response = call_service(ros_node, PlanTransport, "/plan_transport", current)
+    # Then the states go on at 100 Hz, as a driver's do: on a loaded machine the service's discovery
+    # and answer may take longer than the planner's 0.5 s staleness limit.
+    stop = threading.Event()
+
+    def driver_goes_on() -> None:
+        for k in itertools.count(10):
+            if stop.is_set():
+                return
+            states.publish(joint_state(3 * 10**12 + k * 10**7))
+            time.sleep(0.01)
+
+    streamer = threading.Thread(target=driver_goes_on, daemon=True)
+    streamer.start()
+    try:
+        response = call_service(ros_node, PlanTransport, "/plan_transport", current)
+    finally:
+        stop.set()
+        streamer.join()
     assert response.success, response.message
 
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -206,6 +206,7 @@ class TransportClient:
         if isinstance(trajectory, PlanTransport.Response):
             trajectory = trajectory.trajectory
         msg = trajectory_to_msg(trajectory) if isinstance(trajectory, JointTrajectoryData) else trajectory
+        self._wait_for_server(self._controller)  # stamped after discovery: `start_in` is for the goal's trip
         msg.header.stamp = nanoseconds_to_time(self.node.get_clock().now().nanoseconds + int(start_in * 1e9))
         accepted = self._send(self._controller, FollowJointTrajectory.Goal(trajectory=msg))
         if accepted:
@@ -277,9 +278,12 @@ class TransportClient:
         self.close()
 
     # Helpers ----------------------------------------------------------------------------------
-    def _send(self, client: ThreadSafeActionClient, goal) -> bool:
+    def _wait_for_server(self, client: ThreadSafeActionClient) -> None:
         if not client.wait_for_server(timeout_sec=self.server_timeout):
             raise TimeoutError(f"the action {client._action_name} is not available")
+
+    def _send(self, client: ThreadSafeActionClient, goal) -> bool:
+        self._wait_for_server(client)
         with self._lock:
             self._feedback, self._status, self.result = None, GoalStatus.STATUS_UNKNOWN, None
             self._handle = self._result_future = None

@@ -358,14 +358,15 @@ class TransportExecutor(Node):
         tray = TrayObjects(objects=list(goal.objects))
         tray.header.stamp, tray.header.frame_id = self.get_clock().now().to_msg(), "tray"
         self._objects_pub.publish(tray)
+        if not self._controller.wait_for_server(timeout_sec=10.0):
+            return Outcome.TIMED_OUT, "the controller's FollowJointTrajectory action is not available"
+        # Stamped once the server is there: the lead is for the goal's trip, not for discovery.
         trajectory = plan.trajectory
         start_ns = self.get_clock().now().nanoseconds + int(settings.start_lead * 1e9)
         trajectory.header.stamp = nanoseconds_to_time(start_ns)
         result.trajectory = trajectory
         duration = duration_to_seconds(trajectory.points[-1].time_from_start) if trajectory.points else 0.0
         end_ns = start_ns + int(duration * 1e9)
-        if not self._controller.wait_for_server(timeout_sec=10.0):
-            return Outcome.TIMED_OUT, "the controller's FollowJointTrajectory action is not available"
         self._feedback(goal_handle, started, Phase.STARTING, 0.0, 0)
         sent = self._controller.send_goal_async(FollowJointTrajectory.Goal(trajectory=trajectory))
         deadline = time.monotonic() + settings.controller_timeout
