@@ -161,6 +161,10 @@ def test_learned_model_takes_effect_without_restart_and_while_planning(node, cli
     assert learned.success and by_name.success, learned.message
     assert learned.duration > coulomb.duration
     assert by_name.duration == pytest.approx(learned.duration)
+    # The response names the model it planned with: 'learned' resolved, and its version.
+    assert (coulomb.friction_model_name, coulomb.friction_model_version) == ("coulomb", 0)
+    assert (learned.friction_model_name, learned.friction_model_version) == ("pla", 1)
+    assert (by_name.friction_model_name, by_name.friction_model_version) == ("pla", 1)
     node.destroy_publisher(publisher)
 
 

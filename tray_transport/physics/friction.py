@@ -53,14 +53,15 @@ class FrictionModel:
 
     name: str = "coulomb"
     alpha: FrictionScale | None = None
+    version: int = 0  # a learned model's version, as its trainer numbered it (0: Coulomb)
 
     @classmethod
     def coulomb(cls) -> FrictionModel:
         return cls("coulomb", None)
 
     @classmethod
-    def learned(cls, name: str, alpha: FrictionScale) -> FrictionModel:
-        return cls(name, alpha)
+    def learned(cls, name: str, alpha: FrictionScale, version: int = 0) -> FrictionModel:
+        return cls(name, alpha, version)
 
 
 @dataclasses.dataclass

@@ -208,7 +208,7 @@ class PlannerNode(Node):
             return
         label = f"friction model '{msg.name[:80]}' v{msg.version} ({msg.material[:80]}, mu_s {msg.mu_s})"
         if msg.weights_path:  # the trained network itself
-            self._model_worker.submit(self._load_weights, sequence, msg.name, label, msg.weights_path)
+            self._model_worker.submit(self._load_weights, sequence, msg.name, msg.version, label, msg.weights_path)
         elif len(msg.speeds) > MAX_CURVE_POINTS or len(msg.alphas) > MAX_CURVE_POINTS:  # not even queued
             self._refused(
                 label,
@@ -216,17 +216,17 @@ class PlannerNode(Node):
                 f"at most {MAX_CURVE_POINTS} are taken",
             )
         else:
-            self._model_worker.submit(self._load_curve, sequence, msg.name, label, msg.speeds, msg.alphas)
+            self._model_worker.submit(self._load_curve, sequence, msg.name, msg.version, label, msg.speeds, msg.alphas)
 
-    def _load_curve(self, sequence: int, name: str, label: str, speeds, alphas) -> None:
+    def _load_curve(self, sequence: int, name: str, version: int, label: str, speeds, alphas) -> None:
         try:
             alpha = SampledFrictionScale(speeds, alphas)
         except ValueError as error:
             self._refused(label, error)
             return
-        self._take(sequence, name, label, alpha, alpha.speeds, alpha.alphas)
+        self._take(sequence, name, version, label, alpha, alpha.speeds, alpha.alphas)
 
-    def _load_weights(self, sequence: int, name: str, label: str, path: str) -> None:
+    def _load_weights(self, sequence: int, name: str, version: int, label: str, path: str) -> None:
         try:
             alpha = load_weights(path, self.models_dir)
         except ModelRefused as error:
@@ -235,13 +235,13 @@ class PlannerNode(Node):
         except Exception as error:  # nothing a file holds may end the loader
             self._refused(label, f"loading {path} failed: {type(error).__name__}: {error}")
             return
-        self._take(sequence, name, label, alpha, *alpha.curve())
+        self._take(sequence, name, version, label, alpha, *alpha.curve())
 
     def _refused(self, label: str, reason) -> None:
         self.get_logger().error(f"ignoring {label} (the previous one stays): {reason}")
 
-    def _take(self, sequence: int, name: str, label: str, alpha, speeds, alphas) -> None:
-        if not self.models.offer(sequence, FrictionModel.learned(name, alpha)):
+    def _take(self, sequence: int, name: str, version: int, label: str, alpha, speeds, alphas) -> None:
+        if not self.models.offer(sequence, FrictionModel.learned(name, alpha, version)):
             self.get_logger().info(f"{label} not taken: a later model of that name arrived while it loaded")
             return
         self.get_logger().info(
@@ -301,6 +301,9 @@ class PlannerNode(Node):
         response.search_steps = result.search_steps
         response.time_optimal = result.time_optimal
         response.duration_infeasible_below = result.duration_infeasible_below
+        friction = problem.friction
+        response.friction_model_name = "none" if friction is None else friction.name
+        response.friction_model_version = 0 if friction is None else friction.version
         if result.success:
             response.trajectory = trajectory_to_msg(result.trajectory(self.robot.joint_names))
             response.duration = result.duration

@@ -17,9 +17,8 @@ sent, the FollowJointTrajectory goal is canceled (the controller stops the arm s
 result comes when the controller's does. One goal at a time: a new goal preempts the running
 one, which is canceled as above.
 
-The friction model used: PlanTransport's response does not name it, so the result gives the
-goal's friction_model, "learned" resolved to the latest model heard on friction_model, and that
-model's version (0 for "none", "coulomb" and an empty name, the planner's default).
+The friction model used is the one PlanTransport's response names, with its version (0 for
+"none" and "coulomb"; empty where the planner refused the request).
 
 Names are relative, resolved in the node's namespace. Parameters: TransportExecutorSettings
 (config/transport_executor.yaml, keyed /**).
@@ -44,7 +43,6 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.action import ExecuteTransport
-from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent, TrayObjects
 from tray_transport_interfaces.srv import PlanTransport
 
@@ -150,8 +148,6 @@ class TransportExecutor(Node):
         self._state_raw: bytes | None = None
         self._state_received = -math.inf
         self._slips: list[tuple[int, SlipEvent]] = []  # (onset ns, event) heard, pruned per goal
-        self._models: dict[str, int] = {}  # friction model name -> latest version heard
-        self._latest_model = ""
         self._running: object | None = None  # the goal handle being executed
         self._goal_done = threading.Condition(self._lock)
 
@@ -167,12 +163,6 @@ class TransportExecutor(Node):
         )
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip, reliable, callback_group=inputs)
-        latched_models = QoSProfile(
-            depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        )
-        self.create_subscription(
-            FrictionModelMsg, "friction_model", self._on_friction_model, latched_models, callback_group=inputs
-        )
         self._objects_pub = self.create_publisher(
             TrayObjects,
             "tray_objects",
@@ -226,16 +216,6 @@ class TransportExecutor(Node):
         with self._lock:
             self._slips.append((time_to_nanoseconds(event.onset_time), event))
             del self._slips[:-10_000]
-
-    def _on_friction_model(self, msg: FrictionModelMsg) -> None:
-        with self._lock:
-            self._models[msg.name] = max(msg.version, self._models.get(msg.name, 0))
-            self._latest_model = msg.name
-
-    def _friction_model_used(self, requested: str) -> tuple[str, int]:
-        with self._lock:
-            name = self._latest_model if requested == "learned" else requested
-            return name, (0 if name in ("", "none", "coulomb") else self._models.get(name, 0))
 
     # Goals ------------------------------------------------------------------------------------
     def _on_accepted(self, goal_handle) -> None:
@@ -344,7 +324,8 @@ class TransportExecutor(Node):
             time.sleep(min(period, 0.05))
         plan = future.result()
         result.planning_time, result.time_optimal = plan.planning_time, plan.time_optimal
-        result.friction_model_name, result.friction_model_version = self._friction_model_used(goal.friction_model)
+        result.friction_model_name = plan.friction_model_name
+        result.friction_model_version = plan.friction_model_version
         if not plan.success:
             return Outcome.PLANNING_FAILED, plan.message
         result.duration, result.min_friction_margin = plan.duration, plan.min_friction_margin

@@ -27,5 +27,20 @@ string object_name
 string material
 float64 mu_s
 
-# The friction scale the onset implies: alpha = acceleration / (mu_s * 9.81) (dimensionless).
+# The friction scale the onset implies (dimensionless): the sliding object's demand ratio
+# ||t|| / (mu_s s) at its centroid (s: the inertial acceleration's part along the tray normal,
+# t: its tangential part), which is acceleration / (mu_s * 9.81) on a level, non-turning tray.
 float64 alpha
+
+# How clear the evidence was, in [0, 1]: a ranking of events, not a probability.
+float64 confidence
+
+# Every object on the tray at the onset and its demand ratio there, in the same order (+inf:
+# lifted off); object_name is the one with the highest.
+string[] object_names
+float64[] demand_ratios
+
+# The background the audio was scored against: "motion" (the calibrated model of the tray's
+# sound as a function of the robot's motion, for any trajectory) or "rehearsed" (the
+# per-trajectory reference of an object-free rehearsal of this very trajectory).
+string background
