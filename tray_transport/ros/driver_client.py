@@ -136,6 +136,8 @@ class DriverClient:
 
         Through the action: once the controller has accepted it (ExecutionRefused if it rejects it).
         """
+        if self._action is not None:  # stamped after discovery: `start_in` is for the goal's trip
+            self._action.wait_for_server()
         start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
         msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
         if self._action is not None:
