@@ -16,6 +16,8 @@ services only:
    duration (AS-No Constraints, AS-Coulomb) and the Oracle (the mock's own alpha_true, published
    as the model 'sim_truth', with the true mu_s), each planned once by /plan_transport (from the
    arm at the start) and executed `executions` times; displacement and falls from the mock;
+   every execution is announced to the slip detector with the objects on the tray, and what it
+   heard is set beside the mock's truth (apps/transport_hearing.py, demo_protocol.hearing_summary);
 5. the report (tray_transport.apps.demo_protocol.write_report): Markdown and PNG plots.
 
 The mock driver's friction check is off here: the baselines are meant to make objects slide.
@@ -43,16 +45,20 @@ from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFricti
 from tray_transport.apps.collect import GridCollector
 from tray_transport.apps.demo_protocol import (
     CAPPED_AT,
+    HEARD_AFTER_END_S,
     METHODS,
     ORACLE,
     DemoProtocol,
     against_oracle,
     alpha_against_truth,
+    hearing_summary,
     load_average,
     machine_context,
     summarise,
+    transport_slid,
     write_report,
 )
+from tray_transport.apps.transport_hearing import TransportHearing
 from tray_transport.data.collection import CollectionGrid
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
@@ -199,8 +205,13 @@ def run_transports(
 ) -> list[dict]:
     """Every configuration and method: plan once from the arm at the start, execute `executions` times.
 
+    Every execution is listened to (TransportHearing): the detector is told the true objects and
+    the trajectory, and each transport's record gets what it heard ("hearing") beside the
+    simulator's truth ("slid", demo_protocol.transport_slid).
     A plan that fails is appended to `failures` and not executed.
     """
+    hearing = TransportHearing(session.node)
+    hearing.wait_for_detector()
     q_start = session.level_start(protocol.start)
     transports = []
     for configuration in protocol.configurations:
@@ -237,36 +248,41 @@ def run_transports(
             for execution in range(protocol.executions):
                 session.move_to(q_start)
                 session.reset_objects()
-                plan.trajectory.header.stamp = nanoseconds_to_time(
-                    session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9)
-                )
+                hearing.place(true_objects)
+                start_ns = session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9)
+                plan.trajectory.header.stamp = nanoseconds_to_time(start_ns)
                 goal = session.client.send_goal(plan.trajectory)  # ExecutionRefused: the demo stops, reported
-                end_ns = time_to_nanoseconds(plan.trajectory.header.stamp) + int((plan.duration + SETTLE) * 1e9)
-                wait_until(session.node, end_ns)
+                hearing.announce(plan.trajectory)
+                end_ns = start_ns + int(plan.duration * 1e9)
+                wait_until(session.node, end_ns + int(SETTLE * 1e9))
                 session.client.wait_for_result(goal)
-                truth = session.truth_at_rest(end_ns)
-                transports.append(
-                    {
-                        "configuration": configuration.name,
-                        "method": method,
-                        "execution": execution,
-                        "duration_s": plan.duration,
-                        "planning_time_s": plan.planning_time,
-                        "planning_machine": planning_machine,
-                        "min_friction_margin": plan.min_friction_margin,
-                        "displacement_mm": list(truth.displacement_mm),
-                        "fell_off": [bool(f) for f in truth.fell_off],
-                    }
-                )
-            last = transports[-protocol.executions :]
+                truth = session.truth_at_rest(end_ns + int(SETTLE * 1e9))
+                wait_until(session.node, end_ns + int(HEARD_AFTER_END_S * 1e9))  # its hearing window, arm at rest
+                record = {
+                    "configuration": configuration.name,
+                    "method": method,
+                    "execution": execution,
+                    "duration_s": plan.duration,
+                    "planning_time_s": plan.planning_time,
+                    "planning_machine": planning_machine,
+                    "min_friction_margin": plan.min_friction_margin,
+                    "displacement_mm": list(truth.displacement_mm),
+                    "fell_off": [bool(f) for f in truth.fell_off],
+                }
+                record["slid"] = transport_slid(record)
+                hearing.record(record, start_ns, end_ns)
+                transports.append(record)
+            last = hearing.settle()
             load = planning_machine["loadavg_1_5_15_at_end"][0]
             progress(
                 f"  {configuration.label:16s} {method:14s} {plan.duration:.3f} s (planned in "
                 f"{plan.planning_time:.2f} s at load {load:.1f} on {planning_machine['cpus']} CPUs): "
                 f"mean displacement {np.mean([np.mean(t['displacement_mm']) for t in last]):.2f} mm, "
-                f"{sum(sum(t['fell_off']) for t in last)} fell"
+                f"{sum(sum(t['fell_off']) for t in last)} fell; slid {sum(t['slid'] for t in last)}, "
+                f"heard {sum(t['hearing']['heard'] for t in last)} of {len(last)}"
             )
             session.set_objects([])
+            hearing.place([])
     return transports
 
 
@@ -401,6 +417,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             if ORACLE in m
         }
         results["against_oracle"] = against_oracle(table)
+        results["hearing"] = hearing_summary(results["transports"])
         results["wall_time_s"] = time.monotonic() - started
         results["machine"] = machine_context(load_at_start)
         (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")

@@ -4,8 +4,9 @@ Configurations of objects on the tray, the six methods of Tables I and II (no co
 Coulomb, Learned-PLA, Learned-Glass, and the two ablations capped at the Learned-Glass
 duration) and the Oracle (the simulator's own alpha_true, sim.truth_model, with the true mu_s:
 the yardstick every method is reported against), the summary of executed transports (mean
-displacement in mm, falls, durations, planning times), and the Markdown report with PNG plots
-beside the paper's figures.
+displacement in mm, falls, durations, planning times), what the slip detector heard of them
+against the simulator's truth (hearing_summary), and the Markdown report with PNG plots beside
+the paper's figures.
 
 Every wall-clock time in the results carries the machine it was taken on (`machine_context`):
 the CPU count and the load average, since on a shared machine a planning time says little
@@ -257,6 +258,118 @@ def against_oracle(table: dict) -> dict:
     return out
 
 
+SLID_MM = 0.5  # mm: a transport slid when an object moved at least this far on the tray (or fell off)
+HEARD_AFTER_END_S = 0.5  # s after a trajectory's end in which a heard onset still belongs to that transport
+
+
+def transport_slid(transport: dict) -> bool:
+    """The simulator's ground truth: an object displaced >= SLID_MM (the displacement_mm of Table I,
+    read once the objects are at rest) or fallen off the tray."""
+    return any(d >= SLID_MM for d in transport["displacement_mm"]) or any(transport["fell_off"])
+
+
+def _hearing_cell(transports: list[dict]) -> dict:
+    """Counts of one set of transports: see hearing_summary."""
+    slid = [transport_slid(t) for t in transports]
+    heard = [bool(t["hearing"]["heard"]) for t in transports]
+    errors = [
+        abs(t["hearing"]["onset_s"] - t["hearing"]["true_onset_s"])
+        for t in transports
+        if t["hearing"]["heard"] and t["hearing"].get("true_onset_s") is not None
+    ]
+    backgrounds: dict = {}
+    for t, was_heard in zip(transports, heard):
+        if was_heard:
+            name = t["hearing"].get("background") or "unnamed"
+            backgrounds[name] = backgrounds.get(name, 0) + 1
+    return {
+        "transports": len(transports),
+        "slid": sum(slid),
+        "heard": sum(heard),
+        "hits": sum(s and h for s, h in zip(slid, heard)),
+        "false_alarms": sum(h and not s for s, h in zip(slid, heard)),
+        "onset_errors": len(errors),
+        "median_abs_onset_error_s": float(np.median(errors)) if errors else None,
+        "backgrounds": dict(sorted(backgrounds.items())),
+    }
+
+
+def hearing_summary(transports: list[dict]) -> dict:
+    """What slip_detector_node heard of the transports, against the simulator's truth.
+
+    Per configuration (its counts over every method) and, under "methods", per method:
+    transports, slid (transport_slid), heard (a SlipEvent with its onset in the transport's
+    window, from the trajectory's start to HEARD_AFTER_END_S s after its end), hits (heard among
+    the slid), false_alarms (heard among the not slid), median_abs_onset_error_s (s, the median
+    over transports heard whose true onset the mock reported, of |heard onset - the first true
+    onset|, or None) with onset_errors (how many), and backgrounds (first events per background
+    model the detector named: "motion", "rehearsed"; "unnamed" where it named none).
+    Transports without a "hearing" record (results of older demos) are left out.
+    """
+    grouped: dict = {}
+    for t in transports:
+        if "hearing" in t:
+            grouped.setdefault(t["configuration"], {}).setdefault(t["method"], []).append(t)
+    summary = {}
+    for configuration, methods in grouped.items():
+        summary[configuration] = _hearing_cell([t for cell in methods.values() for t in cell])
+        summary[configuration]["methods"] = {method: _hearing_cell(cell) for method, cell in methods.items()}
+    return summary
+
+
+def _hearing_row(label: str, cell: dict) -> str:
+    error = cell["median_abs_onset_error_s"]
+    backgrounds = ", ".join(f"{name} {count}" for name, count in cell["backgrounds"].items()) or "–"
+    return (
+        f"| {label} | {cell['transports']} | {cell['slid']} | {cell['heard']} | {cell['hits']} of {cell['slid']} | "
+        f"{cell['false_alarms']} of {cell['transports'] - cell['slid']} | "
+        + (f"{1e3 * error:.0f} ms ({cell['onset_errors']})" if error is not None else "–")
+        + f" | {backgrounds} |"
+    )
+
+
+def hearing_lines(configurations, summary: dict) -> list[str]:
+    """The report's section on the slips heard during the transports (hearing_summary's table)."""
+    if not summary:
+        return []
+    heard = sum(cell["heard"] for cell in summary.values())
+    backgrounds: dict = {}
+    for cell in summary.values():
+        for name, count in cell["backgrounds"].items():
+            backgrounds[name] = backgrounds.get(name, 0) + count
+    lines = [
+        "",
+        "## Slips heard during the transports",
+        "",
+        f"A transport *slid* when the simulator's ground truth has an object displaced by at least {SLID_MM} mm "
+        "(the displacement of Table I, once the objects are at rest) or fallen off; it was *heard* when "
+        "slip_detector_node published a SlipEvent with its onset between the trajectory's start and "
+        f"{HEARD_AFTER_END_S} s after its end. The onset error is |heard onset − the simulator's first onset| "
+        "(in brackets: of how many transports). "
+        + (
+            "The events heard were scored against the background model "
+            + ", ".join(f"'{name}' ({count} transports)" for name, count in sorted(backgrounds.items()))
+            + "."
+            if heard
+            else "No transport was heard: a detector that listens only to rehearsed trajectories hears none of "
+            "them, since the demo's transports are not rehearsed."
+        ),
+        "",
+        "| configuration / method | transports | slid | heard | heard among slid | heard among not slid "
+        "| median onset error | background |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for configuration in configurations:
+        cell = summary.get(configuration.name)
+        if cell is None:
+            continue
+        lines.append(_hearing_row(f"**{configuration.label}**", cell))
+        for method, label in METHOD_LABELS.items():
+            if method in cell["methods"]:
+                lines.append(_hearing_row(f"{configuration.label}: {label}", cell["methods"][method]))
+    return lines
+
+
 PAPER_REDUCTIONS = {"learned_pla": (-53.9, 12.6), "learned_glass": (-86.0, 27.0)}  # displacement, duration change %
 
 
@@ -400,6 +513,7 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
                 fell = f", {cell['falls']} fell" if cell["falls"] else ""
                 row.append(f"{first}, {cell['displacement_mm']:.2f} mm{fell}")
             lines.append(f"| {label} | " + " | ".join(row) + " |")
+    lines += hearing_lines(configurations, hearing_summary(results["transports"]))
     cpus = (results.get("machine") or {}).get("cpus")
     lines += [
         "",
