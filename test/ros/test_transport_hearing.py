@@ -108,12 +108,22 @@ def test_the_detector_is_told_the_objects_and_the_trajectory_and_heard_per_windo
     assert second["hearing"]["true_onset_s"] == pytest.approx(0.2)  # slid, not heard
     assert second["hearing"]["true_object_name"] == "glass_1"
 
-    # The event after the last window was kept for the next one.
-    third = {"transport": "third"}
+    # The event after the last window was kept for the next one, and what comes after a settle is heard too.
+    third, fourth = {"transport": "third"}, {"transport": "fourth"}
     hearing.record(third, t0 + int(4.55 * S), t0 + 5 * S)
-    assert hearing.settle() == [third]
+    events.publish(event(t0 + int(6.2 * S), "glass_0", 0.6, "motion"))
+    onsets.publish(event(t0 + int(6.1 * S), "glass_0"))
+    deadline = time.monotonic() + 60.0
+    while hearing.received != (5, 3):
+        assert time.monotonic() < deadline, hearing.received
+        time.sleep(0.02)
+    hearing.record(fourth, t0 + 6 * S, t0 + 7 * S)
+    assert hearing.settle() == [third, fourth]
     assert third["hearing"]["heard"] is True
     assert third["hearing"]["onset_s"] == pytest.approx(0.05)
     assert third["hearing"]["background"] == "rehearsed"
     assert third["hearing"]["true_onset_s"] is None
+    assert fourth["hearing"]["heard"] is True and fourth["hearing"]["events"] == 1
+    assert fourth["hearing"]["onset_s"] == pytest.approx(0.2)
+    assert fourth["hearing"]["true_onset_s"] == pytest.approx(0.1)
     assert hearing.settle() == []  # nothing left to settle

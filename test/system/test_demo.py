@@ -128,3 +128,25 @@ def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):
         assert model["speed_range_m_s"][1] > 1.0, (name, model)  # the arcs reach transport speeds
         assert model["rmse_vs_alpha_true"] <= 0.12, (name, model)
         assert model["published_max_above_alpha_true"] <= 0.03, (name, model)
+
+
+def test_every_transport_is_listened_to_beside_the_simulators_truth(demo):
+    """Each transport's record says what the detector heard and whether the simulator says it slid; the mock's
+    true onset lies inside the transport's window wherever an object fell (an object cannot fall without
+    sliding), and the summary in results.json and the report counts exactly those records."""
+    from tray_transport.apps.demo_protocol import HEARD_AFTER_END_S, hearing_summary, transport_slid
+
+    out, results, _ = demo
+    transports = results["transports"]
+    for t in transports:
+        assert t["slid"] == transport_slid(t)
+        hearing = t["hearing"]
+        assert hearing["heard"] == (hearing["events"] > 0) == (hearing["onset_s"] is not None)
+        if any(t["fell_off"]):
+            assert 0.0 <= hearing["true_onset_s"] <= t["duration_s"] + HEARD_AFTER_END_S, t
+        if hearing["heard"]:
+            assert 0.0 <= hearing["onset_s"] <= t["duration_s"] + HEARD_AFTER_END_S, t
+    assert any(t["slid"] for t in transports) and not all(t["slid"] for t in transports)
+    assert results["hearing"] == hearing_summary(transports)
+    assert sum(cell["transports"] for cell in results["hearing"].values()) == len(transports)
+    assert "## Slips heard during the transports" in (out / "report.md").read_text()

@@ -113,8 +113,8 @@ class TransportHearing:
                 record["hearing"] = heard_in(self._heard, self._truth_onsets, start_ns, end_ns)
             if pending:
                 last = max(end_ns for _, _, end_ns in pending)
-                self._heard = [e for e in self._heard if time_to_nanoseconds(e.onset_time) > last]
-                self._truth_onsets = [e for e in self._truth_onsets if time_to_nanoseconds(e.onset_time) > last]
+                for events in (self._heard, self._truth_onsets):  # in place: the subscriptions append to these
+                    events[:] = [e for e in events if time_to_nanoseconds(e.onset_time) > last]
         return [record for record, _, _ in pending]
 
 
