@@ -56,8 +56,8 @@ TRANSPORTS = [
     transport("cube_x1", "coulomb", [0.3], heard=0.70, background=""),
     transport("cube_x1", "coulomb", [0.49]),
     transport("cube_x1", "coulomb", [0.2], fell=[True], heard=0.56, true_onset=0.50),
-    # Cube, oracle: nothing slid, nothing heard.
-    transport("cube_x1", "oracle", [0.1]),
+    # Cube, oracle: nothing slid (the simulator reports a 0.1 mm slip's onset), nothing heard.
+    transport("cube_x1", "oracle", [0.1], true_onset=0.39),
     transport("cube_x1", "oracle", [0.0]),
     # Four glasses, Learned-Glass: one at exactly SLID_MM, heard 100 ms early against the rehearsal.
     transport(
@@ -76,12 +76,15 @@ def test_summary_counts_per_configuration_and_method():
     summary = hearing_summary(TRANSPORTS + [OLD])
     assert set(summary) == {"cube_x1", "glass_small_x4"}
     coulomb = summary["cube_x1"]["methods"]["coulomb"]
-    assert {k: coulomb[k] for k in ("transports", "slid", "heard", "hits", "false_alarms", "onset_errors")} == {
+    assert {
+        k: coulomb[k] for k in ("transports", "slid", "heard", "hits", "false_alarms", "true_onsets", "onset_errors")
+    } == {
         "transports": 5,  # the older transport, without a hearing, is left out
         "slid": 3,
         "heard": 3,
         "hits": 2,
         "false_alarms": 1,
+        "true_onsets": 3,  # the 0.6 mm slide's onset too, unheard
         "onset_errors": 2,  # the false alarm has no true onset
     }
     assert coulomb["median_abs_onset_error_s"] == pytest.approx(0.04)  # median of 0.02 and 0.06
@@ -95,6 +98,7 @@ def test_summary_counts_per_configuration_and_method():
     )
     cube = summary["cube_x1"]
     assert (cube["transports"], cube["slid"], cube["heard"], cube["hits"], cube["false_alarms"]) == (7, 3, 3, 2, 1)
+    assert cube["true_onsets"] == 4
     assert cube["median_abs_onset_error_s"] == pytest.approx(0.04)
     glass = summary["glass_small_x4"]
     assert (glass["transports"], glass["slid"], glass["hits"], glass["false_alarms"]) == (1, 1, 1, 0)
@@ -122,11 +126,11 @@ def test_report_tables_the_counts_and_says_what_slid_means(protocol, tmp_path):
     assert "'motion' (2 transports), 'rehearsed' (1 transports), 'unnamed' (1 transports)" in section
     rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| configuration")]
     assert rows == [
-        "| **Cube ×1** | 7 | 3 | 3 | 2 of 3 | 1 of 4 | 40 ms (2) | motion 2, unnamed 1 |",
-        "| Cube ×1: Coulomb | 5 | 3 | 3 | 2 of 3 | 1 of 2 | 40 ms (2) | motion 2, unnamed 1 |",
-        "| Cube ×1: Oracle | 2 | 0 | 0 | 0 of 0 | 0 of 2 | – | – |",
-        "| **Glass small ×4** | 1 | 1 | 1 | 1 of 1 | 0 of 0 | 100 ms (1) | rehearsed 1 |",
-        "| Glass small ×4: Learned-Glass | 1 | 1 | 1 | 1 of 1 | 0 of 0 | 100 ms (1) | rehearsed 1 |",
+        "| **Cube ×1** | 7 | 3 | 3 | 2 of 3 | 1 of 4 | 4 | 40 ms (2) | motion 2, unnamed 1 |",
+        "| Cube ×1: Coulomb | 5 | 3 | 3 | 2 of 3 | 1 of 2 | 3 | 40 ms (2) | motion 2, unnamed 1 |",
+        "| Cube ×1: Oracle | 2 | 0 | 0 | 0 of 0 | 0 of 2 | 1 | – | – |",
+        "| **Glass small ×4** | 1 | 1 | 1 | 1 of 1 | 0 of 0 | 1 | 100 ms (1) | rehearsed 1 |",
+        "| Glass small ×4: Learned-Glass | 1 | 1 | 1 | 1 of 1 | 0 of 0 | 1 | 100 ms (1) | rehearsed 1 |",
     ]
 
 
@@ -134,7 +138,7 @@ def test_report_says_so_when_nothing_was_heard(protocol, tmp_path):
     unheard = [transport("cube_x1", "coulomb", [2.0], true_onset=0.38), transport("cube_x1", "oracle", [0.1])]
     section = hearing_section(write_report(protocol, results_of(unheard), tmp_path).read_text())
     assert "No transport was heard" in section
-    assert "| Cube ×1: Coulomb | 1 | 1 | 0 | 0 of 1 | 0 of 0 | – | – |" in section
+    assert "| Cube ×1: Coulomb | 1 | 1 | 0 | 0 of 1 | 0 of 0 | 1 | – | – |" in section
 
 
 def test_results_of_an_older_demo_have_no_hearing_section(protocol, tmp_path):

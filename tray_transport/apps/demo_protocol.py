@@ -288,6 +288,7 @@ def _hearing_cell(transports: list[dict]) -> dict:
         "heard": sum(heard),
         "hits": sum(s and h for s, h in zip(slid, heard)),
         "false_alarms": sum(h and not s for s, h in zip(slid, heard)),
+        "true_onsets": sum(t["hearing"].get("true_onset_s") is not None for t in transports),
         "onset_errors": len(errors),
         "median_abs_onset_error_s": float(np.median(errors)) if errors else None,
         "backgrounds": dict(sorted(backgrounds.items())),
@@ -300,7 +301,8 @@ def hearing_summary(transports: list[dict]) -> dict:
     Per configuration (its counts over every method) and, under "methods", per method:
     transports, slid (transport_slid), heard (a SlipEvent with its onset in the transport's
     window, from the trajectory's start to HEARD_AFTER_END_S s after its end), hits (heard among
-    the slid), false_alarms (heard among the not slid), median_abs_onset_error_s (s, the median
+    the slid), false_alarms (heard among the not slid), true_onsets (transports in whose window the
+    mock reported a slip onset: also those that slid less than SLID_MM), median_abs_onset_error_s (s, the median
     over transports heard whose true onset the mock reported, of |heard onset - the first true
     onset|, or None) with onset_errors (how many), and backgrounds (first events per background
     model the detector named: "motion", "rehearsed"; "unnamed" where it named none).
@@ -322,7 +324,7 @@ def _hearing_row(label: str, cell: dict) -> str:
     backgrounds = ", ".join(f"{name} {count}" for name, count in cell["backgrounds"].items()) or "–"
     return (
         f"| {label} | {cell['transports']} | {cell['slid']} | {cell['heard']} | {cell['hits']} of {cell['slid']} | "
-        f"{cell['false_alarms']} of {cell['transports'] - cell['slid']} | "
+        f"{cell['false_alarms']} of {cell['transports'] - cell['slid']} | {cell['true_onsets']} | "
         + (f"{1e3 * error:.0f} ms ({cell['onset_errors']})" if error is not None else "–")
         + f" | {backgrounds} |"
     )
@@ -345,7 +347,8 @@ def hearing_lines(configurations, summary: dict) -> list[str]:
         "(the displacement of Table I, once the objects are at rest) or fallen off; it was *heard* when "
         "slip_detector_node published a SlipEvent with its onset between the trajectory's start and "
         f"{HEARD_AFTER_END_S} s after its end. The onset error is |heard onset − the simulator's first onset| "
-        "(in brackets: of how many transports). "
+        "(in brackets: of how many transports); *simulator onsets* counts the transports in which the "
+        f"simulator reported a slip onset at all, also those that slid less than {SLID_MM} mm. "
         + (
             "The events heard were scored against the background model "
             + ", ".join(f"'{name}' ({count} transports)" for name, count in sorted(backgrounds.items()))
@@ -356,8 +359,8 @@ def hearing_lines(configurations, summary: dict) -> list[str]:
         ),
         "",
         "| configuration / method | transports | slid | heard | heard among slid | heard among not slid "
-        "| median onset error | background |",
-        "|---|---|---|---|---|---|---|---|",
+        "| simulator onsets | median onset error | background |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for configuration in configurations:
         cell = summary.get(configuration.name)
