@@ -78,6 +78,9 @@ class ModelInfo:
     hidden: int
     dropout: float
     created: str
+    # The slip log's event count when the model was trained: the online refresh's new events are the later
+    # ones (learning.online_refresh). None: unknown (a model saved before the refresh existed).
+    events_in_log: int | None = None
 
 
 ALPHA_BOUNDS = (0.1, 1.0)  # alpha is kept within these: the cone stays open, never wider than Coulomb's
@@ -239,8 +242,16 @@ def train_alpha(
     learning_rate: float = 1e-2,
     validation_fraction: float = 0.2,
     min_samples: int = 5,
+    initial: TrainedAlpha | None = None,
+    events_in_log: int | None = None,
 ) -> TrainedAlpha:
-    """Fit alpha(v) to slip samples (m/s, dimensionless); DegenerateData if they cannot support it."""
+    """Fit alpha(v) to slip samples (m/s, dimensionless); DegenerateData if they cannot support it.
+
+    The samples are split (seeded) into a held-out `validation_fraction` and the rest, trained on.
+    initial: a model to warm-start from: its weights, its architecture (hidden, dropout: the arguments are
+    ignored) and its speed scale (the network's input is v / speed_scale, so its weights mean the same
+    curve), trained on for `epochs` more.
+    """
     import torch
 
     speeds, alphas = check_samples(speeds, alphas, min_samples)
@@ -249,10 +260,14 @@ def train_alpha(
     n_validation = max(1, int(round(validation_fraction * len(speeds))))
     validation, training = order[:n_validation], order[n_validation:]
     train_v, train_a = augment(speeds[training], alphas[training])
-    speed_scale = float(max(speeds.max(), 1e-3))
+    speed_scale = float(max(speeds.max(), 1e-3)) if initial is None else initial.speed_scale
+    if initial is not None:
+        hidden, dropout = initial.info.hidden, initial.info.dropout
 
     torch.manual_seed(seed)
     network = _network(hidden, dropout).double()
+    if initial is not None:
+        network.load_state_dict(initial.state)
     optimiser = torch.optim.Adam(network.parameters(), lr=learning_rate)
     x = torch.tensor(train_v / speed_scale).reshape(-1, 1)
     y = torch.tensor(train_a).reshape(-1, 1)
@@ -279,6 +294,7 @@ def train_alpha(
             hidden=hidden,
             dropout=dropout,
             created=time.strftime("%Y-%m-%dT%H:%M:%S"),
+            events_in_log=events_in_log,
         ),
         state,
         speed_scale,

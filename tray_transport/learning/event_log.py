@@ -3,6 +3,11 @@
 `SlipLog` is a JSON-lines log (data.jsonl: every append fsynced, a failed one undone) of
 `LoggedSlip` records; `check_slip` refuses a record that training cannot use and
 `slip_identity` tells a redelivered event from a new one.
+
+Each event keeps the background its audio was scored against, which is where it came from
+(`origin`): "rehearsed" (against an object-free rehearsal of that very trajectory: the collection's
+way) is COLLECTION, "motion" (against the calibrated motion model, on any execution: the cell's own
+transports) is OPERATION. A line logged before the field existed reads as rehearsed.
 """
 
 from __future__ import annotations
@@ -11,6 +16,11 @@ import dataclasses
 import math
 
 from tray_transport.data.jsonl import JsonLinesLog
+
+REHEARSED, MOTION = "rehearsed", "motion"  # SlipEvent.background
+BACKGROUNDS = (REHEARSED, MOTION)
+COLLECTION, OPERATION = "collection", "operation"
+ORIGINS = (COLLECTION, OPERATION)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +41,13 @@ class LoggedSlip:
     # the event carried no joint state (then the tray counts as level: s = g, ||t|| = acceleration)
     normal_force: float | None = None
     tangential_force: float | None = None
+    background: str = REHEARSED  # what the onset was heard against (BACKGROUNDS)
+    confidence: float | None = None  # the detector's, in [0, 1]; None where the event carried none
+
+    @property
+    def origin(self) -> str:
+        """OPERATION for an event heard against the motion model, COLLECTION for a rehearsed one."""
+        return OPERATION if self.background == MOTION else COLLECTION
 
 
 def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float:
@@ -71,6 +88,7 @@ def check_slip(event: LoggedSlip) -> None:
     there (at the very start of a motion, say) is a false alarm, not a friction limit.
     object_name and material are at most MAX_NAME_LENGTH characters: they are names, and every
     event's are kept in the log, so an unbounded one would grow it without limit.
+    background is one of BACKGROUNDS and confidence, where given, in [0, 1].
     """
     for field in ("object_name", "material"):
         length = len(getattr(event, field))
@@ -94,6 +112,10 @@ def check_slip(event: LoggedSlip) -> None:
         raise ValueError(f"mu_s must be in (0, 2], got {event.mu_s}")
     if math.isnan(event.score):
         raise ValueError("score is NaN")
+    if event.background not in BACKGROUNDS:
+        raise ValueError(f"background must be one of {BACKGROUNDS}, got {event.background[:40]!r}")
+    if event.confidence is not None and not 0.0 <= event.confidence <= 1.0:  # False for NaN too
+        raise ValueError(f"confidence must be in [0, 1], got {event.confidence}")
 
 
 class SlipLog(JsonLinesLog):
