@@ -13,6 +13,15 @@
     # to its floor over safe_speed_margin m/s ('speed_limit'), or as a power-law lower bound ('power').
     safe_extrapolation: speed_limit
     safe_speed_margin: 0.1              # m/s
+    # Which logged events models are trained on: all, collection (heard against a rehearsal of the trajectory)
+    # or operation (heard against the motion model: the cell's own transports).
+    train_on: all
+    # Online refresh (learning.online_refresh): the latest model of each name is retrained, warm-started, once
+    # refresh_after_events new events of its material are logged, and published only if it validates and is
+    # no less conservative than the new events; off: models are trained only on request.
+    online_refresh: false
+    refresh_after_events: 10
+    refresh_epochs: 300                 # of the warm-started training
     max_pending_events: 10000           # slip events held while the log cannot be written (full, read-only disk)
     retry_period: 1.0                   # s between tries to write the held events
     report_period: 1.0                  # s between /diagnostics reports

@@ -29,6 +29,20 @@ failed fit or a model that cannot be saved (full disk) is refused with the reaso
 previous model stays in force. At start the latest saved version of every model that passes the
 same check is published again (a model saved before the safe alpha existed: its MLP).
 
+Each logged event keeps the background it was heard against (SlipEvent.background: "rehearsed", the
+collection's way, or "motion", the cell's own transports; none named reads as rehearsed) and its
+confidence; `train_on` picks the events models are trained on by origin (all, collection, operation).
+
+Online refresh (`online_refresh`, off by default; learning.online_refresh has the policy): the latest
+model published under each name (trained on request, refreshed, or republished at start) is retrained
+on every logged event of its material once `refresh_after_events` new ones are logged since it (or
+since the last attempt), warm-started from its weights for `refresh_epochs`, in a thread of its own
+(one refresh at a time; a request waits for a refresh in progress, and the other way round). A
+candidate that validates on its held-out events and is no less conservative than the new events is
+saved as `<name>_v<N+1>.pt` and published, its provenance saying from how many events of which
+origin; a refused one is logged with the reason and the previous model stays. A request's
+object_name and since narrow that request only: its refresh trains on every event of the material.
+
 Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/slip_events,
 /cell1/friction_model, /cell1/train_friction_model); /diagnostics is global, by ROS convention.
 The parameters are TrainerSettings (tray_transport.ros.parameters): the training settings and
@@ -37,9 +51,10 @@ timer periods are read-only.
 
 What it logs goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 events logged since start and in the log, refused, duplicates, waiting for a retry, dropped,
-failed writes and the last write error. The status is ERROR while the log cannot be written
-(events wait or were dropped since the last report), WARN when events were refused since the
-last report, OK otherwise.
+failed writes and the last write error; online refreshes published and refused, and the last
+one's outcome. The status is ERROR while the log cannot be written (events wait or were dropped
+since the last report), WARN when events or a refresh were refused since the last report, OK
+otherwise.
 """
 
 from __future__ import annotations
@@ -47,6 +62,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import threading
 from collections import deque
 from pathlib import Path
 
@@ -67,16 +83,25 @@ from tray_transport.learning.alpha_model import (
     UnfitModel,
     check_fit,
     load_alpha,
-    train_alpha,
 )
-from tray_transport.learning.event_log import LoggedSlip, SlipLog, check_slip, demand_ratio, slip_identity
+from tray_transport.learning.event_log import REHEARSED, LoggedSlip, SlipLog, check_slip, slip_identity
+from tray_transport.learning.online_refresh import RefreshOutcome, RefreshSettings, RefreshTracker, refresh
 from tray_transport.learning.safe_alpha import (
     EXTRAPOLATIONS,
     SPEED_LIMIT,
     SafeAlphaSettings,
     TooFewOnsets,
     UnsafeModel,
-    with_safe_alpha,
+)
+from tray_transport.learning.training import (
+    ALL_ORIGINS,
+    MAX_EVIDENCE_ALPHA,
+    TRAIN_ON,
+    FitSettings,
+    fit_model,
+    matches,
+    origins_of,
+    select_events,
 )
 from tray_transport.model.robot import TrayRobot
 from tray_transport.physics.friction import SIM_TRUTH_NAME, STANDARD_GRAVITY
@@ -86,9 +111,11 @@ from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, se
 from tray_transport.ros.qos import SLIP_EVENTS_TOPIC, slip_events_subscriber_qos
 from tray_transport.ros.runner import run_node
 
-MAX_EVIDENCE_ALPHA = 1.1  # a slip's alpha above this (more friction than Coulomb's) is left out of training
 RESERVED_NAMES = ("none", "coulomb", "learned", SIM_TRUTH_NAME)  # SIM_TRUTH_NAME: the simulator's own law
 _VERSIONED = re.compile(r"^(?P<name>.+)_v(?P<version>\d+)\.pt$")
+# Counted since start, on /diagnostics: the log's, then the online refresh's
+COUNTS = ("events_logged", "events_refused", "duplicates", "events_dropped", "failed_writes")
+COUNTS += ("online_refreshes", "refreshes_refused")
 _MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # a file name on any file system
 
 
@@ -120,6 +147,21 @@ class TrainerSettings:
         low=0.01,
         high=2.0,
     )
+    train_on: str = setting(
+        ALL_ORIGINS,
+        "Which logged slip events models are trained on (by request and by online refresh): 'all', 'collection' "
+        "(heard against an object-free rehearsal of the trajectory) or 'operation' (heard against the motion "
+        "model, the cell's own transports)",
+    )
+    online_refresh: bool = setting(
+        False,
+        "Retrain the latest model of each name this trainer published, warm-started, once refresh_after_events "
+        "new slip events of its material are logged (learning.online_refresh), and publish it if it passes",
+    )
+    refresh_after_events: int = setting(
+        10, "online_refresh: new slip events of a model's material that make it due", low=1, high=1_000_000
+    )
+    refresh_epochs: int = setting(300, "online_refresh: epochs of the warm-started training", low=1, high=1_000_000)
     max_pending_events: int = setting(
         10000, "Slip events held in memory while the log cannot be written; more are dropped", low=1, high=10_000_000
     )
@@ -143,11 +185,32 @@ class TrainerSettings:
     def __post_init__(self):
         if self.safe_extrapolation not in EXTRAPOLATIONS:
             raise ValueError(f"safe_extrapolation must be one of {EXTRAPOLATIONS}, got {self.safe_extrapolation!r}")
+        if self.train_on not in TRAIN_ON:
+            raise ValueError(f"train_on must be one of {TRAIN_ON}, got {self.train_on!r}")
 
     def safe_alpha(self) -> SafeAlphaSettings:
         """How the published alpha is made safe (learning.safe_alpha)."""
         return SafeAlphaSettings(
             extrapolation=self.safe_extrapolation, speed_margin=self.safe_speed_margin, min_onsets=self.min_samples
+        )
+
+    def fit(self) -> FitSettings:
+        """How a requested model is fitted and checked (learning.training)."""
+        return FitSettings(
+            epochs=self.epochs,
+            seed=self.seed,
+            min_samples=self.min_samples,
+            max_validation_rmse=self.max_validation_rmse,
+            safe=self.safe_alpha(),
+        )
+
+    def refresh(self) -> RefreshSettings:
+        """When and how a model is refreshed online (learning.online_refresh)."""
+        return RefreshSettings(
+            refresh_after_events=self.refresh_after_events,
+            epochs=self.refresh_epochs,
+            origins=origins_of(self.train_on),
+            fit=self.fit(),
         )
 
 
@@ -169,11 +232,15 @@ class TrainerNode(Node):
         self._known = {slip_identity(e) for e in events}
         self._pending: deque[LoggedSlip] = deque()
         self._write_error = ""  # of the last append, "" once an append succeeds
-        self._counts = dict.fromkeys(
-            ("events_logged", "events_refused", "duplicates", "events_dropped", "failed_writes"), 0
-        )
+        self._counts = dict.fromkeys(COUNTS, 0)
         self._counts_reported = dict(self._counts)
         self._events_in_log = len(events)
+        # One training at a time, requested or online: each takes its version from the saved files and
+        # saves it under this lock. Online refreshes run in a thread of their own, one at a time.
+        self._training = threading.Lock()
+        self._refreshes = RefreshTracker()  # the latest model published under each name
+        self._refreshing = threading.Event()
+        self._last_refresh = ""
         try:
             self.models_dir.mkdir(parents=True, exist_ok=True)
         except OSError as error:  # a read-only disk, say: training answers why it cannot save
@@ -192,7 +259,7 @@ class TrainerNode(Node):
         self.create_service(
             TrainFrictionModel, "train_friction_model", self._on_train, callback_group=MutuallyExclusiveCallbackGroup()
         )
-        republished = self._republish_saved_models()
+        republished = self._republish_saved_models(events)
         self.get_logger().info(
             f"trainer up: {len(events)} slip events in {self.log_path}"
             + (f" ({torn} torn lines skipped)" if torn else "")
@@ -210,6 +277,8 @@ class TrainerNode(Node):
             acceleration=msg.acceleration,
             alpha=msg.alpha,
             score=msg.score,
+            background=msg.background or REHEARSED,  # a detector that names none scores against rehearsals
+            confidence=msg.confidence,
             **self._specific_force(msg),
         )
         try:
@@ -271,12 +340,54 @@ class TrainerNode(Node):
                     throttle_duration_sec=5.0,
                 )
                 return
-            self._pending.popleft()
+            self._observe(self._pending.popleft())
             self._counts["events_logged"] += 1
             self._events_in_log += 1
         if self._write_error:
             self._write_error = ""
             self.get_logger().info(f"the slip event log takes writes again ({self._events_in_log} events in it)")
+
+    def _observe(self, event: LoggedSlip) -> None:
+        """Count a logged event towards the online refresh; start the refresh of a model it makes due when
+        online_refresh is on and no refresh is running (the next event starts the next one)."""
+        settings = self.parameters.settings
+        due = self._refreshes.observe(event, settings.refresh_after_events, origins_of(settings.train_on))
+        if settings.online_refresh and due and not self._refreshing.is_set():
+            self._refreshing.set()
+            self._refreshes.attempt(due[0])
+            threading.Thread(target=self._refresh, args=(due[0],), name="online refresh", daemon=True).start()
+
+    def _refresh(self, name: str) -> None:
+        """The online refresh of model `name` (learning.online_refresh), in its own thread."""
+        try:
+            with self._training:
+                current = self._refreshes.current(name)
+                events, _ = SlipLog.read(self.log_path)
+                version = self._next_version(name)
+                result = refresh(current, events, version, self.parameters.settings.refresh(), str(self.log_path))
+                previous = f"'{name}' v{current.trained.info.version}"
+                if result.outcome is RefreshOutcome.REFRESHED:
+                    try:
+                        path = result.model.save(self.models_dir / f"{name}_v{version}.pt")
+                    except OSError as error:
+                        self._refused(f"online refresh of {previous}: cannot save the model: {error}")
+                        return
+                    self._model_pub.publish(self._message(result.model, path))
+                    self._refreshes.adopt(result.model, len(events))
+                    self._counts["online_refreshes"] += 1
+                    self._last_refresh = f"'{name}' v{version}: {result.reason}"
+                    self.get_logger().info(f"model {self._last_refresh}")
+                elif result.refused:
+                    self._refused(f"online refresh of {previous} {result.outcome.value}: {result.reason}")
+        except Exception as error:  # a refresh never takes the node down
+            self._refused(f"online refresh of '{name}' failed: {error!r}")
+        finally:
+            self._refreshing.clear()
+
+    def _refused(self, reason: str) -> None:
+        self._counts["refreshes_refused"] += 1
+        self._last_refresh = reason
+        self.get_logger().warn(f"{reason}; the previous model stays in force")
 
     def _retry(self) -> None:
         if self._pending:
@@ -295,6 +406,8 @@ class TrainerNode(Node):
             )
         elif new["events_refused"]:
             status.level, status.message = DiagnosticStatus.WARN, f"{new['events_refused']} slip events refused"
+        elif new["refreshes_refused"]:
+            status.level, status.message = DiagnosticStatus.WARN, self._last_refresh
         else:
             status.level, status.message = DiagnosticStatus.OK, "logging"
         values = dict(
@@ -302,6 +415,7 @@ class TrainerNode(Node):
             events_in_log=self._events_in_log,
             events_waiting=len(self._pending),
             last_write_error=self._write_error,
+            last_refresh=self._last_refresh,
         )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         report = DiagnosticArray(status=[status])
@@ -316,15 +430,26 @@ class TrainerNode(Node):
                 saved.setdefault(match["name"], []).append((int(match["version"]), path))
         return {name: sorted(items) for name, items in saved.items()}
 
-    def _republish_saved_models(self) -> int:
+    def _next_version(self, name: str) -> int:
+        previous = self._saved().get(name, [])
+        return previous[-1][0] + 1 if previous else 1
+
+    def _republish_saved_models(self, events: list[LoggedSlip]) -> int:
+        """Publish the newest readable version of every saved model, and track it for the online refresh
+        (its new events: those logged after it was trained; all of the log's for a model that does not say)."""
         count = 0
+        origins = origins_of(self.parameters.settings.train_on)
         for versions in self._saved().values():
-            for _version, path in reversed(versions):  # newest readable version of each name
+            for _version, path in reversed(versions):
                 try:
                     trained = load_alpha(path)
                     check_fit(trained, self.parameters.settings.max_validation_rmse)
                     self._model_pub.publish(self._message(trained, path))
                     count += 1
+                    known = trained.info.events_in_log
+                    start = known if known is not None and known <= len(events) else len(events)
+                    new = sum(matches(e, trained.info.material, origins) for e in events[start:])
+                    self._refreshes.adopt(trained, start, new)
                     break
                 except ValueError as error:  # UnfitModel too
                     self.get_logger().warn(f"skipping saved model {path}: {error}")
@@ -361,57 +486,45 @@ class TrainerNode(Node):
         if not (math.isfinite(request.mu_s) and 0.0 < request.mu_s <= 2.0):
             return refuse(f"mu_s must be in (0, 2], got {request.mu_s}")
         settings = self.parameters.settings  # as of this request
-        events, _ = SlipLog.read(self.log_path)
-        since = time_to_nanoseconds(request.since)
-        chosen = [
-            e
-            for e in events
-            if (not request.material or e.material == request.material)
-            and (not request.object_name or e.object_name == request.object_name)
-            and e.stamp_ns >= since
-        ]
-        alphas = np.array([demand_ratio(e, request.mu_s, STANDARD_GRAVITY) for e in chosen])
-        # alpha_true <= alpha is all a slip proves; above MAX_EVIDENCE_ALPHA (more than Coulomb's friction,
-        # beyond a tilt-measured mu_s's error) it proves nothing, and one such value ruins a least-squares fit.
-        informative = alphas <= MAX_EVIDENCE_ALPHA
-        vacuous = int(np.sum(~informative))
-        chosen, alphas = [e for e, keep in zip(chosen, informative) if keep], alphas[informative]
-        speeds = np.array([e.speed for e in chosen])
-        previous = self._saved().get(request.name, [])
-        version = previous[-1][0] + 1 if previous else 1
-        try:
-            trained = train_alpha(
-                speeds,
-                alphas,
-                name=request.name,
-                material=request.material,
-                mu_s=request.mu_s,
-                version=version,
-                provenance=f"{len(chosen)} of {len(events)} events in {self.log_path}"
-                + (f" ({vacuous} with alpha above {MAX_EVIDENCE_ALPHA} left out)" if vacuous else ""),
-                seed=settings.seed,
-                epochs=settings.epochs,
-                min_samples=settings.min_samples,
+        with self._training:
+            events, _ = SlipLog.read(self.log_path)
+            selection = select_events(
+                events,
+                request.material,
+                request.mu_s,
+                object_name=request.object_name,
+                since_ns=time_to_nanoseconds(request.since),
+                origins=origins_of(settings.train_on),
             )
-        except DegenerateData as error:
-            left_out = f", {vacuous} more with alpha above {MAX_EVIDENCE_ALPHA} left out" if vacuous else ""
-            return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events{left_out})")
-        try:
-            check_fit(trained, settings.max_validation_rmse)
-        except UnfitModel as error:
-            return refuse(
-                f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
-            )
-        try:
-            trained, safe = with_safe_alpha(trained, speeds, alphas, settings.safe_alpha())
-        except (TooFewOnsets, UnsafeModel) as error:
-            return refuse(f"the model is not published: {error} (its safe alpha, from {len(chosen)} events)")
-        try:
-            path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
-        except OSError as error:
-            return refuse(f"cannot save the model: {error}")
-        response.model = self._message(trained, path)
-        self._model_pub.publish(response.model)
+            chosen, version = selection.events, self._next_version(request.name)
+            try:
+                trained, safe = fit_model(
+                    selection,
+                    name=request.name,
+                    material=request.material,
+                    mu_s=request.mu_s,
+                    version=version,
+                    provenance=f"{selection.describe()} of {len(events)} in {self.log_path}",
+                    settings=settings.fit(),
+                    events_in_log=len(events),
+                )
+            except DegenerateData as error:
+                vacuous = selection.vacuous
+                left_out = f", {vacuous} more with alpha above {MAX_EVIDENCE_ALPHA} left out" if vacuous else ""
+                return refuse(f"{error} (selected {len(chosen)} of {len(events)} logged events{left_out})")
+            except UnfitModel as error:
+                return refuse(
+                    f"the model is not published: {error} (trained on {len(chosen)} events with mu_s {request.mu_s})"
+                )
+            except (TooFewOnsets, UnsafeModel) as error:
+                return refuse(f"the model is not published: {error} (its safe alpha, from {len(chosen)} events)")
+            try:
+                path = trained.save(self.models_dir / f"{request.name}_v{version}.pt")
+            except OSError as error:
+                return refuse(f"cannot save the model: {error}")
+            response.model = self._message(trained, path)
+            self._model_pub.publish(response.model)
+            self._refreshes.adopt(trained, len(events))
         response.success = True
         response.message = (
             f"model '{request.name}' v{version} from {len(chosen)} events: validation RMSE "
