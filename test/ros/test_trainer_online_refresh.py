@@ -3,12 +3,14 @@ from collection slips is retrained from the cell's own faster slips (background 
 refresh_after_events of them are logged; the new version is no more than those slips allow where they were
 heard, the planner plans with it, and the log keeps the two origins apart."""
 
+import contextlib
 import json
 import time
 
 import numpy as np
-import pytest
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
@@ -50,58 +52,67 @@ def operation_events(n=REFRESH_AFTER, seed=11):
         yield event
 
 
-@pytest.fixture
-def cell(ros_node, tmp_path):
-    planner = NodeProcess.module(
-        "tray_transport.ros.planner_node",
-        "--ros-args",
-        "--params-file",
-        str(CONFIG_DIR / "planner.yaml"),
-        "-p",
-        f"models_dir:={tmp_path / 'models'}",
-    )
-    trainer = NodeProcess.module(
+@contextlib.contextmanager
+def running_cell(ros_node, data_dir, *trainer_parameters, planner=True):
+    """The trainer (config/trainer.yaml, then `trainer_parameters`: 'name:=value') and, with `planner`, the
+    planner reading its models; Topics of friction_model and /diagnostics; a slip_events publisher matched."""
+    processes = {}
+    if planner:
+        processes["planner"] = NodeProcess.module(
+            "tray_transport.ros.planner_node",
+            "--ros-args",
+            "--params-file",
+            str(CONFIG_DIR / "planner.yaml"),
+            "-p",
+            f"models_dir:={data_dir / 'models'}",
+        )
+    arguments = [f"data_dir:={data_dir}", "epochs:=800", "report_period:=0.5", *trainer_parameters]
+    processes["trainer"] = NodeProcess.module(
         "tray_transport.ros.trainer_node",
         "--ros-args",
         "--params-file",
         str(CONFIG_DIR / "trainer.yaml"),
-        "-p",
-        f"data_dir:={tmp_path}",
-        "-p",
-        "epochs:=800",
-        "-p",
-        "online_refresh:=true",
-        "-p",
-        f"refresh_after_events:={REFRESH_AFTER}",
-        "-p",
-        "report_period:=0.5",
+        *[part for argument in arguments for part in ("-p", argument)],
     )
     latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     models = Topic(ros_node, FrictionModelMsg, "friction_model", latched)
     diagnostics = Topic(ros_node, DiagnosticArray, "/diagnostics", QoSProfile(depth=100))
     publisher = ros_node.create_publisher(SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos())
     try:
-        planner.wait_for_line("serving /plan_transport", timeout=60)
-        trainer.wait_for_line("trainer up", timeout=60)
+        if planner:
+            processes["planner"].wait_for_line("serving /plan_transport", timeout=60)
+        processes["trainer"].wait_for_line("trainer up", timeout=60)
         wait_until(lambda: publisher.get_subscription_count() > 0, 30, "the trainer does not subscribe /slip_events")
-        yield {"planner": planner, "trainer": trainer, "models": models, "diagnostics": diagnostics, "pub": publisher}
+        yield {**processes, "models": models, "diagnostics": diagnostics, "pub": publisher}
     finally:
         ros_node.destroy_publisher(publisher)
         models.close()
         diagnostics.close()
-        assert trainer.stop() == 0
-        planner.stop()
+        assert processes["trainer"].stop() == 0
+        if planner:
+            processes["planner"].stop()
 
 
-def test_operation_slips_refresh_the_model_the_planner_then_plans_with(ros_node, cell, tmp_path):
-    log_path = tmp_path / "slip_events.jsonl"
-    for event in slip_events():  # collection: no background named, which reads as rehearsed
+def collect_and_train(ros_node, cell, log_path):
+    """The collection's slips (no background named, which reads as rehearsed) logged, and model 'pla' v1."""
+    for event in slip_events():
         cell["pub"].publish(event)
     wait_until(lambda: len(SlipLog.read(log_path)[0]) == N_EVENTS, 60, "the collection events were not logged")
     request = TrainFrictionModel.Request(name="pla", material="PLA", mu_s=0.21)
     first = call_service(ros_node, TrainFrictionModel, "train_friction_model", request, timeout=120)
     assert first.success and first.model.version == 1, first.message
-    v1 = SampledFrictionScale(first.model.speeds, first.model.alphas)
+    return first.model
+
+
+def test_operation_slips_refresh_the_model_the_planner_then_plans_with(ros_node, tmp_path):
+    with running_cell(ros_node, tmp_path, "online_refresh:=true", f"refresh_after_events:={REFRESH_AFTER}") as cell:
+        check_a_refresh(ros_node, cell, tmp_path)
+
+
+def check_a_refresh(ros_node, cell, tmp_path):
+    log_path = tmp_path / "slip_events.jsonl"
+    first = collect_and_train(ros_node, cell, log_path)
+    v1 = SampledFrictionScale(first.speeds, first.alphas)
 
     operation = list(operation_events())
     for event in operation:
@@ -140,3 +151,52 @@ def test_operation_slips_refresh_the_model_the_planner_then_plans_with(ros_node,
         "the refresh is not counted on /diagnostics",
     )
     assert all(counters(s).get("refreshes_refused") == "0" for s in statuses(diagnostics, "trainer"))
+
+
+def test_the_refresh_is_off_by_default_settable_at_run_time_and_refuses_a_model_above_new_slips(ros_node, tmp_path):
+    """Three slips of the cell's transports 0.15 below the collection's at 0.45-0.55 m/s: logged while the
+    refresh is off (config/trainer.yaml), nothing is retrained. Switched on at run time, the next event
+    makes 'pla' due; the candidate, fitted to 34 events of which 3 say less, stays above those three (the
+    safe fit takes them for scatter): refused, counted on /diagnostics with the reason, v1 stays."""
+    log_path = tmp_path / "slip_events.jsonl"
+    with running_cell(ros_node, tmp_path, "refresh_after_events:=3", planner=False) as cell:
+        collect_and_train(ros_node, cell, log_path)
+        rng = np.random.default_rng(12)
+        for i in range(3):
+            speed = float(rng.uniform(0.45, 0.55))
+            alpha = float(VibrationModel().alpha_true(speed, 0.21)) - 0.15
+            event = SlipEvent(object_name="cube", material="PLA", mu_s=0.21, speed=speed, score=5.0, alpha=alpha)
+            event.acceleration, event.background = alpha * 0.21 * 9.81, "motion"
+            event.header.stamp.sec = 700 + i
+            cell["pub"].publish(event)
+        diagnostics = cell["diagnostics"]
+        trainer_statuses = lambda: statuses(diagnostics, "trainer")  # noqa: E731
+        wait_until(
+            lambda: sum(counters(s)["events_in_log"] == str(N_EVENTS + 3) for s in trainer_statuses()) >= 3,
+            60,
+            "the slips of the transports were not logged",
+        )
+        assert all(
+            counters(s)["online_refreshes"] == counters(s)["refreshes_refused"] == "0" for s in trainer_statuses()
+        )
+        assert not any("online refresh" in line for line in cell["trainer"].lines)
+
+        switched = set_parameter(ros_node, "trainer", "online_refresh", True)
+        assert switched.successful, switched.reason
+        normal = next(slip_events(1, seed=13))
+        normal.header.stamp.sec = 800
+        cell["pub"].publish(normal)
+        refused = lambda: [s for s in trainer_statuses() if counters(s)["refreshes_refused"] == "1"]  # noqa: E731
+        wait_until(refused, 120, "the refresh was not refused")
+        assert any(s.level == DiagnosticStatus.WARN and "less conservative" in s.message for s in trainer_statuses())
+        assert "new slips lie more than 0.02 below" in counters(refused()[-1])["last_refresh"]
+        cell["trainer"].wait_for_line("the previous model stays in force", timeout=10)
+        assert counters(refused()[-1])["online_refreshes"] == "0"
+        assert sorted(p.name for p in (tmp_path / "models").iterdir()) == ["pla_v1.pt"]
+        assert [m.version for m in cell["models"].messages if m.name == "pla"] == [1]
+
+
+def set_parameter(node, target, name, value):
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    (result,) = call_service(node, SetParameters, f"{target}/set_parameters", request).results
+    return result
