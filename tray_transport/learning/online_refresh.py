@@ -11,7 +11,9 @@ The policy (issue #17, "online refresh from the cell's own transports"):
 - What: every logged event of the model's material and origins (alpha recomputed with the model's
   mu_s: training.select_events), warm-started from the current model's weights (alpha_model.train_alpha
   `initial`) for `epochs`: from a model of the same law, 300 epochs reach the fit that 1500 cold ones
-  do (bench numbers in the trainer's report), at a fifth of the time.
+  do, in a fifth of the time or less (bench/bench_online_refresh.py). The published curve is the
+  safe alpha of the events (learning.safe_alpha), which does not depend on the MLP: the warm start
+  speeds up the MLP that is validated and saved with it.
 - Validation on held-out events: train_alpha's seeded random split (`fit.validation_fraction`, seed
   `fit.seed`) and its RMSE bound (alpha_model.check_fit). Random rather than the newest: the newest
   events are what the refresh is for, and a candidate trained without them would not have learned
