@@ -211,3 +211,17 @@ def test_an_unknown_background_or_a_confidence_outside_0_1_is_refused(field, val
     event = dataclasses.replace(slips(1, 0.5, 0.5, seed=10)[0], **{field: value})
     with pytest.raises(ValueError, match=field):
         check_slip(event)
+
+
+def test_a_saved_model_keeps_the_log_count_it_was_trained_at_and_an_older_file_reads_as_unknown(collected, tmp_path):
+    import torch
+
+    from tray_transport.learning.alpha_model import load_alpha
+
+    _, current = collected
+    loaded = load_alpha(current.trained.save(tmp_path / "pla_v1.pt"))
+    assert loaded.info.events_in_log == 30 and loaded.info == current.trained.info
+    payload = torch.load(tmp_path / "pla_v1.pt", weights_only=True)
+    del payload["info"]["events_in_log"]  # as a model saved before the refresh existed
+    torch.save(payload, tmp_path / "old_v1.pt")
+    assert load_alpha(tmp_path / "old_v1.pt").info.events_in_log is None
