@@ -440,7 +440,7 @@ class TrainerNode(Node):
         count = 0
         origins = origins_of(self.parameters.settings.train_on)
         for versions in self._saved().values():
-            for _version, path in reversed(versions):
+            for _version, path in reversed(versions):  # newest readable version of each name
                 try:
                     trained = load_alpha(path)
                     check_fit(trained, self.parameters.settings.max_validation_rmse)
