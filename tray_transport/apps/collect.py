@@ -52,7 +52,6 @@ from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.planning.collection_arcs import constant_alpha_arc
 from tray_transport.planning.time_search import TransportPlanner
 from tray_transport.ros.conversions import (
-    nanoseconds_to_time,
     time_to_nanoseconds,
     trajectory_to_msg,
     transport_object_to_msg,
@@ -69,6 +68,9 @@ from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
 
 TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"  # names relative: in the node's namespace
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
+GOAL_ATTEMPTS = (
+    3  # a refused goal is resent with twice the lead (DriverClient.send_goal_ahead): late on a loaded machine
+)
 HEARING_GRACE = 2.0  # s the detector may lag the simulation before a slid execution counts as unheard
 
 
@@ -98,7 +100,9 @@ class GridCollector:
         self.mock, self.detector, self.driver_name = mock, detector, driver
         self.progress, self.ask = progress, ask
         # Moves through the controller's FollowJointTrajectory (a refused one raises ExecutionRefused).
-        self.client = client or DriverClient(node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY)
+        self.client = client or DriverClient(
+            node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=GOAL_ATTEMPTS
+        )
         self._lock = threading.Lock()
         self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
@@ -319,11 +323,11 @@ class GridCollector:
             self._truth_onsets.clear()
             self._recorder = recorder
             self._hearing = True
-        start_ns = self.node.get_clock().now().nanoseconds + int(self.grid.start_delay * 1e9)
-        msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
+        msg = trajectory_to_msg(trajectory)
         if self._announce is not None:
             self._wait_for_announcement_subscriber()
-        goal = self.client.send_goal(msg)  # ExecutionRefused if the controller rejects it
+        start_ns = self.client.send_goal_ahead(msg, self.grid.start_delay)  # ExecutionRefused: rejected
+        goal = self.client.last_goal
         if self._announce is not None:
             self._announce.publish(msg)
         with self._lock:

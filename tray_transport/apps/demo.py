@@ -42,7 +42,7 @@ from std_srvs.srv import Trigger
 from tray_transport_interfaces.msg import ObjectTruth
 from tray_transport_interfaces.srv import PlanTransport, SetObjects, TrainFrictionModel
 
-from tray_transport.apps.collect import GridCollector
+from tray_transport.apps.collect import GOAL_ATTEMPTS, GridCollector
 from tray_transport.apps.demo_protocol import (
     CAPPED_AT,
     HEARD_AFTER_END_S,
@@ -64,7 +64,7 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.tilt import measure_static_friction
 from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
-from tray_transport.ros.conversions import nanoseconds_to_time, time_to_nanoseconds, transport_object_to_msg
+from tray_transport.ros.conversions import time_to_nanoseconds, transport_object_to_msg
 from tray_transport.ros.driver_client import DriverClient, call_service, set_node_parameters, wait_until
 from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
 
@@ -86,7 +86,9 @@ class DemoSession:
     def __init__(self, node: Node, robot: TrayRobot):
         self.node, self.robot = node, robot
         # Motions through the controller's FollowJointTrajectory: a refused one is reported, not lost.
-        self.client = DriverClient(node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY)
+        self.client = DriverClient(
+            node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=GOAL_ATTEMPTS
+        )
         self._lock = threading.Lock()
         self._truth: ObjectTruth | None = None
         node.create_subscription(
@@ -249,9 +251,9 @@ def run_transports(
                 session.move_to(q_start)
                 session.reset_objects()
                 hearing.place(true_objects)
-                start_ns = session.node.get_clock().now().nanoseconds + int(START_DELAY * 1e9)
-                plan.trajectory.header.stamp = nanoseconds_to_time(start_ns)
-                goal = session.client.send_goal(plan.trajectory)  # ExecutionRefused: the demo stops, reported
+                # ExecutionRefused (refused GOAL_ATTEMPTS times): the demo stops, reported
+                start_ns = session.client.send_goal_ahead(plan.trajectory, START_DELAY)
+                goal = session.client.last_goal
                 hearing.announce(plan.trajectory)
                 end_ns = start_ns + int(plan.duration * 1e9)
                 wait_until(session.node, end_ns + int(SETTLE * 1e9))

@@ -80,8 +80,14 @@ class DriverClient:
         joint_names=UR_JOINT_NAMES,
         keep_history: bool = True,
         follow_joint_trajectory: str | None = None,
+        goal_attempts: int = 1,
     ):
+        """goal_attempts: how often a goal the controller refuses is sent again, stamped with twice the
+        lead each time (see send_goal_ahead); 1 sends it once."""
+        if goal_attempts < 1:
+            raise ValueError(f"goal_attempts must be >= 1, got {goal_attempts}")
         self.node, self.joint_states_topic = node, joint_states_topic
+        self.goal_attempts = goal_attempts
         self.record = JointStateRecord(joint_names)
         self._latest_raw: bytes | None = None
         self._raw_listeners: list = []
@@ -136,16 +142,45 @@ class DriverClient:
 
         Through the action: once the controller has accepted it (ExecutionRefused if it rejects it).
         """
-        if self._action is not None:  # stamped after discovery: `start_in` is for the goal's trip
-            self._action.wait_for_server()
+        if self._action is not None:
+            return self.send_goal_ahead(trajectory_to_msg(trajectory), start_in)
         start_ns = self.node.get_clock().now().nanoseconds + int(start_in * 1e9)
         msg = trajectory_to_msg(trajectory, nanoseconds_to_time(start_ns))
-        if self._action is not None:
-            self.send_goal(msg)
-            return start_ns
         self.wait_for_trajectory_subscriber()
         self.publish(msg)
         return start_ns
+
+    @property
+    def last_goal(self):
+        """The goal handle of the latest goal the controller accepted (None before any)."""
+        return self._last_goal
+
+    def send_goal_ahead(self, msg: JointTrajectory, start_in: float) -> int:
+        """Stamp `msg` to start `start_in` s from now and send it as a goal; the start time (ns).
+
+        Stamped once the action server is found (the lead is for the goal's trip, not for
+        discovery). The driver refuses a goal that arrives after its start, and on a loaded machine
+        (or at the fast mode's rates, where 0.5 s of simulated time is 50 ms of wall time) one can:
+        a refused goal, which moved nothing, is stamped again with twice the lead and resent, up
+        to `goal_attempts` in all. An unsafe trajectory is refused every time, whatever its stamp:
+        ExecutionRefused after the last attempt.
+        """
+        self._action.wait_for_server()
+        for attempt in range(self.goal_attempts):
+            lead = start_in * 2**attempt
+            start_ns = self.node.get_clock().now().nanoseconds + int(lead * 1e9)
+            msg.header.stamp = nanoseconds_to_time(start_ns)
+            handle = self._action.send(msg)
+            if handle.accepted:
+                self._last_goal = handle
+                return start_ns
+            if attempt + 1 < self.goal_attempts:
+                self.node.get_logger().warn(
+                    f"the controller refused the trajectory stamped {lead:g} s ahead; resending it {2 * lead:g} s ahead"
+                )
+        raise ExecutionRefused(
+            f"the controller rejected the trajectory {self.goal_attempts} time(s) (its log says why)"
+        )
 
     def send_goal(self, msg: JointTrajectory):
         """Send `msg` as a FollowJointTrajectory goal (needs follow_joint_trajectory); its accepted goal handle.
