@@ -27,6 +27,7 @@ import numpy as np
 from tray_transport.data.collection import load_recorded_trial
 from tray_transport.data.recording import read_bag
 from tray_transport.hearing.motion_calibration import (
+    CALIBRATION_FILE,
     LEAD_S,
     TAIL_S,
     Calibration,
@@ -40,7 +41,6 @@ from tray_transport.model.robot import TrayRobot
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected, executed_motion
 from tray_transport.ros.conversions import trajectory_from_msg
 
-CALIBRATION_FILE = "slip_calibration.npz"
 CHUNK_FRAMES = 1024
 
 

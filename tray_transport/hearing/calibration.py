@@ -118,7 +118,7 @@ def build_reference(key: str, executions: Sequence[CalibrationExecution], margin
     return BuildResult(key, BuildOutcome.BUILT, len(executions), threshold, TrajectoryReference(detector, last.until))
 
 
-def _write_npz_atomically(path: Path, **arrays) -> None:
+def write_npz_atomically(path: Path, **arrays) -> None:
     """`path` appears whole or not at all (written to a temporary name, synced, renamed)."""
     temporary = path.with_name(path.name + ".tmp")
     with open(temporary, "wb") as stream:
@@ -155,7 +155,7 @@ class ReferenceStore:
         """Stores a BUILT result as `<key>.npz`."""
         reference = result.reference
         detector = reference.detector
-        _write_npz_atomically(
+        write_npz_atomically(
             self.root / f"{result.key}.npz",
             bin_times=detector.bin_times,
             sample_rate=detector.sample_rate,
@@ -171,7 +171,7 @@ class ReferenceStore:
         """Stores one calibration execution of trajectory `key` as the next `<key>_<n>.npz`."""
         n = len(list(self.calibration_dir.glob(f"{key}_*.npz")))
         path = self.calibration_dir / f"{key}_{n}.npz"
-        _write_npz_atomically(
+        write_npz_atomically(
             path,
             audio=execution.audio.astype(np.float32),
             sample_rate=execution.sample_rate,

@@ -52,6 +52,7 @@ FORMAT = "tray_transport.hearing.calibration"
 VERSION = 1
 LEAD_S = 0.1  # s of audio before the motion start heard with each execution (the arm at rest)
 TAIL_S = 0.1  # s after its end
+CALIBRATION_FILE = "slip_calibration.npz"  # the calibration's file name in a folder (the node's data_dir, the CLI's)
 # Where the gain is tracked while calibrating: an object at the tray's centre, of a low mu_s.
 REFERENCE_OBJECTS = (TransportedObject("reference", (0.0, 0.0, 0.03), 0.25),)
 

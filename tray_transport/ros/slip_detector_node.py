@@ -47,19 +47,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import threading
 import time
 from collections import deque
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
-from tray_transport_interfaces.msg import AudioChunk, SlipEvent
+from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TrayObjects
 
 from tray_transport.hearing.calibration import (
     BuildOutcome,
@@ -68,7 +70,18 @@ from tray_transport.hearing.calibration import (
     align_to_motion,
     trajectory_key,
 )
-from tray_transport.hearing.onset import StreamingOnset, check_listenable, listening_bins
+from tray_transport.hearing.execution_listener import (
+    MOTION_LEAD_S,
+    MOTION_TAIL_S,
+    HeardOnset,
+    MotionHearing,
+    MotionListener,
+    RehearsedListener,
+)
+from tray_transport.hearing.execution_store import MotionExecutionStore, StoredExecution, build_in_worker
+from tray_transport.hearing.motion_calibration import CalibrationError
+from tray_transport.hearing.motion_state import MotionStates
+from tray_transport.hearing.onset import check_listenable, listening_bins
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.model.description import RobotConfig
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
@@ -82,8 +95,14 @@ from tray_transport.model.trajectory import (
     validate,
 )
 from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.planning.request import RequestError, check_objects
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
-from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.ros.conversions import (
+    slip_event_msg,
+    time_to_nanoseconds,
+    trajectory_from_msg,
+    transport_object_from_msg,
+)
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
@@ -91,7 +110,8 @@ from tray_transport.ros.runner import run_node
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
-LEAD = 0.1  # s of audio before a motion's start given to its execution
+LEAD = 0.1  # s of audio before a motion's start its rehearsed reference hears
+REHEARSED_TAIL = 0.05  # s of audio after a motion's end its rehearsed reference hears
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
 
@@ -114,11 +134,26 @@ class Execution:
     trajectory: JointTrajectoryData  # as executed, from the arm's state at the takeover
     bin_times: np.ndarray  # s from the motion start
     until: float  # s: onsets are looked for before this time
-    audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)  # calibrating: its chunks
+    objects: tuple[TransportedObject, ...] = ()  # on the tray when it was registered
+    hearing: MotionHearing | None = None  # the motion model it may be heard with (None: rehearsed or none)
+    states: MotionStates | None = None  # its motion on the motion model's bins, with the objects
+    # Calibrating: its chunks within LEAD and REHEARSED_TAIL of the motion (the reference's), all of them (the
+    # motion model's), and the motion start's sample index as the first chunk of each gave it.
+    audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)
+    motion_audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)
     motion_index: int | None = None  # audio sample index of the motion start, once heard
+    motion_audio_index: int | None = None
     sample_rate: int | None = None  # Hz, once heard
-    stream: StreamingOnset | None = None  # detecting: the causal scorer, once audio arrived
+    listener: RehearsedListener | MotionListener | None = None  # detecting: once audio arrived
+    heard_from_start: bool = False  # a chunk has been delivered (a motion listener starts only at the first)
     frames_missing: int = 0  # audio frames that went missing while it ran
+
+    def in_rehearsal_window(self, stamp: int, frames: int, fs: int) -> bool:
+        """Whether a chunk (stamp ns of its first frame) lies where a rehearsed reference listens."""
+        ends = stamp + frames * 1e9 / fs
+        return ends >= self.start_ns - int(LEAD * 1e9) and stamp <= self.start_ns + int(
+            (self.trajectory.duration + REHEARSED_TAIL) * 1e9
+        )
 
 
 AT_START = FIXED_AT_START
@@ -234,12 +269,19 @@ class SlipDetectorNode(Node):
                 "joint_states",
                 "trajectories",
                 "trajectories_ignored",
+                "motion_executions_heard",
                 "slip_events",
             ),
             0,
         )
         self._frames_missing_reported = 0
         self.references = ReferenceStore(self.data_dir)
+        self.motion_executions = MotionExecutionStore(self.data_dir)
+        self._objects: tuple[TransportedObject, ...] = ()  # the latest tray_objects (empty: the configured object)
+        self._building = False  # the motion calibration is being built (off the executor, _build_motion_calibration)
+        self._build_again = False  # calibration stopped again while it was: build once more after
+        # One worker process, started when first needed ("spawn": no fork of the DDS threads).
+        self._builder = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
 
         self._lock = threading.Lock()
         self.parameters.on_change(self._on_settings)
@@ -254,6 +296,14 @@ class SlipDetectorNode(Node):
         self._detectors, skipped = self.references.load_references()
         for message in skipped:
             self.get_logger().warn(message)
+        self._hearing: MotionHearing | None = None
+        try:
+            calibration = self.motion_executions.load()
+        except CalibrationError as error:
+            self.get_logger().warn(f"no motion calibration: {error}")
+            calibration = None
+        if calibration is not None:
+            self._hearing = MotionHearing(calibration, self.robot)
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._event_pub = self.create_publisher(
@@ -271,13 +321,25 @@ class SlipDetectorNode(Node):
         )
         self.create_subscription(JointTrajectory, settings.trajectory_topic, self._on_trajectory, reliable)
         self.create_subscription(JointTrajectory, settings.execution_topic, self._on_trajectory, reliable)
+        self.create_subscription(
+            TrayObjects,
+            "tray_objects",
+            self._on_tray_objects,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        )
         self.create_service(SetBool, "~/calibrate", self._on_calibrate)
         # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(settings.report_period, self._report)
         self.get_logger().info(
-            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {self.audio_topic}"
+            f"slip detector up: {len(self._detectors)} calibrated trajectories, "
+            f"{self._motion_calibration_status()}, audio on {self.audio_topic}"
         )
+
+    def destroy_node(self) -> None:
+        """A build under way is abandoned (its file is written whole or not at all)."""
+        self._builder.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
 
     def kept_audio_seconds(self) -> float:
         """The audio held for executions registered late, s."""
@@ -308,10 +370,77 @@ class SlipDetectorNode(Node):
         results = self.references.build_pending(self.margin)
         with self._lock:
             self._detectors.update({r.key: r.reference for r in results if r.outcome is BuildOutcome.BUILT})
-        response.success = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
+        references_built = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
+        motion_building, motion_message = self._start_motion_calibration()
+        response.success = references_built or motion_building
         response.message = "; ".join(r.message for r in results) or "no executions were recorded"
+        response.message += f"; {motion_message}"
         self.get_logger().info(f"calibration: {response.message}")
         return response
+
+    def _start_motion_calibration(self) -> tuple[bool, str]:
+        """Starts building the motion calibration off the executor thread; (whether it is being built, why)."""
+        executions, motions = self.motion_executions.counts()
+        if not self.motion_executions.enough(executions, motions):
+            message = f"motion calibration not built: {self.motion_executions.too_few(executions, motions)}"
+            self.get_logger().warning(message)
+            return False, message
+        with self._lock:
+            if self._building:
+                self._build_again = True
+                return True, "motion calibration: a build is under way; it is built again from every execution after"
+            self._building = True
+        self._submit_build()
+        return True, (
+            f"motion calibration of {executions} executions of {motions} motions being built "
+            "(the log and /diagnostics' motion_calibration say when it is in use)"
+        )
+
+    def _submit_build(self) -> None:
+        """The build runs in a worker process (seconds of CPU per ten executions, which in a thread would
+        hold the GIL from the executor); its result is loaded from the file it wrote."""
+        future = self._builder.submit(build_in_worker, str(self.data_dir), self.parameters.settings.robot_config)
+        future.add_done_callback(self._on_built)
+
+    def _on_built(self, future) -> None:
+        """The worker's result (in the pool's thread): the new calibration in use, or why there is none."""
+        try:
+            message, skipped = future.result()
+            calibration = self.motion_executions.load()
+        except CalibrationError as error:
+            self.get_logger().warning(f"motion calibration not built: {error}")
+        except Exception as error:  # noqa: BLE001 - the node keeps serving whatever the build raised
+            self.get_logger().error(f"motion calibration failed: {type(error).__name__}: {error}")
+        else:
+            for line in skipped:
+                self.get_logger().warning(line)
+            with self._lock:
+                self._hearing = MotionHearing(calibration, self.robot)
+            self.get_logger().info(f"{message}; in use")
+        with self._lock:
+            again, self._build_again = self._build_again, False
+            self._building = again
+        if again:
+            self._submit_build()
+
+    def _motion_calibration_status(self) -> str:
+        if self._building:
+            return "motion calibration being built"
+        if self._hearing is None:
+            return "no motion calibration"
+        summary = self._hearing.calibration.summary
+        return f"motion calibration of {summary.get('executions')} executions of {summary.get('motions')} motions"
+
+    def _on_tray_objects(self, msg: TrayObjects) -> None:
+        """The objects on the tray now (empty: the configured object), for the executions registered from now on."""
+        objects = tuple(transport_object_from_msg(o) for o in msg.objects)
+        try:
+            check_objects(list(objects), self.robot.tray_radius)
+        except RequestError as error:
+            self.get_logger().warning(f"ignoring tray_objects: {error}", throttle_duration_sec=2.0)
+            return
+        with self._lock:
+            self._objects = objects
 
     # Streams ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -332,6 +461,8 @@ class SlipDetectorNode(Node):
                 self._counts,
                 executions_listened_to=len(self._runs),
                 calibrated_trajectories=len(self._detectors),
+                motion_calibration=self._motion_calibration_status(),
+                objects_on_tray=len(self._objects),
                 audio_kept_s=f"{self._audio.seconds:.3f}",
             )
             audio_age = time.monotonic() - self._audio_arrival
@@ -395,13 +526,26 @@ class SlipDetectorNode(Node):
             return
         run = Execution(key_of(msg), start_ns, executed, times, until)
         with self._lock:
+            run.objects = self._objects or (self.object,)
+            rehearsed, calibrating = run.key in self._detectors, self._calibrating
+            if not rehearsed and not calibrating:
+                run.hearing = self._hearing
+        if not (rehearsed or calibrating or run.hearing):
+            self.get_logger().info(
+                f"not listening to execution {run.key}: no rehearsed reference of it and no motion calibration "
+                "(calibrate first)",
+                throttle_duration_sec=10.0,
+            )
+        if run.hearing is not None:  # outside the lock: tens of ms of kinematics for a long motion
+            run.states = run.hearing.states(executed, run.objects)
+        with self._lock:
             self._counts["trajectories"] += 1
             if len(self._runs) == MAX_RUNS:
                 self.get_logger().warning(f"no audio for execution {self._runs[0].key}: it is not listened to")
             self._runs.append(run)
             # Audio of this execution that was taken before the trajectory's callback ran.
             fs = self._audio.sample_rate
-            for chunk in self._audio.ending_from(start_ns - int(LEAD * 1e9)):
+            for chunk in self._audio.ending_from(start_ns - int(MOTION_LEAD_S * 1e9)):
                 if run not in self._runs:
                     break
                 self._deliver(run, chunk.first_sample_index, chunk.stamp_ns, fs, chunk.samples, chunk.gap)
@@ -449,7 +593,7 @@ class SlipDetectorNode(Node):
         self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
     ) -> None:
         """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
-        if stamp > run.start_ns + int((run.trajectory.duration + 0.05) * 1e9):
+        if stamp > run.start_ns + int((run.trajectory.duration + MOTION_TAIL_S) * 1e9):
             self._finish(run)
             return
         if count_gap:
@@ -459,19 +603,31 @@ class SlipDetectorNode(Node):
     def _listen(self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
         """Called with the lock held: one chunk of an execution's audio."""
         motion_index = first_index + int(round((run.start_ns - stamp) * 1e-9 * fs))
+        rehearsal = run.in_rehearsal_window(stamp, len(samples), fs)
+        first_chunk, run.heard_from_start = not run.heard_from_start, True
         if self._calibrating:
             run.sample_rate = fs
-            if run.motion_index is None:
-                run.motion_index = motion_index
-            run.audio.append((first_index, samples))
+            if run.motion_audio_index is None:
+                run.motion_audio_index = motion_index
+            run.motion_audio.append((first_index, samples))
+            if rehearsal:
+                if run.motion_index is None:
+                    run.motion_index = motion_index
+                run.audio.append((first_index, samples))
             return
-        reference = self._detectors.get(run.key)
-        if reference is None:
+        if run.listener is None:
+            reference = self._detectors.get(run.key)
+            if reference is not None and rehearsal:
+                run.listener = RehearsedListener(reference, motion_index, self.object)
+            elif reference is None and run.states is not None and first_chunk:
+                run.listener = run.hearing.listener(run.states, run.objects, fs, motion_index)
+            else:
+                return
+        if isinstance(run.listener, RehearsedListener) and not rehearsal:
             return
-        if run.stream is None:
-            run.stream = StreamingOnset(reference.detector, motion_index, reference.until)
-        if run.stream.onset is None and run.stream.feed(first_index, samples) is not None:
-            self._publish(run, run.stream.onset, max(run.stream.scores))
+        heard = run.listener.feed(first_index, samples)
+        if heard is not None:
+            self._publish(run, heard)
 
     def _finish(self, run: Execution) -> None:
         """Called with the lock held once an execution's audio is over."""
@@ -485,9 +641,22 @@ class SlipDetectorNode(Node):
             self.references.add_execution(
                 run.key, CalibrationExecution(audio, run.sample_rate, run.bin_times, run.until)
             )
+        if self._calibrating and not run.frames_missing and run.motion_audio:
+            first_index = run.motion_audio[0][0]
+            audio = np.concatenate([samples for _, samples in run.motion_audio])
+            audio_start = (first_index - run.motion_audio_index) / run.sample_rate
+            self.motion_executions.add(StoredExecution(run.key, run.trajectory, audio, audio_start, run.sample_rate))
+        elif run.listener is not None:
+            heard = run.listener.finish()
+            if isinstance(run.listener, MotionListener):
+                self._counts["motion_executions_heard"] += 1
+            if heard is not None:
+                self._publish(run, heard)
         self._runs.remove(run)
 
-    def _publish(self, run: Execution, onset: float, score: float) -> None:
+    def _publish(self, run: Execution, heard: HeardOnset) -> None:
+        """Called with the lock held: the onset as a SlipEvent (the tray's motion there from the executed motion)."""
+        onset = heard.onset_s
         onset_ns = run.start_ns + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
         q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
@@ -496,13 +665,21 @@ class SlipDetectorNode(Node):
             nearest[0] if nearest else onset_ns,
             onset_ns,
             nearest[1] if nearest else None,
-            self.object,
-            score,
+            heard.sliding,
+            heard.score,
         )
+        event.confidence, event.background = heard.confidence, heard.background
+        if heard.demand_ratios is None:  # rehearsed: the configured object, its ratio |a| / (mu_s g)
+            event.object_names, event.demand_ratios = [heard.sliding.name], [event.alpha]
+        else:
+            event.alpha = float(heard.alpha)
+            event.object_names = list(heard.demand_ratios)
+            event.demand_ratios = [float(r) for r in heard.demand_ratios.values()]
         self._event_pub.publish(event)
         self._counts["slip_events"] += 1
         self.get_logger().info(
-            f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}"
+            f"slip heard {onset:.3f} s into the motion ({heard.background}): |v| {event.speed:.3f} m/s, "
+            f"alpha {event.alpha:.3f}, {event.object_name}, confidence {event.confidence:.2f}"
         )
 
 

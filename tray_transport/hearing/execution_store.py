@@ -1,0 +1,184 @@
+"""Object-free executions of any motions kept for the motion calibration, and the calibration built from them.
+
+The slip detector node keeps every object-free execution it hears while calibrating twice: for
+the per-trajectory reference of its trajectory (hearing.calibration.ReferenceStore, which removes
+them once that reference is built) and here, for the motion model
+(hearing.motion_calibration), which is built from every execution kept, of every calibration
+so far: more motions heard object-free make a model that predicts more motions. To start
+afresh, remove `<root>/motion_calibration/`.
+
+Layout under `root`: `motion_calibration/<motion>_<n>.npz` per execution (the executed motion,
+t = 0 at its start, columns in the robot's joint order; its audio, mono float32, audio[0] at
+`audio_start` s from the motion start, which is negative: the arm at rest is heard first), and
+`slip_calibration.npz` (motion_calibration.CALIBRATION_FILE), the calibration. Every file is
+written whole under a temporary name and renamed: a crash never leaves a torn one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tray_transport.hearing.calibration import UNREADABLE, write_npz_atomically
+from tray_transport.hearing.motion_calibration import (
+    CALIBRATION_FILE,
+    Calibration,
+    CalibrationError,
+    calibrate,
+    calibration_execution,
+)
+from tray_transport.model.description import RobotConfig
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import JointTrajectoryData
+from tray_transport.resources import DEFAULT_ROBOT_CONFIG
+
+EXECUTIONS_FOLDER = "motion_calibration"
+MIN_EXECUTIONS = 4  # motion_calibration.calibrate's least
+MIN_MOTIONS = 2
+
+
+@dataclasses.dataclass(frozen=True)
+class StoredExecution:
+    """One object-free execution as kept: its motion's group, the executed motion and its audio."""
+
+    motion: str  # the motion's identity (executions of one motion are one group in cross-validation)
+    executed: JointTrajectoryData  # t = 0 at the motion start
+    audio: np.ndarray  # mono float32
+    audio_start: float  # s from the motion start of audio[0]
+    sample_rate: int  # Hz
+
+
+@dataclasses.dataclass(frozen=True)
+class BuiltCalibration:
+    """What building the motion calibration made: the calibration, what was skipped, how long it took."""
+
+    calibration: Calibration
+    path: Path
+    skipped: list[str]  # a message per unreadable execution file
+    seconds: float  # s of wall time the build took
+
+    @property
+    def message(self) -> str:
+        summary = self.calibration.summary
+        return (
+            f"motion calibration of {summary['executions']} executions of {summary['motions']} motions "
+            f"({summary['motion_s']:.1f} s of motion) built in {self.seconds:.1f} s, written to {self.path}"
+        )
+
+
+def _optional(array: np.ndarray | None) -> np.ndarray:
+    return np.zeros((0,)) if array is None else np.asarray(array, dtype=float)
+
+
+def _read_optional(array: np.ndarray) -> np.ndarray | None:
+    return None if array.size == 0 else np.asarray(array, dtype=float)
+
+
+class MotionExecutionStore:
+    """The motion calibration's executions and its file under one folder (made if missing)."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self.folder = self.root / EXECUTIONS_FOLDER
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.calibration_path = self.root / CALIBRATION_FILE
+
+    def add(self, execution: StoredExecution) -> Path:
+        """Keeps one object-free execution as the next `<motion>_<n>.npz`."""
+        n = len(list(self.folder.glob(f"{execution.motion}_*.npz")))
+        path = self.folder / f"{execution.motion}_{n}.npz"
+        executed = execution.executed
+        write_npz_atomically(
+            path,
+            joint_names=np.array(executed.joint_names),
+            times=np.asarray(executed.times, dtype=float),
+            positions=np.asarray(executed.positions, dtype=float),
+            velocities=_optional(executed.velocities),
+            accelerations=_optional(executed.accelerations),
+            audio=np.asarray(execution.audio, dtype=np.float32),
+            audio_start=float(execution.audio_start),
+            sample_rate=int(execution.sample_rate),
+        )
+        return path
+
+    def paths(self) -> list[Path]:
+        """The kept executions' files, in name order."""
+        return sorted(self.folder.glob("*.npz"))
+
+    def counts(self) -> tuple[int, int]:
+        """How many executions are kept, and of how many motions."""
+        paths = self.paths()
+        return len(paths), len({p.stem.rsplit("_", 1)[0] for p in paths})
+
+    @staticmethod
+    def enough(executions: int, motions: int) -> bool:
+        """Whether that many executions of that many motions can make a calibration."""
+        return executions >= MIN_EXECUTIONS and motions >= MIN_MOTIONS
+
+    @staticmethod
+    def too_few(executions: int, motions: int) -> str:
+        return (
+            f"{executions} object-free executions of {motions} motions kept; it needs at least "
+            f"{MIN_EXECUTIONS} executions of {MIN_MOTIONS} or more motions"
+        )
+
+    @staticmethod
+    def read(path: Path) -> StoredExecution:
+        """One kept execution; raises what numpy raises for a damaged file (calibration.UNREADABLE)."""
+        with np.load(path, allow_pickle=False) as data:
+            executed = JointTrajectoryData(
+                tuple(str(name) for name in data["joint_names"]),
+                np.asarray(data["times"], dtype=float),
+                np.asarray(data["positions"], dtype=float),
+                _read_optional(data["velocities"]),
+                _read_optional(data["accelerations"]),
+            )
+            return StoredExecution(
+                Path(path).stem.rsplit("_", 1)[0],
+                executed,
+                np.asarray(data["audio"], dtype=np.float32),
+                float(data["audio_start"]),
+                int(data["sample_rate"]),
+            )
+
+    def build(self, robot: TrayRobot) -> BuiltCalibration:
+        """The motion calibration from every kept execution, written atomically to `calibration_path`.
+
+        CalibrationError (the file left as it was) when there are too few executions or motions.
+        """
+        began = time.monotonic()
+        executions, skipped = [], []
+        for path in self.paths():
+            try:
+                stored = self.read(path)
+            except UNREADABLE as error:
+                skipped.append(f"skipping calibration execution {path}: {error}")
+                continue
+            execution = calibration_execution(
+                robot, stored.executed, stored.audio, stored.audio_start, stored.sample_rate
+            )
+            executions.append(dataclasses.replace(execution, motion=stored.motion))
+        calibration = calibrate(executions)
+        path = calibration.save(self.calibration_path)
+        return BuiltCalibration(calibration, path, skipped, time.monotonic() - began)
+
+    def load(self) -> Calibration | None:
+        """The calibration on disk, None where there is none; CalibrationError for a file that cannot be used."""
+        if not self.calibration_path.exists():
+            return None
+        return Calibration.load(self.calibration_path)
+
+
+def build_in_worker(root: str, robot_config: str = "") -> tuple[str, list[str]]:
+    """For a worker process (the node's executor keeps the GIL to itself): builds and writes the
+    calibration of the executions under `root` with the robot of `robot_config` (empty: the package's);
+    returns (BuiltCalibration.message, its skipped). Raises CalibrationError as `build` does."""
+    robot = TrayRobot(RobotConfig.load(robot_config or DEFAULT_ROBOT_CONFIG))
+    built = MotionExecutionStore(Path(root)).build(robot)
+    return built.message, built.skipped
+
+
+__all__ = ["BuiltCalibration", "CalibrationError", "MotionExecutionStore", "StoredExecution", "build_in_worker"]
