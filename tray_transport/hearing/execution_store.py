@@ -17,6 +17,7 @@ written whole under a temporary name and renamed: a crash never leaves a torn on
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from pathlib import Path
 
@@ -36,6 +37,7 @@ from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 
 EXECUTIONS_FOLDER = "motion_calibration"
+WORKER_NICENESS = 10
 MIN_EXECUTIONS = 4  # motion_calibration.calibrate's least
 MIN_MOTIONS = 2
 
@@ -175,7 +177,12 @@ class MotionExecutionStore:
 def build_in_worker(root: str, robot_config: str = "") -> tuple[str, list[str]]:
     """For a worker process (the node's executor keeps the GIL to itself): builds and writes the
     calibration of the executions under `root` with the robot of `robot_config` (empty: the package's);
-    returns (BuiltCalibration.message, its skipped). Raises CalibrationError as `build` does."""
+    returns (BuiltCalibration.message, its skipped). Raises CalibrationError as `build` does. It runs
+    `WORKER_NICENESS` below its parent: on a busy machine it waits, the hearing does not."""
+    try:
+        os.nice(WORKER_NICENESS)  # below the real-time work of the machine: hearing, the driver
+    except OSError:
+        pass
     robot = TrayRobot(RobotConfig.load(robot_config or DEFAULT_ROBOT_CONFIG))
     built = MotionExecutionStore(Path(root)).build(robot)
     return built.message, built.skipped

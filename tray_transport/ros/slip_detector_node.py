@@ -1,17 +1,37 @@
 """slip_detector_node: hears the first slip of each execution and publishes it on slip_events.
 
-Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states and the
-trajectories sent to the controller: on its topic, or announced on `~/executions` by whoever
-sends them through its FollowJointTrajectory action (the transport executor, the collector). A
-trajectory is known by its points (tray_transport.hearing.calibration.trajectory_key). During
-calibration (`~/calibrate`, std_srvs/SetBool: true starts, false stops) each object-free
-execution's audio is stored under `data_dir` as soon as it ends, and stopping builds each
-trajectory's noise reference from them (tray_transport.hearing.calibration.ReferenceStore: a
-calibration interrupted by a crash goes on where it stopped). When a calibrated trajectory runs,
-its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the first onset
-before the planned peak speed becomes a SlipEvent: header stamp = the nearest joint_states
-stamp, that joint state, the planned tray velocity and acceleration at the onset (base frame),
-the score, and alpha = |a| / (mu_s g) for the configured object.
+Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states, the objects on
+the tray (latched `tray_objects`, TrayObjects) and the trajectories sent to the controller: on
+its topic, or announced on `~/executions` by whoever sends them through its
+FollowJointTrajectory action (the transport executor, the collector). A trajectory is known by
+its points (tray_transport.hearing.calibration.trajectory_key).
+
+Calibration (`~/calibrate`, std_srvs/SetBool: true starts, false stops): each object-free
+execution's audio is stored under `data_dir` as soon as it ends, twice: for its trajectory's
+reference (tray_transport.hearing.calibration.ReferenceStore: a calibration interrupted by a
+crash goes on where it stopped) and, with the executed motion, for the motion calibration
+(tray_transport.hearing.execution_store: `data_dir/motion_calibration/`, kept across
+calibrations). Stopping builds each trajectory's reference, then the motion calibration from
+every kept execution (tray_transport.hearing.motion_calibration) in a worker process (tens of
+seconds for tens of executions: the node keeps hearing meanwhile; the answer says it is being
+built, the log and /diagnostics' motion_calibration when it is in use), written atomically to
+`data_dir/slip_calibration.npz` and loaded at start-up. Too few executions for it (4 of 2 or
+more motions): a warning, the references still built; the call succeeds if either was built.
+
+Listening (tray_transport.hearing.execution_listener), for each execution accepted:
+- a trajectory with a reference: its bins are scored causally (tray_transport.hearing.onset.StreamingOnset);
+  the first onset before the planned peak speed is the event, of the configured object, alpha =
+  |a| / (mu_s g), background "rehearsed", confidence 1 - exp(-score / threshold);
+- otherwise, with a motion calibration: the streaming slip detector over the executed motion with
+  the objects on tray_objects (the configured object while none are), its gain estimate carried
+  from one execution to the next; the event is of the object with the highest demand ratio
+  ||t|| / (mu_s s) at the onset, alpha = that ratio, object_names and demand_ratios every object's
+  (+inf: lifted), background "motion", the detector's confidence and score;
+- otherwise it is not listened to (an info line says so).
+The SlipEvent: header stamp = the nearest joint_states stamp, that joint state, the executed
+motion's tray velocity and acceleration at the onset (base frame), score, the sliding object
+(object_name, material, mu_s), alpha, confidence, object_names, demand_ratios, background.
+
 slip_events is reliable and transient local: the last `slip_event_history` events are kept
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
@@ -37,8 +57,9 @@ threshold_margin are settable at run time, the others are read-only with the rea
 
 What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
-trajectories listened to and ignored, and slip events since start, the seconds of audio
-kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
+trajectories listened to and ignored, executions heard by the motion model and slip events
+since start, the motion calibration in use (or being built), the objects on the tray, the
+seconds of audio kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
 AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went missing since the
 last report.
 """
