@@ -5,6 +5,8 @@ workcell's microphone (config/contact_mic.yaml) against the simulator's slip tru
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -19,7 +21,7 @@ from tray_transport.hearing.execution_listener import (
     RehearsedListener,
     rehearsed_confidence,
 )
-from tray_transport.hearing.execution_store import MotionExecutionStore, StoredExecution
+from tray_transport.hearing.execution_store import BackgroundBuild, MotionExecutionStore, StoredExecution
 from tray_transport.hearing.motion_calibration import CALIBRATION_FILE, CalibrationError
 from tray_transport.hearing.motion_state import object_demand
 from tray_transport.hearing.onset import StreamingOnset
@@ -199,3 +201,45 @@ def test_the_rehearsed_listener_hears_what_the_reference_stream_hears_with_a_mon
     assert rehearsed_confidence(threshold, threshold) == pytest.approx(1.0 - math.exp(-1.0))
     values = [rehearsed_confidence(s, threshold) for s in np.linspace(0.0, 10.0 * threshold, 50)]
     assert all(0.0 < v <= 1.0 for v in values) and np.all(np.diff(values) > 0)
+
+
+def test_the_background_build_runs_in_a_worker_builds_again_when_asked_meanwhile_and_refuses_too_few(store, tmp_path):
+    few = MotionExecutionStore(tmp_path / "few")
+    few.add(store.read(store.paths()[0]))
+    refused = BackgroundBuild(few, "", lambda *result: pytest.fail(f"built from one execution: {result}"))
+    assert refused.request() == (False, "motion calibration not built: " + few.too_few(1, 1))
+    refused.shutdown()
+
+    kept = MotionExecutionStore(tmp_path / "kept")
+    for path in store.paths():
+        kept.add(store.read(path))
+    results, done = [], threading.Event()
+
+    def on_built(calibration, message, skipped):
+        results.append((calibration, message, skipped))
+        if len(results) == 2:
+            done.set()
+
+    build = BackgroundBuild(kept, "", on_built)
+    try:
+        started, message = build.request()
+        assert started and "8 executions of 4 motions being built" in message and build.building
+        again, message = build.request()  # while the first runs: one more build after it
+        assert again and "under way" in message
+        assert done.wait(300), f"two builds did not finish: {results}"
+        for calibration, message, skipped in results:
+            assert calibration is not None and "built in" in message and skipped == []
+            assert calibration.summary["executions"] == 8
+        assert wait_until(lambda: not build.building, 30)
+        assert (kept.root / CALIBRATION_FILE).exists()
+    finally:
+        build.shutdown()
+
+
+def wait_until(condition, timeout):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True

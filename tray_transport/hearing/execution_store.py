@@ -17,8 +17,12 @@ written whole under a temporary name and renamed: a crash never leaves a torn on
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import os
+import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -188,4 +192,79 @@ def build_in_worker(root: str, robot_config: str = "") -> tuple[str, list[str]]:
     return built.message, built.skipped
 
 
-__all__ = ["BuiltCalibration", "CalibrationError", "MotionExecutionStore", "StoredExecution", "build_in_worker"]
+class BackgroundBuild:
+    """Builds the motion calibration in one worker process (`build_in_worker`), one build at a time: a
+    request while one runs makes one more after it, of every execution kept by then. `on_built`
+    (calibration or None, message, skipped files' messages) is called in the pool's thread."""
+
+    def __init__(
+        self,
+        store: MotionExecutionStore,
+        robot_config: str,
+        on_built: Callable[[Calibration | None, str, list[str]], None],
+    ):
+        self.store, self.robot_config, self.on_built = store, robot_config, on_built
+        # Started when first needed; "spawn": a fork would copy the caller's threads (DDS's) half-way.
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        self._lock = threading.Lock()
+        self._building = False
+        self._again = False
+
+    @property
+    def building(self) -> bool:
+        with self._lock:
+            return self._building
+
+    def request(self) -> tuple[bool, str]:
+        """Starts a build unless too few executions are kept; (whether one is under way, what was done)."""
+        executions, motions = self.store.counts()
+        if not self.store.enough(executions, motions):
+            return False, f"motion calibration not built: {self.store.too_few(executions, motions)}"
+        with self._lock:
+            if self._building:
+                self._again = True
+                return True, "motion calibration: a build is under way; it is built again from every execution after"
+            self._building = True
+        self._submit()
+        return True, (
+            f"motion calibration of {executions} executions of {motions} motions being built "
+            "(the log and /diagnostics' motion_calibration say when it is in use)"
+        )
+
+    def shutdown(self) -> None:
+        """A build under way is abandoned (its file is written whole or not at all)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def _submit(self) -> None:
+        try:
+            future = self._pool.submit(build_in_worker, str(self.store.root), self.robot_config)
+        except RuntimeError:  # shut down meanwhile
+            with self._lock:
+                self._building = False
+            return
+        future.add_done_callback(self._done)
+
+    def _done(self, future: Future) -> None:
+        try:
+            message, skipped = future.result()
+            calibration = self.store.load()
+        except CalibrationError as error:
+            calibration, message, skipped = None, f"motion calibration not built: {error}", []
+        except Exception as error:  # noqa: BLE001 - whatever the worker raised, the caller goes on
+            calibration, message, skipped = None, f"motion calibration failed: {type(error).__name__}: {error}", []
+        self.on_built(calibration, message, skipped)
+        with self._lock:
+            again, self._again = self._again, False
+            self._building = again
+        if again:
+            self._submit()
+
+
+__all__ = [
+    "BackgroundBuild",
+    "BuiltCalibration",
+    "CalibrationError",
+    "MotionExecutionStore",
+    "StoredExecution",
+    "build_in_worker",
+]

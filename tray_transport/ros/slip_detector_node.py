@@ -68,11 +68,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import multiprocessing
 import threading
 import time
 from collections import deque
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +97,7 @@ from tray_transport.hearing.execution_listener import (
     MotionListener,
     RehearsedListener,
 )
-from tray_transport.hearing.execution_store import MotionExecutionStore, StoredExecution, build_in_worker
+from tray_transport.hearing.execution_store import BackgroundBuild, MotionExecutionStore, StoredExecution
 from tray_transport.hearing.motion_calibration import CalibrationError
 from tray_transport.hearing.motion_state import MotionStates
 from tray_transport.hearing.onset import check_listenable, listening_bins
@@ -299,10 +297,7 @@ class SlipDetectorNode(Node):
         self.references = ReferenceStore(self.data_dir)
         self.motion_executions = MotionExecutionStore(self.data_dir)
         self._objects: tuple[TransportedObject, ...] = ()  # the latest tray_objects (empty: the configured object)
-        self._building = False  # the motion calibration is being built (off the executor, _build_motion_calibration)
-        self._build_again = False  # calibration stopped again while it was: build once more after
-        # One worker process, started when first needed ("spawn": no fork of the DDS threads).
-        self._builder = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        self._builder = BackgroundBuild(self.motion_executions, settings.robot_config, self._on_built)
 
         self._lock = threading.Lock()
         self.parameters.on_change(self._on_settings)
@@ -359,7 +354,7 @@ class SlipDetectorNode(Node):
 
     def destroy_node(self) -> None:
         """A build under way is abandoned (its file is written whole or not at all)."""
-        self._builder.shutdown(wait=False, cancel_futures=True)
+        self._builder.shutdown()
         super().destroy_node()
 
     def kept_audio_seconds(self) -> float:
@@ -392,60 +387,28 @@ class SlipDetectorNode(Node):
         with self._lock:
             self._detectors.update({r.key: r.reference for r in results if r.outcome is BuildOutcome.BUILT})
         references_built = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
-        motion_building, motion_message = self._start_motion_calibration()
+        motion_building, motion_message = self._builder.request()
+        if not motion_building:
+            self.get_logger().warning(motion_message)
         response.success = references_built or motion_building
         response.message = "; ".join(r.message for r in results) or "no executions were recorded"
         response.message += f"; {motion_message}"
         self.get_logger().info(f"calibration: {response.message}")
         return response
 
-    def _start_motion_calibration(self) -> tuple[bool, str]:
-        """Starts building the motion calibration off the executor thread; (whether it is being built, why)."""
-        executions, motions = self.motion_executions.counts()
-        if not self.motion_executions.enough(executions, motions):
-            message = f"motion calibration not built: {self.motion_executions.too_few(executions, motions)}"
+    def _on_built(self, calibration, message: str, skipped: list[str]) -> None:
+        """The builder's result (in its thread): the new calibration in use, or why there is none."""
+        for line in skipped:
+            self.get_logger().warning(line)
+        if calibration is None:
             self.get_logger().warning(message)
-            return False, message
+            return
         with self._lock:
-            if self._building:
-                self._build_again = True
-                return True, "motion calibration: a build is under way; it is built again from every execution after"
-            self._building = True
-        self._submit_build()
-        return True, (
-            f"motion calibration of {executions} executions of {motions} motions being built "
-            "(the log and /diagnostics' motion_calibration say when it is in use)"
-        )
-
-    def _submit_build(self) -> None:
-        """The build runs in a worker process (seconds of CPU per ten executions, which in a thread would
-        hold the GIL from the executor); its result is loaded from the file it wrote."""
-        future = self._builder.submit(build_in_worker, str(self.data_dir), self.parameters.settings.robot_config)
-        future.add_done_callback(self._on_built)
-
-    def _on_built(self, future) -> None:
-        """The worker's result (in the pool's thread): the new calibration in use, or why there is none."""
-        try:
-            message, skipped = future.result()
-            calibration = self.motion_executions.load()
-        except CalibrationError as error:
-            self.get_logger().warning(f"motion calibration not built: {error}")
-        except Exception as error:  # noqa: BLE001 - the node keeps serving whatever the build raised
-            self.get_logger().error(f"motion calibration failed: {type(error).__name__}: {error}")
-        else:
-            for line in skipped:
-                self.get_logger().warning(line)
-            with self._lock:
-                self._hearing = MotionHearing(calibration, self.robot)
-            self.get_logger().info(f"{message}; in use")
-        with self._lock:
-            again, self._build_again = self._build_again, False
-            self._building = again
-        if again:
-            self._submit_build()
+            self._hearing = MotionHearing(calibration, self.robot)
+        self.get_logger().info(f"{message}; in use")
 
     def _motion_calibration_status(self) -> str:
-        if self._building:
+        if self._builder.building:
             return "motion calibration being built"
         if self._hearing is None:
             return "no motion calibration"
