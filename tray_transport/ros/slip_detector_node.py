@@ -644,17 +644,18 @@ class SlipDetectorNode(Node):
         onset_ns = run.start_ns + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
         q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
+        rehearsed = heard.demand_ratios is None  # the configured object as it is now, its ratio |a| / (mu_s g)
         event = slip_event_msg(
             robot_tray_motion(self.robot, q, qd, qdd),
             nearest[0] if nearest else onset_ns,
             onset_ns,
             nearest[1] if nearest else None,
-            heard.sliding,
+            self.object if rehearsed else heard.sliding,
             heard.score,
         )
         event.confidence, event.background = heard.confidence, heard.background
-        if heard.demand_ratios is None:  # rehearsed: the configured object, its ratio |a| / (mu_s g)
-            event.object_names, event.demand_ratios = [heard.sliding.name], [event.alpha]
+        if rehearsed:
+            event.object_names, event.demand_ratios = [event.object_name], [event.alpha]
         else:
             event.alpha = float(heard.alpha)
             event.object_names = list(heard.demand_ratios)
