@@ -1,17 +1,37 @@
 """slip_detector_node: hears the first slip of each execution and publishes it on slip_events.
 
-Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states and the
-trajectories sent to the controller: on its topic, or announced on `~/executions` by whoever
-sends them through its FollowJointTrajectory action (the transport executor, the collector). A
-trajectory is known by its points (tray_transport.hearing.calibration.trajectory_key). During
-calibration (`~/calibrate`, std_srvs/SetBool: true starts, false stops) each object-free
-execution's audio is stored under `data_dir` as soon as it ends, and stopping builds each
-trajectory's noise reference from them (tray_transport.hearing.calibration.ReferenceStore: a
-calibration interrupted by a crash goes on where it stopped). When a calibrated trajectory runs,
-its bins are scored causally (tray_transport.hearing.onset.StreamingOnset); the first onset
-before the planned peak speed becomes a SlipEvent: header stamp = the nearest joint_states
-stamp, that joint state, the planned tray velocity and acceleration at the onset (base frame),
-the score, and alpha = |a| / (mu_s g) for the configured object.
+Listens to the contact microphone (AudioChunk on `audio_topic`), joint_states, the objects on
+the tray (latched `tray_objects`, TrayObjects) and the trajectories sent to the controller: on
+its topic, or announced on `~/executions` by whoever sends them through its
+FollowJointTrajectory action (the transport executor, the collector). A trajectory is known by
+its points (tray_transport.hearing.calibration.trajectory_key).
+
+Calibration (`~/calibrate`, std_srvs/SetBool: true starts, false stops): each object-free
+execution's audio is stored under `data_dir` as soon as it ends, twice: for its trajectory's
+reference (tray_transport.hearing.calibration.ReferenceStore: a calibration interrupted by a
+crash goes on where it stopped) and, with the executed motion, for the motion calibration
+(tray_transport.hearing.execution_store: `data_dir/motion_calibration/`, kept across
+calibrations). Stopping builds each trajectory's reference, then the motion calibration from
+every kept execution (tray_transport.hearing.motion_calibration) in a worker process (tens of
+seconds for tens of executions: the node keeps hearing meanwhile; the answer says it is being
+built, the log and /diagnostics' motion_calibration when it is in use), written atomically to
+`data_dir/slip_calibration.npz` and loaded at start-up. Too few executions for it (4 of 2 or
+more motions): a warning, the references still built; the call succeeds if either was built.
+
+Listening (tray_transport.hearing.execution_listener), for each execution accepted:
+- a trajectory with a reference: its bins are scored causally (tray_transport.hearing.onset.StreamingOnset);
+  the first onset before the planned peak speed is the event, of the configured object, alpha =
+  |a| / (mu_s g), background "rehearsed", confidence 1 - exp(-score / threshold);
+- otherwise, with a motion calibration: the streaming slip detector over the executed motion with
+  the objects on tray_objects (the configured object while none are), its gain estimate carried
+  from one execution to the next; the event is of the object with the highest demand ratio
+  ||t|| / (mu_s s) at the onset, alpha = that ratio, object_names and demand_ratios every object's
+  (+inf: lifted), background "motion", the detector's confidence and score;
+- otherwise it is not listened to (an info line says so).
+The SlipEvent: header stamp = the nearest joint_states stamp, that joint state, the executed
+motion's tray velocity and acceleration at the onset (base frame), score, the sliding object
+(object_name, material, mu_s), alpha, confidence, object_names, demand_ratios, background.
+
 slip_events is reliable and transient local: the last `slip_event_history` events are kept
 and sent to a subscriber that (re)joins, so a trainer restarted while this node stays up gets
 the events it missed (it skips those it has logged); volatile subscribers get only new ones.
@@ -37,8 +57,9 @@ threshold_margin are settable at run time, the others are read-only with the rea
 
 What it hears goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 counts of audio chunks, missing frames, capture restarts, refused chunks, joint states,
-trajectories listened to and ignored, and slip events since start, the seconds of audio
-kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
+trajectories listened to and ignored, executions heard by the motion model and slip events
+since start, the motion calibration in use (or being built), the objects on the tray, the
+seconds of audio kept and the seconds since the last chunk; the status is WARN while no audio has arrived for
 AUDIO_TIMEOUT (a microphone that is down or not matched) or frames went missing since the
 last report.
 """
@@ -55,11 +76,11 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
-from tray_transport_interfaces.msg import AudioChunk, SlipEvent
+from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TrayObjects
 
 from tray_transport.hearing.calibration import (
     BuildOutcome,
@@ -68,7 +89,18 @@ from tray_transport.hearing.calibration import (
     align_to_motion,
     trajectory_key,
 )
-from tray_transport.hearing.onset import StreamingOnset, check_listenable, listening_bins
+from tray_transport.hearing.execution_listener import (
+    MOTION_LEAD_S,
+    MOTION_TAIL_S,
+    HeardOnset,
+    MotionHearing,
+    MotionListener,
+    RehearsedListener,
+)
+from tray_transport.hearing.execution_store import BackgroundBuild, MotionExecutionStore, StoredExecution
+from tray_transport.hearing.motion_calibration import CalibrationError
+from tray_transport.hearing.motion_state import MotionStates
+from tray_transport.hearing.onset import check_listenable, listening_bins
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.model.description import RobotConfig
 from tray_transport.model.joint_state import BadJointState, JointStateCheck
@@ -82,8 +114,14 @@ from tray_transport.model.trajectory import (
     validate,
 )
 from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.planning.request import RequestError, check_objects
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
-from tray_transport.ros.conversions import slip_event_msg, time_to_nanoseconds, trajectory_from_msg
+from tray_transport.ros.conversions import (
+    slip_event_msg,
+    time_to_nanoseconds,
+    trajectory_from_msg,
+    transport_object_from_msg,
+)
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
@@ -91,7 +129,8 @@ from tray_transport.ros.runner import run_node
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
-LEAD = 0.1  # s of audio before a motion's start given to its execution
+LEAD = 0.1  # s of audio before a motion's start its rehearsed reference hears
+REHEARSED_TAIL = 0.05  # s of audio after a motion's end its rehearsed reference hears
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
 
@@ -114,11 +153,26 @@ class Execution:
     trajectory: JointTrajectoryData  # as executed, from the arm's state at the takeover
     bin_times: np.ndarray  # s from the motion start
     until: float  # s: onsets are looked for before this time
-    audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)  # calibrating: its chunks
+    objects: tuple[TransportedObject, ...] = ()  # on the tray when it was registered
+    hearing: MotionHearing | None = None  # the motion model it may be heard with (None: rehearsed or none)
+    states: MotionStates | None = None  # its motion on the motion model's bins, with the objects
+    # Calibrating: its chunks within LEAD and REHEARSED_TAIL of the motion (the reference's), all of them (the
+    # motion model's), and the motion start's sample index as the first chunk of each gave it.
+    audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)
+    motion_audio: list[tuple[int, np.ndarray]] = dataclasses.field(default_factory=list)
     motion_index: int | None = None  # audio sample index of the motion start, once heard
+    motion_audio_index: int | None = None
     sample_rate: int | None = None  # Hz, once heard
-    stream: StreamingOnset | None = None  # detecting: the causal scorer, once audio arrived
+    listener: RehearsedListener | MotionListener | None = None  # detecting: once audio arrived
+    heard_from_start: bool = False  # a chunk has been delivered (a motion listener starts only at the first)
     frames_missing: int = 0  # audio frames that went missing while it ran
+
+    def in_rehearsal_window(self, stamp: int, frames: int, fs: int) -> bool:
+        """Whether a chunk (stamp ns of its first frame) lies where a rehearsed reference listens."""
+        ends = stamp + frames * 1e9 / fs
+        return ends >= self.start_ns - int(LEAD * 1e9) and stamp <= self.start_ns + int(
+            (self.trajectory.duration + REHEARSED_TAIL) * 1e9
+        )
 
 
 AT_START = FIXED_AT_START
@@ -234,12 +288,16 @@ class SlipDetectorNode(Node):
                 "joint_states",
                 "trajectories",
                 "trajectories_ignored",
+                "motion_executions_heard",
                 "slip_events",
             ),
             0,
         )
         self._frames_missing_reported = 0
         self.references = ReferenceStore(self.data_dir)
+        self.motion_executions = MotionExecutionStore(self.data_dir)
+        self._objects: tuple[TransportedObject, ...] = ()  # the latest tray_objects (empty: the configured object)
+        self._builder = BackgroundBuild(self.motion_executions, settings.robot_config, self._on_built)
 
         self._lock = threading.Lock()
         self.parameters.on_change(self._on_settings)
@@ -254,6 +312,14 @@ class SlipDetectorNode(Node):
         self._detectors, skipped = self.references.load_references()
         for message in skipped:
             self.get_logger().warn(message)
+        self._hearing: MotionHearing | None = None
+        try:
+            calibration = self.motion_executions.load()
+        except CalibrationError as error:
+            self.get_logger().warn(f"no motion calibration: {error}")
+            calibration = None
+        if calibration is not None:
+            self._hearing = MotionHearing(calibration, self.robot)
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._event_pub = self.create_publisher(
@@ -271,13 +337,25 @@ class SlipDetectorNode(Node):
         )
         self.create_subscription(JointTrajectory, settings.trajectory_topic, self._on_trajectory, reliable)
         self.create_subscription(JointTrajectory, settings.execution_topic, self._on_trajectory, reliable)
+        self.create_subscription(
+            TrayObjects,
+            "tray_objects",
+            self._on_tray_objects,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+        )
         self.create_service(SetBool, "~/calibrate", self._on_calibrate)
         # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(settings.report_period, self._report)
         self.get_logger().info(
-            f"slip detector up: {len(self._detectors)} calibrated trajectories, audio on {self.audio_topic}"
+            f"slip detector up: {len(self._detectors)} calibrated trajectories, "
+            f"{self._motion_calibration_status()}, audio on {self.audio_topic}"
         )
+
+    def destroy_node(self) -> None:
+        """A build under way is abandoned (its file is written whole or not at all)."""
+        self._builder.shutdown()
+        super().destroy_node()
 
     def kept_audio_seconds(self) -> float:
         """The audio held for executions registered late, s."""
@@ -308,10 +386,45 @@ class SlipDetectorNode(Node):
         results = self.references.build_pending(self.margin)
         with self._lock:
             self._detectors.update({r.key: r.reference for r in results if r.outcome is BuildOutcome.BUILT})
-        response.success = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
+        references_built = bool(results) and all(r.outcome is BuildOutcome.BUILT for r in results)
+        motion_building, motion_message = self._builder.request()
+        if not motion_building:
+            self.get_logger().warning(motion_message)
+        response.success = references_built or motion_building
         response.message = "; ".join(r.message for r in results) or "no executions were recorded"
+        response.message += f"; {motion_message}"
         self.get_logger().info(f"calibration: {response.message}")
         return response
+
+    def _on_built(self, calibration, message: str, skipped: list[str]) -> None:
+        """The builder's result (in its thread): the new calibration in use, or why there is none."""
+        for line in skipped:
+            self.get_logger().warning(line)
+        if calibration is None:
+            self.get_logger().warning(message)
+            return
+        with self._lock:
+            self._hearing = MotionHearing(calibration, self.robot)
+        self.get_logger().info(f"{message}; in use")
+
+    def _motion_calibration_status(self) -> str:
+        if self._builder.building:
+            return "motion calibration being built"
+        if self._hearing is None:
+            return "no motion calibration"
+        summary = self._hearing.calibration.summary
+        return f"motion calibration of {summary.get('executions')} executions of {summary.get('motions')} motions"
+
+    def _on_tray_objects(self, msg: TrayObjects) -> None:
+        """The objects on the tray now (empty: the configured object), for the executions registered from now on."""
+        objects = tuple(transport_object_from_msg(o) for o in msg.objects)
+        try:
+            check_objects(list(objects), self.robot.tray_radius)
+        except RequestError as error:
+            self.get_logger().warning(f"ignoring tray_objects: {error}", throttle_duration_sec=2.0)
+            return
+        with self._lock:
+            self._objects = objects
 
     # Streams ----------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -332,6 +445,8 @@ class SlipDetectorNode(Node):
                 self._counts,
                 executions_listened_to=len(self._runs),
                 calibrated_trajectories=len(self._detectors),
+                motion_calibration=self._motion_calibration_status(),
+                objects_on_tray=len(self._objects),
                 audio_kept_s=f"{self._audio.seconds:.3f}",
             )
             audio_age = time.monotonic() - self._audio_arrival
@@ -395,13 +510,26 @@ class SlipDetectorNode(Node):
             return
         run = Execution(key_of(msg), start_ns, executed, times, until)
         with self._lock:
+            run.objects = self._objects or (self.object,)
+            rehearsed, calibrating = run.key in self._detectors, self._calibrating
+            if not rehearsed and not calibrating:
+                run.hearing = self._hearing
+        if not (rehearsed or calibrating or run.hearing):
+            self.get_logger().info(
+                f"not listening to execution {run.key}: no rehearsed reference of it and no motion calibration "
+                "(calibrate first)",
+                throttle_duration_sec=10.0,
+            )
+        if run.hearing is not None:  # outside the lock: tens of ms of kinematics for a long motion
+            run.states = run.hearing.states(executed, run.objects)
+        with self._lock:
             self._counts["trajectories"] += 1
             if len(self._runs) == MAX_RUNS:
                 self.get_logger().warning(f"no audio for execution {self._runs[0].key}: it is not listened to")
             self._runs.append(run)
             # Audio of this execution that was taken before the trajectory's callback ran.
             fs = self._audio.sample_rate
-            for chunk in self._audio.ending_from(start_ns - int(LEAD * 1e9)):
+            for chunk in self._audio.ending_from(start_ns - int(MOTION_LEAD_S * 1e9)):
                 if run not in self._runs:
                     break
                 self._deliver(run, chunk.first_sample_index, chunk.stamp_ns, fs, chunk.samples, chunk.gap)
@@ -449,7 +577,7 @@ class SlipDetectorNode(Node):
         self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray, gap: int, count_gap=True
     ) -> None:
         """Called with the lock held: a chunk to an execution, which ends at the first chunk past its motion."""
-        if stamp > run.start_ns + int((run.trajectory.duration + 0.05) * 1e9):
+        if stamp > run.start_ns + int((run.trajectory.duration + MOTION_TAIL_S) * 1e9):
             self._finish(run)
             return
         if count_gap:
@@ -459,19 +587,31 @@ class SlipDetectorNode(Node):
     def _listen(self, run: Execution, first_index: int, stamp: int, fs: int, samples: np.ndarray) -> None:
         """Called with the lock held: one chunk of an execution's audio."""
         motion_index = first_index + int(round((run.start_ns - stamp) * 1e-9 * fs))
+        rehearsal = run.in_rehearsal_window(stamp, len(samples), fs)
+        first_chunk, run.heard_from_start = not run.heard_from_start, True
         if self._calibrating:
             run.sample_rate = fs
-            if run.motion_index is None:
-                run.motion_index = motion_index
-            run.audio.append((first_index, samples))
+            if run.motion_audio_index is None:
+                run.motion_audio_index = motion_index
+            run.motion_audio.append((first_index, samples))
+            if rehearsal:
+                if run.motion_index is None:
+                    run.motion_index = motion_index
+                run.audio.append((first_index, samples))
             return
-        reference = self._detectors.get(run.key)
-        if reference is None:
+        if run.listener is None:
+            reference = self._detectors.get(run.key)
+            if reference is not None and rehearsal:
+                run.listener = RehearsedListener(reference, motion_index, self.object)
+            elif reference is None and run.states is not None and first_chunk:
+                run.listener = run.hearing.listener(run.states, run.objects, fs, motion_index)
+            else:
+                return
+        if isinstance(run.listener, RehearsedListener) and not rehearsal:
             return
-        if run.stream is None:
-            run.stream = StreamingOnset(reference.detector, motion_index, reference.until)
-        if run.stream.onset is None and run.stream.feed(first_index, samples) is not None:
-            self._publish(run, run.stream.onset, max(run.stream.scores))
+        heard = run.listener.feed(first_index, samples)
+        if heard is not None:
+            self._publish(run, heard)
 
     def _finish(self, run: Execution) -> None:
         """Called with the lock held once an execution's audio is over."""
@@ -485,24 +625,46 @@ class SlipDetectorNode(Node):
             self.references.add_execution(
                 run.key, CalibrationExecution(audio, run.sample_rate, run.bin_times, run.until)
             )
+        if self._calibrating and not run.frames_missing and run.motion_audio:
+            first_index = run.motion_audio[0][0]
+            audio = np.concatenate([samples for _, samples in run.motion_audio])
+            audio_start = (first_index - run.motion_audio_index) / run.sample_rate
+            self.motion_executions.add(StoredExecution(run.key, run.trajectory, audio, audio_start, run.sample_rate))
+        elif run.listener is not None:
+            heard = run.listener.finish()
+            if isinstance(run.listener, MotionListener):
+                self._counts["motion_executions_heard"] += 1
+            if heard is not None:
+                self._publish(run, heard)
         self._runs.remove(run)
 
-    def _publish(self, run: Execution, onset: float, score: float) -> None:
+    def _publish(self, run: Execution, heard: HeardOnset) -> None:
+        """Called with the lock held: the onset as a SlipEvent (the tray's motion there from the executed motion)."""
+        onset = heard.onset_s
         onset_ns = run.start_ns + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
         q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
+        rehearsed = heard.demand_ratios is None  # the configured object as it is now, its ratio |a| / (mu_s g)
         event = slip_event_msg(
             robot_tray_motion(self.robot, q, qd, qdd),
             nearest[0] if nearest else onset_ns,
             onset_ns,
             nearest[1] if nearest else None,
-            self.object,
-            score,
+            self.object if rehearsed else heard.sliding,
+            heard.score,
         )
+        event.confidence, event.background = heard.confidence, heard.background
+        if rehearsed:
+            event.object_names, event.demand_ratios = [event.object_name], [event.alpha]
+        else:
+            event.alpha = float(heard.alpha)
+            event.object_names = list(heard.demand_ratios)
+            event.demand_ratios = [float(r) for r in heard.demand_ratios.values()]
         self._event_pub.publish(event)
         self._counts["slip_events"] += 1
         self.get_logger().info(
-            f"slip heard {onset:.3f} s into the motion: |v| {event.speed:.3f} m/s, alpha {event.alpha:.3f}"
+            f"slip heard {onset:.3f} s into the motion ({heard.background}): |v| {event.speed:.3f} m/s, "
+            f"alpha {event.alpha:.3f}, {event.object_name}, confidence {event.confidence:.2f}"
         )
 
 
