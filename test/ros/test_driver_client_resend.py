@@ -1,20 +1,19 @@
 """DriverClient.send_goal_ahead: a goal the controller refuses is stamped again with twice the lead
-and resent, up to goal_attempts in all; an unsafe trajectory is refused every time, and the arm stays.
+and resent, up to goal_attempts in all (against the mock driver, an unsafe trajectory is refused at
+every attempt: test_driver_client_action).
 
-The first test serves FollowJointTrajectory itself (a stand-in that refuses the first goal, as the
+The test serves FollowJointTrajectory itself (a stand-in that refuses the first goals, as the
 driver refuses one that arrives after its start), so the stamps it received can be compared with
-the leads asked for; the second runs against the mock driver.
+the leads asked for.
 """
 
 import threading
-import time
 
 import numpy as np
 import pytest
 from control_msgs.action import FollowJointTrajectory
 from rclpy.action import ActionServer, GoalResponse
 
-from helpers.ros import NodeProcess
 from tray_transport.model.description import UR_JOINT_NAMES
 from tray_transport.model.trajectory import minimum_jerk
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg
@@ -76,28 +75,3 @@ def test_a_refused_goal_is_resent_with_twice_the_lead(ros_node):
 def test_goal_attempts_must_be_positive(ros_node):
     with pytest.raises(ValueError, match="goal_attempts"):
         DriverClient(ros_node, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=0)
-
-
-@pytest.fixture(scope="module")
-def driver():
-    process = NodeProcess.module(
-        "tray_transport.ros.mock_ur5e_driver_node", "--ros-args", "-p", "simulate_workcell:=false"
-    )
-    process.wait_for_line("mock ur5e driver up", timeout=60)
-    yield process
-    assert process.stop() == 0
-
-
-def test_an_unsafe_trajectory_is_refused_at_every_attempt_and_the_arm_stays(driver, ros_node):
-    client = DriverClient(ros_node, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=3)
-    q0 = client.wait_for_joint_state(timeout=60)
-    seen = len(driver.lines)
-    # 1 rad in 0.1 s: ~19 rad/s peak, six times the base joint's limit, however late it starts.
-    with pytest.raises(ExecutionRefused, match="3 time"):
-        client.move_to(q0 + np.array([1.0, 0, 0, 0, 0, 0]), peak_speed=100.0, duration=0.1, start_in=0.5)
-    np.testing.assert_allclose(client.wait_for_joint_state(), q0, atol=1e-12)
-    deadline = time.monotonic() + 30
-    while sum("goal rejected" in line for line in driver.lines[seen:]) < 3 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    rejections = [line for line in driver.lines[seen:] if "goal rejected" in line]
-    assert len(rejections) == 3 and all("velocity" in line for line in rejections), rejections
