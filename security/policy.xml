@@ -101,6 +101,7 @@
             <topic>/joint_states</topic>
             <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
             <topic>/slip_detector/executions</topic>
+            <topic>/tray_objects</topic>
             <topic>/clock</topic>
           </topics>
           <services reply="ALLOW">
@@ -182,7 +183,6 @@
           <topics subscribe="ALLOW">
             <topic>/joint_states</topic>
             <topic>/slip_events</topic>
-            <topic>/friction_model</topic>
             <topic>/clock</topic>
           </topics>
           <actions execute="ALLOW">

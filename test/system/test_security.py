@@ -158,7 +158,7 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
         (
             "rt/friction_model",
             {"/tray_transport/trainer_node", "/tray_transport/mock_ur5e_driver_node"},
-            {"/tray_transport/planner_node", "/tray_transport/transport_executor_node", "/tray_transport/operator"},
+            {"/tray_transport/planner_node", "/tray_transport/operator"},
         ),
     ],
 )
