@@ -2,7 +2,7 @@
 
 Runs `tray-transport collect`'s GridCollector on the mock workcell in fast mode (driver with
 physics and microphone, slip_detector_node, each in its own process on loopback DDS) over
-config/collection.yaml's grid with object-free checks added: per setting and direction, 5
+config/collection.yaml's lines (its planner arcs left out) with object-free checks added: per setting and direction, 5
 object-free executions calibrate the detector, `--checks` more count false alarms, then 5
 with the PLA cube (mu_s 0.21) and 5 with the small glass (0.17). Measured:
 
@@ -57,7 +57,10 @@ def collect_online(grid_path: Path, out: Path) -> dict:
 
     isolated_ros_environment()
     processes = NodeProcesses(out / "logs")
-    audio_topic = start_simulated_workcell(processes, out, fast=True)
+    # The objects are made to slide: the driver's friction check is off, as in the demo.
+    audio_topic = start_simulated_workcell(
+        processes, out, fast=True, driver_parameters={"reject_friction_violations": False}
+    )
     detector_pid = processes.processes["slip_detector"].pid
     rclpy.init()
     node = rclpy.create_node("bench_online_detector", parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -102,7 +105,7 @@ def collect_online(grid_path: Path, out: Path) -> dict:
             "detector_cpu_s": cpu_after - cpu_before,
             "chunks": chunks,
             "events": events,
-            "audio_topic": audio_topic,
+            "audio_topic": "/" + audio_topic.lstrip("/"),  # as the bags name it (this process is in the root namespace)
         }
 
 
@@ -244,6 +247,7 @@ def main() -> dict:
         ((CONFIG_DIR / "collection_quick.yaml") if args.quick else DEFAULT_COLLECTION_GRID).read_text()
     )
     raw["object_free_checks_per_direction"] = args.checks
+    raw.pop("arcs", None)  # the paper's lines: the planner's arcs have no line profile to find the peak speed on
     grid_path = out / "bench_grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
     grid = CollectionGrid.load(grid_path)
