@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
 
+from helpers.polling import eventually
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
 from tray_transport.hearing.calibration import CalibrationExecution, build_reference
 from tray_transport.hearing.detector_settings import GainEstimate
@@ -230,16 +230,7 @@ def test_the_background_build_runs_in_a_worker_builds_again_when_asked_meanwhile
         for calibration, message, skipped in results:
             assert calibration is not None and "built in" in message and skipped == []
             assert calibration.summary["executions"] == 8
-        assert wait_until(lambda: not build.building, 30)
+        assert eventually(lambda: not build.building, 30)
         assert (kept.root / CALIBRATION_FILE).exists()
     finally:
         build.shutdown()
-
-
-def wait_until(condition, timeout):
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True

@@ -21,6 +21,7 @@ from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import SlipEvent, TrayObjects
 from tray_transport_interfaces.srv import SetObjects
 
+from helpers.polling import eventually
 from helpers.ros import NodeProcess, Topic, last_counters
 from ros.test_mock_workcell_node import call, cube_msg
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
@@ -145,7 +146,7 @@ class Cell:
             start_ns = self.execute(out)
             if self.at_start():
                 continue  # the driver refused it (late): nothing moved
-            listened = wait_for(lambda before=before: self.motion_heard() > before, 20.0)
+            listened = eventually(lambda before=before: self.motion_heard() > before, 20.0)
             self.execute(back)
             if listened:
                 return start_ns, q_start
@@ -157,15 +158,6 @@ class Cell:
     def events_within(self, topic: Topic, start_ns: int, duration: float) -> list:
         end_ns = start_ns + int((duration + 0.2) * 1e9)
         return [m for m in topic.messages if start_ns <= time_to_nanoseconds(m.onset_time) <= end_ns]
-
-
-def wait_for(condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 @pytest.fixture(scope="module")
@@ -207,7 +199,7 @@ def publish_objects(cell, objects):
 
 def check_heard_slide(cell, start_ns, q_start, out):
     """The event of `out`: the cube's, at the mock's onset, with the physics' demand ratios."""
-    assert wait_for(lambda: cell.events_within(cell.heard, start_ns, out.duration), 30.0), "the slide was not heard"
+    assert eventually(lambda: cell.events_within(cell.heard, start_ns, out.duration), 30.0), "the slide was not heard"
     truth = cell.events_within(cell.truth, start_ns, out.duration)
     assert truth, "the cube did not slide"
     event = cell.events_within(cell.heard, start_ns, out.duration)[0]

@@ -14,6 +14,7 @@ from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import TrainFrictionModel
 
 from helpers.disk import fill, remount, small_tmpfs
+from helpers.polling import wait_until
 from helpers.ros import NodeProcess, Topic, counters, statuses
 from learning.test_learning import samples
 from ros.test_trainer_node import call_service, slip_events
@@ -39,13 +40,6 @@ def start_trainer(data_dir):
     )
     process.wait_for_line("trainer up", timeout=60)
     return process
-
-
-def wait_until(condition, within, what):
-    deadline = time.monotonic() + within
-    while not condition():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.05)
 
 
 @pytest.fixture(scope="module")

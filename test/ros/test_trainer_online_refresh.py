@@ -5,7 +5,6 @@ heard, the planner plans with it, and the log keeps the two origins apart."""
 
 import contextlib
 import json
-import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -16,6 +15,7 @@ from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import SlipEvent
 from tray_transport_interfaces.srv import PlanTransport, TrainFrictionModel
 
+from helpers.polling import wait_until
 from helpers.ros import NodeProcess, Topic, counters, statuses
 from ros.test_planner_node import paper_request
 from ros.test_trainer_node import N_EVENTS, call_service, slip_events
@@ -27,13 +27,6 @@ from tray_transport.sim.tray_physics import VibrationModel
 
 REFRESH_AFTER = 10
 TOLERANCE = 0.02  # the refresh's: alpha a heard slip may lie below the published model
-
-
-def wait_until(condition, within, what):
-    deadline = time.monotonic() + within
-    while not condition():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.05)
 
 
 def operation_events(n=REFRESH_AFTER, seed=11):
