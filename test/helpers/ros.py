@@ -60,6 +60,8 @@ class NodeProcess:
         return self.process.poll() is None
 
     def stop(self) -> int:
+        """SIGINT, then SIGKILL after 30 s; the exit status. An unclean exit prints the process's last
+        output lines, so that the failing test's captured output says why."""
         if self.alive:
             self.process.send_signal(signal.SIGINT)
             try:
@@ -67,6 +69,10 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        if self.process.returncode != 0:
+            self._reader.join(timeout=5)
+            print(f"{self.process.args[:3]} exited with {self.process.returncode}; its last output:")
+            print("\n".join(self.lines[-60:]))
         return self.process.returncode
 
 

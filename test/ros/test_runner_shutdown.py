@@ -1,0 +1,59 @@
+"""`run_node`'s shutdown: a callback still running when the context is shut down from another thread
+(rclpy's signal thread does so on SIGINT, while the executor's thread may be inside a callback) fails
+to publish; that error is the shutdown itself, and the node exits with status 0, saying so. An error
+raised while the context is up is not hidden: the process exits non-zero with its traceback."""
+
+import sys
+import textwrap
+import time
+
+from helpers.ros import NodeProcess
+
+NODE = textwrap.dedent(
+    """
+    import sys, threading, time
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from tray_transport.ros.runner import run_node
+
+    class PublishesDuringShutdown(Node):
+        def __init__(self):
+            super().__init__("publishes_during_shutdown")
+            self.publisher = self.create_publisher(String, "chatter", 10)
+            self.create_timer(0.05, self.tick)
+
+        def tick(self):
+            if sys.argv[1] == "fail":
+                raise ValueError("a real error, context up")
+            print("in callback", flush=True)
+            threading.Timer(0.1, rclpy.try_shutdown).start()  # what rclpy's signal thread does on SIGINT
+            while rclpy.ok():  # a slow callback, still running when the context goes down
+                time.sleep(0.01)
+            self.publisher.publish(String(data="late"))  # RCLError: the publisher's context is invalid
+
+    run_node(PublishesDuringShutdown)
+    """
+)
+
+
+def test_a_callback_caught_by_the_shutdown_does_not_make_the_exit_unclean(tmp_path):
+    script = tmp_path / "node.py"
+    script.write_text(NODE)
+    node = NodeProcess([sys.executable, str(script), "shutdown"])
+    deadline = time.monotonic() + 60
+    while node.alive and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert node.stop() == 0
+    node.wait_for_line("raised during shutdown.*RCLError", timeout=5)
+
+
+def test_an_error_while_the_context_is_up_still_fails_the_process(tmp_path):
+    script = tmp_path / "node.py"
+    script.write_text(NODE)
+    node = NodeProcess([sys.executable, str(script), "fail"])
+    deadline = time.monotonic() + 60
+    while node.alive and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert node.process.returncode == 1
+    node.wait_for_line("ValueError: a real error, context up", timeout=5)
