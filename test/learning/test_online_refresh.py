@@ -123,6 +123,7 @@ def test_the_trigger_counts_new_events_of_the_models_material_and_origins(collec
     fifth = slips(1, 0.5, 0.5, seed=5, first_stamp=4000)[0]
     assert tracker.observe(fifth, 5) == ["pla"]
     assert tracker.observe(fifth, 5) == ["pla"]  # due until attempted
+    assert tracker.due(5) == ["pla"] and tracker.due(7) == []  # without another event: 6 counted
     tracker.attempt("pla")
     assert tracker.since_attempt("pla") == 0 and tracker.observe(fifth, 5) == []
     assert tracker.observe(fifth, 5, origins=origins_of(OPERATION)) == []  # a collection event, not counted

@@ -139,18 +139,22 @@ def check_a_refresh(ros_node, cell, tmp_path):
 
     diagnostics = cell["diagnostics"]
     wait_until(
-        lambda: any(counters(s).get("online_refreshes") == "1" for s in statuses(diagnostics, "trainer")),
+        lambda: any(
+            counters(s).get("online_refreshes") == "1" and counters(s).get("refreshing") == "False"
+            for s in statuses(diagnostics, "trainer")
+        ),
         30,
-        "the refresh is not counted on /diagnostics",
+        "the refresh is not counted on /diagnostics as done",
     )
     assert all(counters(s).get("refreshes_refused") == "0" for s in statuses(diagnostics, "trainer"))
 
 
 def test_the_refresh_is_off_by_default_settable_at_run_time_and_refuses_a_model_above_new_slips(ros_node, tmp_path):
     """Three slips of the cell's transports 0.15 below the collection's at 0.45-0.55 m/s: logged while the
-    refresh is off (config/trainer.yaml), nothing is retrained. Switched on at run time, the next event
-    makes 'pla' due; the candidate, fitted to 34 events of which 3 say less, stays above those three (the
-    safe fit takes them for scatter): refused, counted on /diagnostics with the reason, v1 stays."""
+    refresh is off (config/trainer.yaml), nothing is retrained. Switched on at run time, 'pla' is due
+    already (3 new events) and its refresh starts without another event; the candidate, fitted to 33
+    events of which 3 say less, stays above those three (the safe fit takes them for scatter): refused,
+    counted on /diagnostics with the reason, v1 stays."""
     log_path = tmp_path / "slip_events.jsonl"
     with running_cell(ros_node, tmp_path, "refresh_after_events:=3", planner=False) as cell:
         collect_and_train(ros_node, cell, log_path)
@@ -176,9 +180,6 @@ def test_the_refresh_is_off_by_default_settable_at_run_time_and_refuses_a_model_
 
         switched = set_parameter(ros_node, "trainer", "online_refresh", True)
         assert switched.successful, switched.reason
-        normal = next(slip_events(1, seed=13))
-        normal.header.stamp.sec = 800
-        cell["pub"].publish(normal)
         refused = lambda: [s for s in trainer_statuses() if counters(s)["refreshes_refused"] == "1"]  # noqa: E731
         wait_until(refused, 120, "the refresh was not refused")
         assert any(s.level == DiagnosticStatus.WARN and "less conservative" in s.message for s in trainer_statuses())

@@ -210,13 +210,16 @@ class RefreshTracker:
     def observe(self, event: LoggedSlip, refresh_after_events: int, origins: Sequence[str] = ORIGINS) -> list[str]:
         """Count a newly logged event; the names of the models now due (in the order adopted)."""
         with self._lock:
-            due = []
-            for name, track in self._tracks.items():
+            for track in self._tracks.values():
                 if matches(event, track.current.trained.info.material, origins):
                     track.since_attempt += 1
-                if track.since_attempt >= refresh_after_events:
-                    due.append(name)
-            return due
+        return self.due(refresh_after_events)
+
+    def due(self, refresh_after_events: int) -> list[str]:
+        """The names of the models due (in the order adopted): `refresh_after_events` or more of their
+        events logged since they were adopted or last attempted, whether or not an event just came."""
+        with self._lock:
+            return [name for name, track in self._tracks.items() if track.since_attempt >= refresh_after_events]
 
     def attempt(self, name: str) -> None:
         """A refresh of `name` is under way: its count starts again."""

@@ -37,7 +37,8 @@ Online refresh (`online_refresh`, off by default; learning.online_refresh has th
 model published under each name (trained on request, refreshed, or republished at start) is retrained
 on every logged event of its material once `refresh_after_events` new ones are logged since it (or
 since the last attempt), warm-started from its weights for `refresh_epochs`, in a thread of its own
-(one refresh at a time; a request waits for a refresh in progress, and the other way round). A
+(one refresh at a time; a request waits for a refresh in progress, and the other way round). A model
+that became due while the refresh was off, or while another one ran, starts within `retry_period`. A
 candidate that validates on its held-out events and is no less conservative than the new events is
 saved as `<name>_v<N+1>.pt` and published, its provenance saying from how many events of which
 origin; a refused one is logged with the reason and the previous model stays. A request's
@@ -51,10 +52,10 @@ timer periods are read-only.
 
 What it logs goes to /diagnostics (diagnostic_msgs/DiagnosticArray) every `report_period`:
 events logged since start and in the log, refused, duplicates, waiting for a retry, dropped,
-failed writes and the last write error; online refreshes published and refused, and the last
-one's outcome. The status is ERROR while the log cannot be written (events wait or were dropped
-since the last report), WARN when events or a refresh were refused since the last report, OK
-otherwise.
+failed writes and the last write error; online refreshes published and refused, the last
+one's outcome, and whether one is running (`refreshing`). The status is ERROR while the log
+cannot be written (events wait or were dropped since the last report), WARN when events or a
+refresh were refused since the last report, OK otherwise.
 """
 
 from __future__ import annotations
@@ -348,11 +349,20 @@ class TrainerNode(Node):
             self.get_logger().info(f"the slip event log takes writes again ({self._events_in_log} events in it)")
 
     def _observe(self, event: LoggedSlip) -> None:
-        """Count a logged event towards the online refresh; start the refresh of a model it makes due when
-        online_refresh is on and no refresh is running (the next event starts the next one)."""
+        """Count a logged event towards the online refresh, and start a due one."""
         settings = self.parameters.settings
-        due = self._refreshes.observe(event, settings.refresh_after_events, origins_of(settings.train_on))
-        if settings.online_refresh and due and not self._refreshing.is_set():
+        self._refreshes.observe(event, settings.refresh_after_events, origins_of(settings.train_on))
+        self._start_due_refresh()
+
+    def _start_due_refresh(self) -> None:
+        """Start the refresh of the first model due when online_refresh is on and no refresh is running.
+        Called for every logged event and every `retry_period`: a model made due while the refresh was
+        off (switched on later) or while another ran starts without waiting for another event."""
+        settings = self.parameters.settings
+        if not settings.online_refresh or self._refreshing.is_set():
+            return
+        due = self._refreshes.due(settings.refresh_after_events)
+        if due:
             self._refreshing.set()
             self._refreshes.attempt(due[0])
             threading.Thread(target=self._refresh, args=(due[0],), name="online refresh", daemon=True).start()
@@ -392,6 +402,7 @@ class TrainerNode(Node):
     def _retry(self) -> None:
         if self._pending:
             self._write_pending()
+        self._start_due_refresh()
 
     def _report(self) -> None:
         counts = dict(self._counts)
@@ -416,6 +427,7 @@ class TrainerNode(Node):
             events_waiting=len(self._pending),
             last_write_error=self._write_error,
             last_refresh=self._last_refresh,
+            refreshing=self._refreshing.is_set(),
         )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         report = DiagnosticArray(status=[status])
