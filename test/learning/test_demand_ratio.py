@@ -1,5 +1,6 @@
-"""alpha of a heard slip from the motion: ||t|| / (mu_s s) of the specific force at the tray origin, so that
-a slip on a tilted tray (the planner's arcs) is not trained on ||a|| / (mu_s g)."""
+"""alpha of a heard slip from the motion: the vibration law's reading of the specific force at the tray origin
+(s = g), so that a slip on a tilted tray (the planner's arcs) is not trained on ||a|| / (mu_s g), and never
+above the sliding object's own demand ratio (the detector's)."""
 
 import math
 
@@ -41,15 +42,34 @@ def test_the_tilt_angle_splits_the_force_by_its_sine_and_cosine():
     assert t == pytest.approx(abs(a * math.cos(theta) - G * math.sin(theta)))
 
 
-def test_demand_ratio_is_the_vibration_amplitude_over_g_off_the_split():
-    """A slip at ||t|| = mu_s (s - A_z): alpha = 1 - A_z / g whatever s (the planner's law takes s = g)."""
+def test_demand_ratio_is_the_vibration_amplitude_over_g_off_the_split_never_above_the_objects_ratio():
+    """A slip at ||t|| = mu_s (s - A_z), heard with the object's demand ratio ||t|| / (mu_s s) = 1 - A_z / s:
+    alpha = 1 - A_z / g (the law, s = g) where the tray rises or is level; where it sinks (s < g) the
+    object's ratio, which is lower: the planner's cone (||t|| <= alpha mu_s s) allowed the demand that slid
+    at any alpha above it."""
     mu_s, amplitude = 0.17, 0.35 * 1.2**1.5 * G  # the mock's A_z at 1.2 m/s
+    law = 1.0 - 0.35 * 1.2**1.5
     for s in (0.9 * G, G, 1.5 * G):
-        slid = event(normal_force=s, tangential_force=mu_s * (s - amplitude))
-        assert demand_ratio(slid, mu_s, G) == pytest.approx(1.0 - 0.35 * 1.2**1.5)
+        ratio = 1.0 - amplitude / s
+        slid = event(normal_force=s, tangential_force=mu_s * (s - amplitude), alpha=ratio)
+        assert demand_ratio(slid, mu_s, G) == pytest.approx(min(law, ratio))
+        assert demand_ratio(slid, mu_s, G) <= law + 1e-12
+    sinking = event(
+        normal_force=0.5 * G, tangential_force=mu_s * (0.5 * G - amplitude), alpha=1.0 - amplitude / (0.5 * G)
+    )
+    assert demand_ratio(sinking, mu_s, G) == pytest.approx(1.0 - 2.0 * amplitude / G)
+    assert 1.0 - 2.0 * amplitude / G < law
     level = event(normal_force=G, tangential_force=1.19)
     assert demand_ratio(level, mu_s, G) == pytest.approx(1.19 / (mu_s * G))  # s = g: the paper's alpha
     assert demand_ratio(event(), mu_s, G) == pytest.approx(3.0 / (mu_s * G))  # no joint state: a level tray
+
+
+def test_the_objects_ratio_is_rescaled_to_the_models_mu_s():
+    """The detector's ratio was computed with the event's mu_s (0.21); for a model of mu_s 0.25 the same
+    demand is a ratio 0.21 / 0.25 of it."""
+    heard = event(mu_s=0.21, alpha=0.40, normal_force=G, tangential_force=0.9 * 0.21 * G)  # at s = g: 0.9
+    assert demand_ratio(heard, 0.21, G) == pytest.approx(0.40)
+    assert demand_ratio(heard, 0.25, G) == pytest.approx(0.40 * 0.21 / 0.25)
 
 
 def test_check_slip_refuses_a_split_that_cannot_be_trained_on():

@@ -51,17 +51,28 @@ class LoggedSlip:
 
 
 def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float:
-    """alpha of a slip with static coefficient mu_s, as the planner's alpha(v) means it: at s = g.
+    """alpha of a slip with static coefficient mu_s, as the planner's alpha(v) means it: at s = g, and never
+    above the sliding object's own demand ratio.
 
     The object slid where ||t|| reached mu_s (s - A_z), A_z the vibration's normal amplitude: the
     friction scale it had is 1 - A_z / s, and the vibration's amplitude, what alpha(v) stands for,
     is A_z = s - ||t|| / mu_s. A law of alpha in speed alone takes a tray that neither rises nor sinks
     (s = g, sim.truth_model): alpha = 1 - A_z / g = 1 - (mu_s s - ||t||) / (mu_s g). For a level tray
     (s = g) that is the paper's ||a|| / (mu_s g), which is also what an event without the split gives.
+
+    The planner's cone asks ||t|| <= alpha mu_s s, so the detector's demand ratio of the sliding object
+    at its centroid (`event.alpha`, for the event's mu_s; rescaled to this mu_s) is the alpha at which
+    the planner would have allowed the very demand that slid. Where the tray sinks (s < g) the reading
+    at s = g lies above it (and above alpha_true); there, and wherever the two disagree, the lower one
+    is taken: a slip can only make the model more conservative.
     """
     if event.normal_force is not None and event.tangential_force is not None:
-        return 1.0 - (mu_s * event.normal_force - event.tangential_force) / (mu_s * gravity)
-    return event.acceleration / (mu_s * gravity)
+        at_g = 1.0 - (mu_s * event.normal_force - event.tangential_force) / (mu_s * gravity)
+    else:
+        at_g = event.acceleration / (mu_s * gravity)
+    if math.isfinite(event.alpha) and event.alpha > 0.0 and event.mu_s > 0.0:
+        return min(at_g, event.alpha * event.mu_s / mu_s)
+    return at_g
 
 
 def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
