@@ -37,23 +37,24 @@ NODE = textwrap.dedent(
 )
 
 
-def test_a_callback_caught_by_the_shutdown_does_not_make_the_exit_unclean(tmp_path):
+def run_to_exit(tmp_path, mode: str) -> NodeProcess:
+    """The node above in `mode` ("shutdown" or "fail"), once it has exited by itself (within 60 s)."""
     script = tmp_path / "node.py"
     script.write_text(NODE)
-    node = NodeProcess([sys.executable, str(script), "shutdown"])
+    node = NodeProcess([sys.executable, str(script), mode])
     deadline = time.monotonic() + 60
     while node.alive and time.monotonic() < deadline:
         time.sleep(0.05)
+    return node
+
+
+def test_a_callback_caught_by_the_shutdown_does_not_make_the_exit_unclean(tmp_path):
+    node = run_to_exit(tmp_path, "shutdown")
     assert node.stop() == 0
     node.wait_for_line("raised during shutdown.*RCLError", timeout=5)
 
 
 def test_an_error_while_the_context_is_up_still_fails_the_process(tmp_path):
-    script = tmp_path / "node.py"
-    script.write_text(NODE)
-    node = NodeProcess([sys.executable, str(script), "fail"])
-    deadline = time.monotonic() + 60
-    while node.alive and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert node.process.returncode == 1
+    node = run_to_exit(tmp_path, "fail")
+    assert node.stop() == 1
     node.wait_for_line("ValueError: a real error, context up", timeout=5)
