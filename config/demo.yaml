@@ -49,3 +49,12 @@ configurations:
 quick:
   configurations: [cube_x1, glass_small_x4]
   executions: 2
+  online_rounds: {rounds: 2, executions: 1}
+# After the evaluation: rounds with the loop live (tray_transport.apps.online_rounds). Each
+# configuration is planned with the latest learned model of its material (else learned_glass);
+# the trainer refreshes a model once refresh_after_events new slip events of its material are logged.
+online_rounds:
+  rounds: 3                # the budget
+  executions: 2            # per configuration and round
+  improvement_mm: 0.05     # a round that lowers the mean displacement by less ends the rounds
+  refresh_after_events: 5

@@ -83,7 +83,8 @@ def test_report_has_both_tables_beside_the_paper_and_the_plots(demo):
         assert heading in report
     assert "/ 18.3" in report  # the paper's Coulomb cube displacement beside ours
     assert (out / "displacement.png").stat().st_size > 10_000 and (out / "durations.png").stat().st_size > 10_000
-    for step in ("1. measuring mu_s", "2. collecting", "3. training", "4. transports", "5. report"):
+    steps = ("1. measuring mu_s", "2. collecting", "3. training", "4. transports", "5. online rounds", "6. report")
+    for step in steps:
         assert step in stdout  # progress is shown while it runs
 
 
@@ -93,7 +94,13 @@ def test_every_timing_has_the_machine_beside_it(demo):
 
     _, results, _ = demo
     contexts = [results["machine"], results["collection"]["machine"]]
-    assert list(results["phases"]) == ["start-up and tilt test", "collection", "training", "transports"]
+    assert list(results["phases"]) == [
+        "start-up and tilt test",
+        "collection",
+        "training",
+        "transports",
+        "online rounds",
+    ]
     for phase in results["phases"].values():
         assert phase["wall_time_s"] > 0
         contexts.append(phase["machine"])
@@ -116,6 +123,31 @@ def test_report_shows_the_load_with_the_planning_times(demo):
     first = results["transports"][0]
     load = first["planning_machine"]["loadavg_1_5_15_at_end"][0]
     assert f"{first['planning_time_s']:.3f} (load {load:.1f})" in report
+
+
+def test_online_rounds_run_the_loop_and_keep_every_object_on_the_tray(demo):
+    """Rounds of every configuration with the online refresh live: each planned with a published version of
+    its material's model, no object falls, each configuration displaces less than under Coulomb, the models
+    in force never claim more than alpha_true + 0.03 up to transport speed, and the report shows it."""
+    from tray_transport.apps.online_rounds import OnlineRounds
+    from tray_transport.resources import CONFIG_DIR
+
+    out, results, _ = demo
+    budget = OnlineRounds.load(CONFIG_DIR / "demo.yaml", quick=True).rounds
+    rounds, table = results["online_rounds"], cells(results)
+    assert 1 <= len(rounds) <= budget and [r["round"] for r in rounds] == list(range(1, len(rounds) + 1))
+    for entry in rounds:
+        assert set(entry["configurations"]) == set(table)
+        for name, cell in entry["configurations"].items():
+            assert cell["model_version"] >= 1 and cell["falls"] == 0, (entry["round"], name, cell)
+            assert cell["displacement_mm"] < table[name]["coulomb"]["mean_displacement_mm"], (entry["round"], name)
+            assert cell["duration_s"] > 0 and cell["duration_ratio"] == pytest.approx(
+                cell["duration_s"] / results["oracle"][name]["duration_s"]
+            )
+        for name, model in entry["models_after"].items():
+            assert model["version"] >= 1 and model["published_max_above_alpha_true"] <= 0.03, (entry["round"], name)
+    assert "## Online rounds" in (out / "report.md").read_text()
+    assert (out / "online_rounds.png").stat().st_size > 10_000
 
 
 def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):

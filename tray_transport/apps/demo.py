@@ -58,6 +58,14 @@ from tray_transport.apps.demo_protocol import (
     transport_slid,
     write_report,
 )
+from tray_transport.apps.online_rounds import (
+    OnlineRounds,
+    TrainerWatch,
+    mean_displacement,
+    model_for,
+    should_stop,
+    summarise_round,
+)
 from tray_transport.apps.transport_hearing import TransportHearing
 from tray_transport.data.collection import CollectionGrid
 from tray_transport.model.objects import TransportedObject
@@ -248,32 +256,8 @@ def run_transports(
                 capped = plan.duration
             session.set_objects(true_objects)
             for execution in range(protocol.executions):
-                session.move_to(q_start)
-                session.reset_objects()
-                hearing.place(true_objects)
-                # ExecutionRefused (refused GOAL_ATTEMPTS times): the demo stops, reported
-                start_ns = session.client.send_goal_ahead(plan.trajectory, START_DELAY)
-                goal = session.client.last_goal
-                hearing.announce(plan.trajectory)
-                end_ns = start_ns + int(plan.duration * 1e9)
-                wait_until(session.node, end_ns + int(SETTLE * 1e9))
-                session.client.wait_for_result(goal)
-                truth = session.truth_at_rest(end_ns + int(SETTLE * 1e9))
-                wait_until(session.node, end_ns + int(HEARD_AFTER_END_S * 1e9))  # its hearing window, arm at rest
-                record = {
-                    "configuration": configuration.name,
-                    "method": method,
-                    "execution": execution,
-                    "duration_s": plan.duration,
-                    "planning_time_s": plan.planning_time,
-                    "planning_machine": planning_machine,
-                    "min_friction_margin": plan.min_friction_margin,
-                    "displacement_mm": list(truth.displacement_mm),
-                    "fell_off": [bool(f) for f in truth.fell_off],
-                }
-                record["slid"] = transport_slid(record)
-                hearing.record(record, start_ns, end_ns)
-                transports.append(record)
+                record = {"configuration": configuration.name, "method": method, "execution": execution}
+                transports.append(execute_plan(session, hearing, plan, planning_machine, q_start, true_objects, record))
             last = hearing.settle()
             load = planning_machine["loadavg_1_5_15_at_end"][0]
             progress(
@@ -286,6 +270,147 @@ def run_transports(
             session.set_objects([])
             hearing.place([])
     return transports
+
+
+def execute_plan(
+    session: DemoSession,
+    hearing: TransportHearing,
+    plan: PlanTransport.Response,
+    planning_machine: dict,
+    q_start: np.ndarray,
+    true_objects: list[TransportedObject],
+    record: dict,
+) -> dict:
+    """One execution of `plan` from q_start with `true_objects` on the tray (placed afresh), listened to.
+
+    Returns `record` completed with the plan's duration and planning time, the objects' displacement
+    (mm, from the mock once at rest) and falls, whether it slid, and (once `hearing.settle()` has run)
+    what the detector heard. ExecutionRefused (refused GOAL_ATTEMPTS times) propagates: the demo stops.
+    """
+    session.move_to(q_start)
+    session.reset_objects()
+    hearing.place(true_objects)
+    start_ns = session.client.send_goal_ahead(plan.trajectory, START_DELAY)
+    goal = session.client.last_goal
+    hearing.announce(plan.trajectory)
+    end_ns = start_ns + int(plan.duration * 1e9)
+    wait_until(session.node, end_ns + int(SETTLE * 1e9))
+    session.client.wait_for_result(goal)
+    truth = session.truth_at_rest(end_ns + int(SETTLE * 1e9))
+    wait_until(session.node, end_ns + int(HEARD_AFTER_END_S * 1e9))  # its hearing window, arm at rest
+    record.update(
+        duration_s=plan.duration,
+        planning_time_s=plan.planning_time,
+        planning_machine=planning_machine,
+        min_friction_margin=plan.min_friction_margin,
+        displacement_mm=list(truth.displacement_mm),
+        fell_off=[bool(f) for f in truth.fell_off],
+    )
+    record["slid"] = transport_slid(record)
+    hearing.record(record, start_ns, end_ns)
+    return record
+
+
+def run_online_rounds(
+    session: DemoSession,
+    protocol: DemoProtocol,
+    settings: OnlineRounds,
+    mu_s: dict,
+    oracle: dict,
+    progress: Callable[[str], None],
+    failures: list[dict],
+) -> list[dict]:
+    """The loop live (apps/online_rounds): rounds of every configuration, each planned with the latest
+    version of its material's learned model, heard, logged and refreshed by the trainer in between.
+
+    Returns one entry per round: its number, per configuration the summary (online_rounds.summarise_round),
+    the models in force after it (version and their alpha against the truth), the slip events the
+    detector heard in it, its transports, wall time and machine context. A plan that fails is appended
+    to `failures` (with the round) and not executed.
+    """
+    watch = TrainerWatch(session.node)
+    set_node_parameters(
+        session.node, "trainer", {"online_refresh": True, "refresh_after_events": settings.refresh_after_events}
+    )
+    # The evaluation's slips (Coulomb's and the unconstrained transports' among them) are logged by now:
+    # the models they make due are refreshed before the first round plans.
+    watch.wait_until_idle()
+    hearing = TransportHearing(session.node)
+    hearing.wait_for_detector()
+    q_start = session.level_start(protocol.start)
+    rounds: list[dict] = []
+    means: list[float] = []
+    while True:
+        number, started, load = len(rounds) + 1, time.monotonic(), load_average()
+        heard_before = hearing.received[0]
+        transports = []
+        for configuration in protocol.configurations:
+            true_objects = configuration.objects(protocol.materials[configuration.material], protocol.around_radius)
+            believed = configuration.objects(mu_s[configuration.material], protocol.around_radius)
+            model = model_for(configuration.material, protocol.training)
+            session.move_to(q_start)
+            request = PlanTransport.Request(
+                start_from_current_state=True,
+                goal=pose_msg(protocol.goal),
+                objects=[transport_object_to_msg(o) for o in believed],
+                friction_model=model,
+            )
+            plan, planning_machine = session.plan(request)
+            if not plan.success:
+                failures.append({"round": number, "configuration": configuration.name, "message": plan.message})
+                progress(f"  round {number} {configuration.label:16s} planning failed: {plan.message}")
+                continue
+            session.set_objects(true_objects)
+            for execution in range(settings.executions):
+                record = {
+                    "round": number,
+                    "configuration": configuration.name,
+                    "method": model,
+                    "model_version": plan.friction_model_version,
+                    "execution": execution,
+                }
+                transports.append(execute_plan(session, hearing, plan, planning_machine, q_start, true_objects, record))
+            hearing.settle()
+            session.set_objects([])
+            hearing.place([])
+        trainer = watch.wait_until_idle()  # the refreshes this round's slips made due
+        summary = summarise_round(transports, oracle)
+        means.append(mean_displacement(summary) if summary else float("nan"))
+        models = {}
+        for name, material in protocol.training.items():
+            latest = watch.latest(name)
+            if latest is not None:
+                models[name] = {
+                    "version": latest.version,
+                    "samples": latest.num_training_samples,
+                    "speeds": list(latest.speeds),  # m/s: the published (safe) alpha the planner plans with
+                    "alphas": list(latest.alphas),
+                    **alpha_against_truth(
+                        latest.weights_path, protocol.materials[material], CONFIG_DIR / "mock_ur5e_driver.yaml"
+                    ),
+                }
+        rounds.append(
+            {
+                "round": number,
+                "configurations": summary,
+                "mean_displacement_mm": means[-1],
+                "models_after": models,
+                "slip_events_heard": hearing.received[0] - heard_before,
+                "trainer": {k: trainer.get(k) for k in ("online_refreshes", "refreshes_refused", "last_refresh")},
+                "transports": transports,
+                "wall_time_s": round(time.monotonic() - started, 1),
+                "machine": machine_context(load),
+            }
+        )
+        progress(
+            f"  round {number}: mean displacement {means[-1]:.3f} mm, "
+            f"{sum(c['falls'] for c in summary.values())} fell, duration / oracle "
+            + ", ".join(f"{c['duration_ratio']:.3f}" for c in summary.values() if c["duration_ratio"])
+            + f"; {rounds[-1]['slip_events_heard']} slip events heard; models after it: "
+            + ", ".join(f"{n} v{m['version']}" for n, m in models.items())
+        )
+        if should_stop(means, settings.rounds, settings.improvement_mm):
+            return rounds
 
 
 def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = print) -> dict:
@@ -301,6 +426,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     protocol = DemoProtocol.load(CONFIG_DIR / "demo.yaml", quick=quick)
+    rounds = OnlineRounds.load(CONFIG_DIR / "demo.yaml", quick=quick)
     grid_path = CONFIG_DIR / "collection_quick.yaml" if quick else DEFAULT_COLLECTION_GRID
     started, load_at_start = time.monotonic(), load_average()
     env = isolated_ros_environment()
@@ -420,11 +546,16 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
         }
         results["against_oracle"] = against_oracle(table)
         results["hearing"] = hearing_summary(results["transports"])
+        progress("5. online rounds: the loop live (hear, log, refresh, replan)")
+        results["online_rounds"] = run_online_rounds(
+            session, protocol, rounds, results["mu_s"], results["oracle"], progress, results["planning_failures"]
+        )
+        phase_done("online rounds")
         results["wall_time_s"] = time.monotonic() - started
         results["machine"] = machine_context(load_at_start)
         (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
         report = write_report(protocol, results, out_dir)
-        progress(f"5. report: {report} ({results['wall_time_s']:.0f} s in all)")
+        progress(f"6. report: {report} ({results['wall_time_s']:.0f} s in all)")
         return results
     finally:
         executor.shutdown()

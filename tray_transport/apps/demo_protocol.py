@@ -170,6 +170,7 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     published = trained.exported()(transport)[0] - truth
     inside = (transport >= low) & (transport <= high)
     return {
+        "published_rmse_to_transport_speed": float(np.sqrt(np.mean(published**2))),  # over [0, TRANSPORT_SPEED]
         "rmse_vs_alpha_true": float(np.sqrt(np.mean(error**2))),
         "speed_range_m_s": [float(low), float(high)],
         "published_rmse_in_range": float(np.sqrt(np.mean(published[inside] ** 2))),
@@ -548,6 +549,9 @@ def write_report(protocol: DemoProtocol, results: dict, out_dir) -> Path:
         "Hatched: objects fell off in those transports.",
         "",
     ]
+    if results.get("online_rounds"):
+        lines += online_round_lines(configurations, results["online_rounds"], results.get("oracle", {}))
+        plot_online_rounds(results["online_rounds"], protocol, out_dir, results.get("models"))
     _plot(configurations, table, out_dir)
     path = out_dir / "report.md"
     path.write_text("\n".join(lines), encoding="utf-8")
@@ -717,3 +721,114 @@ def plot_figures(configurations, table) -> dict:
         ],
     )
     return figures
+
+
+def online_round_lines(configurations, rounds: list[dict], oracle: dict) -> list[str]:
+    """The report's section on the online rounds (demo.run_online_rounds): per round and configuration
+    the mean displacement, falls and duration against the oracle; per round the slip events heard and
+    the models in force after it, their alpha against the truth up to TRANSPORT_SPEED."""
+    names = [c.name for c in configurations if c.name in rounds[0]["configurations"]]
+    labels = {c.name: c.label for c in configurations}
+    lines = [
+        "",
+        "## Online rounds: the loop live (hear, log, refresh, replan)",
+        "",
+        "Each configuration planned with the latest version of its material's learned model (else "
+        f"{METHOD_LABELS[CAPPED_AT]}), heard, logged and refreshed by the trainer between rounds "
+        "(learning.online_refresh). Cells: mean displacement mm / falls / duration ÷ the oracle's "
+        "(" + ", ".join(f"{labels[n]} {oracle[n]['duration_s']:.3f} s" for n in names if n in oracle) + ").",
+        "",
+        "| round | " + " | ".join(labels[n] for n in names) + " | mean mm | slips heard | wall s |",
+        "|---" * (len(names) + 4) + "|",
+    ]
+    for entry in rounds:
+        cells = []
+        for name in names:
+            cell = entry["configurations"].get(name)
+            ratio = f"{cell['duration_ratio']:.3f}" if cell and cell["duration_ratio"] else "-"
+            cells.append(
+                f"{cell['displacement_mm']:.2f} / {cell['falls']} / {ratio} ({cell['model']} v{cell['model_version']})"
+                if cell
+                else "-"
+            )
+        lines.append(
+            f"| {entry['round']} | "
+            + " | ".join(cells)
+            + f" | {entry['mean_displacement_mm']:.3f} | {entry['slip_events_heard']} | {entry['wall_time_s']:.0f} |"
+        )
+    lines += [
+        "",
+        "Models after each round: version, events, and the alpha the planner gets against alpha_true "
+        f"over 0–{TRANSPORT_SPEED} m/s (RMSE; the most it lies above the truth, > 0 is unsafe).",
+        "",
+        "| round | model | version | events | RMSE to alpha_true | max above alpha_true |",
+        "|---|---|---|---|---|---|",
+    ]
+    for entry in rounds:
+        for name, model in entry["models_after"].items():
+            lines.append(
+                f"| {entry['round']} | {name} | {model['version']} | {model['samples']} | "
+                f"{model['published_rmse_to_transport_speed']:.3f} | {model['published_max_above_alpha_true']:+.3f} |"
+            )
+    lines += ["", "![online rounds](online_rounds.png)", ""]
+    return lines
+
+
+def plot_online_rounds(
+    rounds: list[dict], protocol, out_dir: Path, offline_models: dict | None = None, driver_config=None
+) -> None:
+    """online_rounds.png: per configuration and round the mean displacement and the duration against the
+    oracle's; per learned model, the published alpha(v) of the offline model (`offline_models`: results'
+    "models", their weights_path) and of each version in force after a round, beside alpha_true."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import yaml
+
+    from tray_transport.resources import CONFIG_DIR
+    from tray_transport.sim.tray_physics import VibrationModel
+
+    with open(driver_config or CONFIG_DIR / "mock_ur5e_driver.yaml", encoding="utf-8") as stream:
+        parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
+    vibration = VibrationModel(
+        normal_gain=parameters["vibration_normal_gain"],
+        tangential_gain=parameters["vibration_tangential_gain"],
+        exponent=parameters["vibration_exponent"],
+    )
+    models = list(protocol.training)
+    figure, axes = plt.subplots(1, 2 + len(models), figsize=(4.6 * (2 + len(models)), 4.2), layout="constrained")
+    numbers = [entry["round"] for entry in rounds]
+    for name in rounds[0]["configurations"]:
+        cells = [entry["configurations"].get(name, {}) for entry in rounds]
+        axes[0].plot(numbers, [c.get("displacement_mm", np.nan) for c in cells], marker="o", label=name)
+        axes[1].plot(numbers, [c.get("duration_ratio") or np.nan for c in cells], marker="o", label=name)
+    axes[0].plot(numbers, [e["mean_displacement_mm"] for e in rounds], "k--", linewidth=2, label="mean")
+    axes[0].set(title="Mean displacement per round", xlabel="round", ylabel="displacement [mm]", xticks=numbers)
+    axes[1].axhline(1.0, color="black", linewidth=0.8)
+    axes[1].set(title="Duration / the oracle's", xlabel="round", ylabel="ratio", xticks=numbers)
+    axes[0].legend(fontsize=7)
+    speeds = np.linspace(0.0, TRANSPORT_SPEED, 200)
+    for axis, name in zip(axes[2:], models):
+        material = protocol.training[name]
+        axis.plot(
+            speeds, np.maximum(vibration.alpha_true(speeds, protocol.materials[material]), 0.0), "k", label="alpha_true"
+        )
+        offline = (offline_models or {}).get(name)
+        if offline:
+            from tray_transport.learning.alpha_model import load_alpha
+
+            alpha = load_alpha(offline["weights_path"]).exported()(speeds)[0]
+            axis.plot(speeds, alpha, color="grey", linestyle=":", label="v1 (offline)")
+        shown = set()
+        for entry in rounds:
+            model = entry["models_after"].get(name)
+            if model and model["version"] not in shown:
+                shown.add(model["version"])
+                axis.plot(model["speeds"], model["alphas"], label=f"v{model['version']} (after round {entry['round']})")
+        axis.set(
+            title=f"{name}: published alpha ({material})", xlabel="tray speed [m/s]", ylabel="alpha", ylim=(0, 1.05)
+        )
+        axis.legend(fontsize=7)
+    figure.savefig(Path(out_dir) / "online_rounds.png", dpi=110)
+    plt.close(figure)
