@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+import weakref
 from collections import deque
 
 import numpy as np
@@ -238,22 +239,41 @@ class DriverClient:
         self._trajectory_pub.publish(msg)
 
 
+# A service answers a client over endpoints both sides must have discovered; a server that has not yet
+# matched a new client's response reader drops the answer ("failed to send response (timeout)", rmw), so a
+# service that answers at once (a refusal) is lost to a client created for that call on a loaded machine.
+# Clients are therefore kept per node and service, and a new one waits FIRST_CALL_SETTLE s after it
+# has found the server before its first request.
+FIRST_CALL_SETTLE = 0.3  # s
+_clients: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # node -> {(type, resolved name): client}
+_clients_lock = threading.Lock()
+
+
 def call_service(node: Node, service_type, name: str, request, timeout: float = 10.0):
-    """Call a service and wait for the answer (the node spins elsewhere); TimeoutError if none comes."""
-    client = node.create_client(service_type, name)
-    name = node.resolve_service_name(name)  # for the messages: as resolved in the node's namespace
-    try:
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise TimeoutError(f"service {name} is not available: is its node running?")
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"service {name} did not answer within {timeout} s")
-            time.sleep(0.005)
-        return future.result()
-    finally:
-        node.destroy_client(client)
+    """Call a service and wait for the answer (the node spins elsewhere); TimeoutError if none comes.
+
+    The client is made on the first call of `node` to that service and kept for the next ones (see
+    FIRST_CALL_SETTLE above).
+    """
+    name = node.resolve_service_name(name)  # as resolved in the node's namespace, also for the messages
+    with _clients_lock:
+        clients = _clients.setdefault(node, {})
+        client = clients.get((service_type, name))
+        first = client is None
+        if first:
+            client = clients[(service_type, name)] = node.create_client(service_type, name)
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {name} is not available: is its node running?")
+    if first:
+        time.sleep(FIRST_CALL_SETTLE)
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            client.remove_pending_request(future)
+            raise TimeoutError(f"service {name} did not answer within {timeout} s")
+        time.sleep(0.005)
+    return future.result()
 
 
 def set_node_parameters(node: Node, target: str, values: dict, timeout: float = 10.0) -> None:
