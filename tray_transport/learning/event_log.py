@@ -63,8 +63,9 @@ def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float
     The planner's cone asks ||t|| <= alpha mu_s s, so the detector's demand ratio of the sliding object
     at its centroid (`event.alpha`, for the event's mu_s; rescaled to this mu_s) is the alpha at which
     the planner would have allowed the very demand that slid. Where the tray sinks (s < g) the reading
-    at s = g lies above it (and above alpha_true); there, and wherever the two disagree, the lower one
-    is taken: a slip can only make the model more conservative.
+    at s = g lies above it (a planner given that alpha allows the demand that slid), and the two are
+    read at different points (the tray origin, the object's centroid); the lower one is taken: a slip
+    can only make the model more conservative.
     """
     if event.normal_force is not None and event.tangential_force is not None:
         at_g = 1.0 - (mu_s * event.normal_force - event.tangential_force) / (mu_s * gravity)
