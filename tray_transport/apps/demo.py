@@ -27,6 +27,7 @@ results.json and the report.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import threading
@@ -105,6 +106,14 @@ class DemoSession:
             self._on_truth,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
+
+    @functools.cached_property
+    def hearing(self) -> TransportHearing:
+        """The demo's ear on its transports, one for the evaluation and the rounds (one latched
+        tray_objects publisher): made, and the detector waited for, on first use."""
+        hearing = TransportHearing(self.node)
+        hearing.wait_for_detector()
+        return hearing
 
     def _on_truth(self, msg: ObjectTruth) -> None:
         with self._lock:
@@ -210,6 +219,19 @@ def pose_msg(position) -> PoseStamped:
     return pose
 
 
+def transport_request(
+    protocol: DemoProtocol, objects: list[TransportedObject], friction_model: str, duration: float = 0.0
+) -> PlanTransport.Request:
+    """/plan_transport from the arm where it is to the protocol's goal with `objects`; duration 0: time-optimal."""
+    return PlanTransport.Request(
+        start_from_current_state=True,
+        goal=pose_msg(protocol.goal),
+        objects=[transport_object_to_msg(o) for o in objects],
+        friction_model=friction_model,
+        duration=duration,
+    )
+
+
 def run_transports(
     session: DemoSession, protocol: DemoProtocol, mu_s: dict, progress: Callable[[str], None], failures: list[dict]
 ) -> list[dict]:
@@ -220,8 +242,7 @@ def run_transports(
     simulator's truth ("slid", demo_protocol.transport_slid).
     A plan that fails is appended to `failures` and not executed.
     """
-    hearing = TransportHearing(session.node)
-    hearing.wait_for_detector()
+    hearing = session.hearing
     q_start = session.level_start(protocol.start)
     transports = []
     for configuration in protocol.configurations:
@@ -240,14 +261,10 @@ def run_transports(
                 )
                 continue
             session.move_to(q_start)
-            request = PlanTransport.Request(
-                start_from_current_state=True,
-                goal=pose_msg(protocol.goal),
-                objects=[transport_object_to_msg(o) for o in (true_objects if method == ORACLE else believed)],
-                friction_model=model,
-                duration=capped if is_capped else 0.0,
+            objects = true_objects if method == ORACLE else believed
+            plan, planning_machine = session.plan(
+                transport_request(protocol, objects, model, capped if is_capped else 0.0)
             )
-            plan, planning_machine = session.plan(request)
             if not plan.success:  # reported, not executed
                 failures.append({"configuration": configuration.name, "method": method, "message": plan.message})
                 progress(f"  {configuration.label:16s} {method:14s} planning failed: {plan.message}")
@@ -335,8 +352,7 @@ def run_online_rounds(
     # The evaluation's slips (Coulomb's and the unconstrained transports' among them) are logged by now:
     # the models they make due are refreshed before the first round plans.
     watch.wait_until_idle()
-    hearing = TransportHearing(session.node)
-    hearing.wait_for_detector()
+    hearing = session.hearing
     q_start = session.level_start(protocol.start)
     rounds: list[dict] = []
     means: list[float] = []
@@ -349,13 +365,7 @@ def run_online_rounds(
             believed = configuration.objects(mu_s[configuration.material], protocol.around_radius)
             model = model_for(configuration.material, protocol.training)
             session.move_to(q_start)
-            request = PlanTransport.Request(
-                start_from_current_state=True,
-                goal=pose_msg(protocol.goal),
-                objects=[transport_object_to_msg(o) for o in believed],
-                friction_model=model,
-            )
-            plan, planning_machine = session.plan(request)
+            plan, planning_machine = session.plan(transport_request(protocol, believed, model))
             if not plan.success:
                 failures.append({"round": number, "configuration": configuration.name, "message": plan.message})
                 progress(f"  round {number} {configuration.label:16s} planning failed: {plan.message}")
