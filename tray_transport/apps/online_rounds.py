@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel
 
-from tray_transport.apps.demo_protocol import CAPPED_AT
+from tray_transport.apps.demo_protocol import CAPPED_AT, summarise
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,20 +65,21 @@ def model_for(material: str, training: dict) -> str:
 def summarise_round(transports: list[dict], oracle: dict) -> dict:
     """Per configuration (keyed by its name): model, model_version, duration_s, duration_ratio (to the
     oracle's duration, None without one), displacement_mm (mean over executions and objects), falls,
-    slid and heard (transports out of `executions`)."""
+    executions, and how many of them slid and were heard. A round plans each configuration once, with
+    one model: demo_protocol.summarise's one cell per configuration."""
     out: dict = {}
-    for name in dict.fromkeys(t["configuration"] for t in transports):
+    for name, methods in summarise(transports).items():
+        ((model, cell),) = methods.items()
         mine = [t for t in transports if t["configuration"] == name]
-        duration = float(np.mean([t["duration_s"] for t in mine]))
         oracle_duration = (oracle.get(name) or {}).get("duration_s")
         out[name] = {
-            "model": mine[-1]["method"],
+            "model": model,
             "model_version": mine[-1]["model_version"],
-            "duration_s": duration,
-            "duration_ratio": duration / oracle_duration if oracle_duration else None,
-            "displacement_mm": float(np.mean([d for t in mine for d in t["displacement_mm"]])),
-            "falls": int(sum(sum(t["fell_off"]) for t in mine)),
-            "executions": len(mine),
+            "duration_s": cell["duration_s"],
+            "duration_ratio": cell["duration_s"] / oracle_duration if oracle_duration else None,
+            "displacement_mm": cell["mean_displacement_mm"],
+            "falls": cell["falls"],
+            "executions": cell["executions"],
             "slid": int(sum(t["slid"] for t in mine)),
             "heard": int(sum(t["hearing"]["heard"] for t in mine)),
         }
@@ -103,7 +104,7 @@ class TrainerWatch:
     (transient local: the ones published before this started too) and its /diagnostics report."""
 
     def __init__(self, node: Node, trainer: str = "trainer"):
-        self.node, self.trainer = node, trainer
+        self.trainer = trainer
         self._lock = threading.Lock()
         self.models: dict[str, FrictionModel] = {}
         self._report: dict[str, str] = {}
