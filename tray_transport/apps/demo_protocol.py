@@ -140,6 +140,19 @@ class DemoProtocol:
         )
 
 
+def driver_vibration(driver_config):
+    """The mock driver's tray vibration (tray_physics.VibrationModel) as its parameters file sets it."""
+    from tray_transport.ros.parameters import file_parameters
+    from tray_transport.sim.tray_physics import VibrationModel
+
+    parameters = file_parameters(driver_config)
+    return VibrationModel(
+        normal_gain=parameters["vibration_normal_gain"],
+        tangential_gain=parameters["vibration_tangential_gain"],
+        exponent=parameters["vibration_exponent"],
+    )
+
+
 def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     """A trained model against the simulator's alpha_true(v): its MLP over the model's trained speeds (the
     paper's Fig. 5), and the alpha the planner gets (the safe curve, learning.safe_alpha) inside them and
@@ -148,18 +161,9 @@ def alpha_against_truth(weights_path, mu_s_true: float, driver_config) -> dict:
     The vibration is the mock driver's (its parameters file, `driver_config`); alpha_true is
     taken at the simulator's mu_s of the material (tray_physics.VibrationModel.alpha_true).
     """
-    import yaml
-
     from tray_transport.learning.alpha_model import load_alpha
-    from tray_transport.sim.tray_physics import VibrationModel
 
-    with open(driver_config, encoding="utf-8") as stream:  # keyed /**, as every node parameter file
-        parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
-    vibration = VibrationModel(
-        normal_gain=parameters["vibration_normal_gain"],
-        tangential_gain=parameters["vibration_tangential_gain"],
-        exponent=parameters["vibration_exponent"],
-    )
+    vibration = driver_vibration(driver_config)
     trained = load_alpha(weights_path)
     low, high = trained.info.speed_range
     speeds = np.linspace(low, high, 100)
@@ -784,18 +788,10 @@ def plot_online_rounds(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import yaml
 
     from tray_transport.resources import CONFIG_DIR
-    from tray_transport.sim.tray_physics import VibrationModel
 
-    with open(driver_config or CONFIG_DIR / "mock_ur5e_driver.yaml", encoding="utf-8") as stream:
-        parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
-    vibration = VibrationModel(
-        normal_gain=parameters["vibration_normal_gain"],
-        tangential_gain=parameters["vibration_tangential_gain"],
-        exponent=parameters["vibration_exponent"],
-    )
+    vibration = driver_vibration(driver_config or CONFIG_DIR / "mock_ur5e_driver.yaml")
     models = list(protocol.training)
     figure, axes = plt.subplots(1, 2 + len(models), figsize=(4.6 * (2 + len(models)), 4.2), layout="constrained")
     numbers = [entry["round"] for entry in rounds]
