@@ -64,23 +64,6 @@ def test_demand_ratio_is_the_vibration_amplitude_over_g_off_the_split_never_abov
     assert demand_ratio(event(), mu_s, G) == pytest.approx(3.0 / (mu_s * G))  # no joint state: a level tray
 
 
-def test_a_slip_heard_against_the_motion_model_is_read_at_the_object_not_the_tray_origin():
-    """The cell's own transports carry the sliding object's ratio r at its centroid (an object off the tray's
-    centre feels more than the origin while the tray turns): alpha = 1 - (1 - r) s / g, the law at s = g,
-    whatever the origin's split says, and never above r."""
-    mu_s, amplitude = 0.17, 0.35 * 0.05**1.5 * G  # at 0.05 m/s, as a transport starts: alpha_true ~0.996
-    law = 1.0 - 0.35 * 0.05**1.5
-    for s in (1.12 * G, G, 0.8 * G):
-        ratio = 1.0 - amplitude / s
-        at_origin = mu_s * (s - amplitude) * 0.8  # the origin feels 20 % less than the object
-        heard = event(background="motion", normal_force=s, tangential_force=at_origin, alpha=ratio, mu_s=mu_s)
-        assert demand_ratio(heard, mu_s, G) == pytest.approx(min(law, ratio))
-        rehearsed = event(normal_force=s, tangential_force=at_origin, alpha=ratio, mu_s=mu_s)
-        assert demand_ratio(rehearsed, mu_s, G) < demand_ratio(heard, mu_s, G) - 0.1  # read at the origin
-    unsplit = event(background="motion", alpha=0.6, mu_s=0.21)
-    assert demand_ratio(unsplit, 0.21, G) == pytest.approx(0.6)  # no joint state: the ratio itself
-
-
 def test_the_objects_ratio_is_rescaled_to_the_models_mu_s():
     """The detector's ratio was computed with the event's mu_s (0.21); for a model of mu_s 0.25 the same
     demand is a ratio 0.21 / 0.25 of it."""

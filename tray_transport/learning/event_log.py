@@ -57,32 +57,23 @@ def demand_ratio(event: LoggedSlip, mu_s: float, gravity: float = 9.81) -> float
     The object slid where ||t|| reached mu_s (s - A_z), A_z the vibration's normal amplitude: the
     friction scale it had is 1 - A_z / s, and the vibration's amplitude, what alpha(v) stands for,
     is A_z = s - ||t|| / mu_s. A law of alpha in speed alone takes a tray that neither rises nor sinks
-    (s = g, sim.truth_model): alpha = 1 - A_z / g. For a level tray (s = g) that is the paper's
-    ||a|| / (mu_s g), which is also what an event without the split gives.
+    (s = g, sim.truth_model): alpha = 1 - A_z / g = 1 - (mu_s s - ||t||) / (mu_s g). For a level tray
+    (s = g) that is the paper's ||a|| / (mu_s g), which is also what an event without the split gives.
 
-    Where the ratio is read:
-    - an event heard against the motion model (background "motion", the cell's own transports) carries
-      the detector's demand ratio r = ||t|| / (mu_s s) of the sliding object at its centroid
-      (`event.alpha`, for the event's mu_s; rescaled to this one), so A_z = (1 - r) s and alpha =
-      1 - (1 - r) s / g, with s the tray's normal specific force (`normal_force`);
-    - a rehearsed event's `alpha` is ||a|| / (mu_s g) (the collection's convention, 3-4 times the demand
-      ratio on a tilted arc), so its ratio is read at the tray origin from the split:
-      alpha = 1 - (mu_s s - ||t||) / (mu_s g).
-    Either way alpha is never taken above the object's demand ratio as carried by the event: the
-    planner's cone is ||t|| <= alpha mu_s s, and a planner given more would allow the demand that slid
-    (where the tray sinks, s < g, the s = g reading lies above it). A slip can only make the model
-    more conservative.
+    The planner's cone asks ||t|| <= alpha mu_s s, so the detector's demand ratio of the sliding object
+    at its centroid (`event.alpha`, for the event's mu_s; rescaled to this mu_s) is the alpha at which
+    the planner would have allowed the very demand that slid. Where the tray sinks (s < g) the reading
+    at s = g lies above it (a planner given that alpha allows the demand that slid), and the two are
+    read at different points (the tray origin, the object's centroid); the lower one is taken: a slip
+    can only make the model more conservative.
     """
-    carried = event.alpha * event.mu_s / mu_s if math.isfinite(event.alpha) and event.mu_s > 0.0 else math.inf
-    if event.background == MOTION and math.isfinite(carried):
-        if event.normal_force is None:
-            return carried
-        return min(carried, 1.0 - (1.0 - carried) * event.normal_force / gravity)
     if event.normal_force is not None and event.tangential_force is not None:
         at_g = 1.0 - (mu_s * event.normal_force - event.tangential_force) / (mu_s * gravity)
     else:
         at_g = event.acceleration / (mu_s * gravity)
-    return min(at_g, carried) if carried > 0.0 else at_g
+    if math.isfinite(event.alpha) and event.alpha > 0.0 and event.mu_s > 0.0:
+        return min(at_g, event.alpha * event.mu_s / mu_s)
+    return at_g
 
 
 def slip_identity(event: LoggedSlip) -> tuple[int, int, str]:
