@@ -87,6 +87,10 @@ def test_fast_motion_slides_the_cube_with_ground_truth_and_gapless_audio(ros_nod
     onset_ns = onset.onset_time.sec * 1_000_000_000 + onset.onset_time.nanosec
     assert start_ns < onset_ns < start_ns + int(plan.duration * 1e9)
     assert onset.object_name == "cube" and onset.speed > 0.0 and np.isinf(onset.score)
+    # The truth carries the cube's demand ratio there: the friction scale at which it broke away, at most 1
+    # but for the demand's rise within the 2 ms step that crossed it.
+    assert list(onset.object_names) == ["cube"] and list(onset.demand_ratios) == [onset.alpha]
+    assert 0.3 < onset.alpha <= 1.05
     assert record["truth"][-1].displacement_mm[0] > 5.0
 
     chunks = sorted(record["audio"], key=lambda c: c.first_sample_index)

@@ -1,5 +1,6 @@
-"""slip_detector_node's rehearsed path fills the SlipEvent's new fields, and a calibration too small for the
-motion model still builds the references and says so.
+"""slip_detector_node's rehearsed path fills the SlipEvent's new fields (alpha the configured object's demand
+ratio, not |a| / (mu_s g)), and a calibration too small for the motion model still builds the references and
+says so.
 
 In this process, with the simulator's audio of one collection line (the helpers of
 test_slip_detector_ordering): five object-free executions of one trajectory are a reference for
@@ -7,15 +8,20 @@ it, but one motion cannot make a motion calibration (4 executions of 2 or more m
 """
 
 import math
+import types
 
+import numpy as np
 import pytest
 import rclpy
 from std_srvs.srv import SetBool
 
 from ros.test_slip_detector_ordering import CUBE, LINE, Feed
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
+from tray_transport.hearing.execution_listener import REHEARSED, HeardOnset
 from tray_transport.hearing.motion_calibration import CALIBRATION_FILE
+from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.robot import TrayRobot, level_tray_pose
+from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.ros.conversions import trajectory_to_msg
 from tray_transport.ros.slip_detector_node import key_of
 
@@ -54,7 +60,31 @@ def test_a_rehearsed_event_names_its_background_object_ratio_and_confidence(dete
     event = events[0]
     assert event.background == "rehearsed"
     assert list(event.object_names) == ["cube"] and list(event.demand_ratios) == [event.alpha]
-    assert event.alpha == pytest.approx(event.acceleration / (0.21 * 9.81))
+    # A level line: the ratio is the horizontal acceleration over mu_s times the normal one (g + a_z).
+    a = event.tray_linear_acceleration
+    assert event.alpha == pytest.approx(math.hypot(a.x, a.y) / (0.21 * (9.81 + a.z)), rel=2e-3)
     threshold = node._detectors[key_of(trajectory_to_msg(trajectory))].detector.threshold
     assert event.confidence == pytest.approx(1.0 - math.exp(-event.score / threshold))
     assert 0.0 < event.confidence <= 1.0
+
+
+def test_a_rehearsed_event_on_a_tilted_tray_carries_the_demand_ratio_not_the_acceleration(detector):
+    """At rest with the tray tilted by theta, the cube's demand ratio is tan(theta) / mu_s, though |a| = 0."""
+    node, events, _ = detector
+    robot = TrayRobot()
+    level = robot.ik_tray_nearest(level_tray_pose((0.0, 0.55, 0.25)), seed=np.array(PAPER_START_POSITIONS))
+    theta = 0.12
+    tilt = np.eye(4)
+    tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
+    q = robot.ik_tray_nearest(robot.tray_pose(level) @ tilt, seed=level)
+    held = JointTrajectoryData(
+        robot.joint_names, np.array([0.0, 1.0]), np.vstack([q, q]), np.zeros((2, 6)), np.zeros((2, 6))
+    )
+    events.clear()
+    run = types.SimpleNamespace(start_ns=10**9, trajectory=held)
+    with node._lock:
+        node._publish(run, HeardOnset(0.5, 4.0, 0.9, REHEARSED, CUBE))
+    (event,) = events
+    assert event.acceleration == pytest.approx(0.0, abs=1e-9)
+    assert event.alpha == pytest.approx(math.tan(theta) / CUBE.mu_s, rel=1e-6)
+    assert list(event.object_names) == ["cube"] and list(event.demand_ratios) == [event.alpha]

@@ -66,9 +66,17 @@ def object_demand(
     robot: TrayRobot, executed: JointTrajectoryData, time: float, objects: Sequence[TransportedObject]
 ) -> ObjectDemand:
     """The demand on every object at `time` (s from the motion start) along the executed motion."""
+    q, qd, qdd = sample(executed, [time])
+    return object_demand_at(robot, q[0], qd[0], qdd[0], objects, time)
+
+
+def object_demand_at(
+    robot: TrayRobot, q, qd, qdd, objects: Sequence[TransportedObject], time: float = 0.0
+) -> ObjectDemand:
+    """The demand on every object in one joint state (rad, rad/s, rad/s^2, robot.joint_names order)."""
     if not objects:
         raise ValueError("no objects on the tray: there is no demand ratio")
-    q, qd, qdd = sample(executed, [time])
+    q, qd, qdd = (np.asarray(x, dtype=float).reshape(1, -1) for x in (q, qd, qdd))
     centroids = np.array([o.centroid for o in objects], dtype=float)
     mu_s = np.array([o.mu_s for o in objects], dtype=float)
     kin = inertial_kinematics(robot, q, qd, qdd, centroids, derivatives=False)

@@ -9,7 +9,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import BASE_FROM_BASE_LINK
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected
-from tray_transport.physics.friction import STANDARD_GRAVITY
 from tray_transport.physics.tray_motion import TrayMotionSample
 
 
@@ -97,9 +96,17 @@ def transport_object_to_msg(obj: TransportedObject):
 
 
 def slip_event_msg(
-    motion: TrayMotionSample, stamp_ns: int, onset_ns: int, joint_state, obj: TransportedObject, score: float
+    motion: TrayMotionSample,
+    stamp_ns: int,
+    onset_ns: int,
+    joint_state,
+    sliding: TransportedObject,
+    score: float,
+    demand_ratios: dict[str, float],
 ):
-    """A SlipEvent: the tray's motion at the onset (world frame in, `base` frame out), alpha = |a| / (mu_s g)."""
+    """A SlipEvent: the tray's motion at the onset (world frame in, `base` frame out) and every object's
+    demand ratio ||t|| / (mu_s s) there (`demand_ratios`, by name; +inf: lifted); alpha is the sliding
+    object's."""
     from tray_transport_interfaces.msg import SlipEvent
 
     velocity, acceleration = BASE_FROM_BASE_LINK @ motion.velocity, BASE_FROM_BASE_LINK @ motion.acceleration
@@ -115,6 +122,8 @@ def slip_event_msg(
     )
     event.speed, event.acceleration = float(np.linalg.norm(velocity)), float(np.linalg.norm(acceleration))
     event.score = float(score)
-    event.object_name, event.material, event.mu_s = obj.name, obj.material, obj.mu_s
-    event.alpha = event.acceleration / (obj.mu_s * STANDARD_GRAVITY)
+    event.object_name, event.material, event.mu_s = sliding.name, sliding.material, sliding.mu_s
+    event.alpha = float(demand_ratios[sliding.name])
+    event.object_names = list(demand_ratios)
+    event.demand_ratios = [float(r) for r in demand_ratios.values()]
     return event

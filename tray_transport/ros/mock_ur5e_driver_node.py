@@ -83,6 +83,7 @@ from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, FrictionModel, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
+from tray_transport.hearing.motion_state import object_demand_at
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot
@@ -750,8 +751,11 @@ class MockUR5eDriver(Node):
         state = JointState(name=list(self.arm.joint_names), position=q.tolist(), velocity=qd.tolist())
         state.header.stamp = nanoseconds_to_time(stamp_ns)
         motion = robot_tray_motion(self.robot, q, qd, qdd)
+        objects = self.workcell.objects
+        demand = object_demand_at(self.robot, q, qd, qdd, objects, t)
+        ratios = {name: float(r) for name, r in zip(demand.names, demand.ratios)}
         # score inf: ground truth, not a detection
-        return slip_event_msg(motion, stamp_ns, stamp_ns, state, self.workcell.objects[index], math.inf)
+        return slip_event_msg(motion, stamp_ns, stamp_ns, state, objects[index], math.inf, ratios)
 
     def _publish_truth(self) -> None:
         physics = self.workcell.physics

@@ -21,7 +21,7 @@ more motions): a warning, the references still built; the call succeeds if eithe
 Listening (tray_transport.hearing.execution_listener), for each execution accepted:
 - a trajectory with a reference: its bins are scored causally (tray_transport.hearing.onset.StreamingOnset);
   the first onset before the planned peak speed is the event, of the configured object, alpha =
-  |a| / (mu_s g), background "rehearsed", confidence 1 - exp(-score / threshold);
+  its demand ratio ||t|| / (mu_s s) at the onset, background "rehearsed", confidence 1 - exp(-score / threshold);
 - otherwise, with a motion calibration: the streaming slip detector over the executed motion with
   the objects on tray_objects (the configured object while none are), its gain estimate carried
   from one execution to the next; the event is of the object with the highest demand ratio
@@ -99,7 +99,7 @@ from tray_transport.hearing.execution_listener import (
 )
 from tray_transport.hearing.execution_store import BackgroundBuild, MotionExecutionStore, StoredExecution
 from tray_transport.hearing.motion_calibration import CalibrationError
-from tray_transport.hearing.motion_state import MotionStates
+from tray_transport.hearing.motion_state import MotionStates, object_demand_at
 from tray_transport.hearing.onset import check_listenable, listening_bins
 from tray_transport.hearing.stream_check import AudioStreamCheck, BadAudio, RecentAudio
 from tray_transport.model.description import RobotConfig
@@ -203,7 +203,7 @@ class SlipDetectorSettings:
     object_name: str = setting("object", "Name of the object on the tray (for SlipEvent)")
     material: str = setting("", "Its material")
     mu_s: float = setting(
-        0.21, "Its static friction coefficient (alpha = |a| / (mu_s g))", low=0.0, high=2.0, low_exclusive=True
+        0.21, "Its static friction coefficient (alpha = ||t|| / (mu_s s))", low=0.0, high=2.0, low_exclusive=True
     )
     slip_event_history: int = setting(
         DEFAULT_SLIP_EVENT_HISTORY,
@@ -644,22 +644,20 @@ class SlipDetectorNode(Node):
         onset_ns = run.start_ns + int(round(onset * 1e9))
         nearest = min(self._joint_states, key=lambda item: abs(item[0] - onset_ns)) if self._joint_states else None
         q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
-        rehearsed = heard.demand_ratios is None  # the configured object as it is now, its ratio |a| / (mu_s g)
+        demand_ratios = heard.demand_ratios
+        if demand_ratios is None:  # rehearsed: the configured object as it is now, its ratio along the motion
+            demand = object_demand_at(self.robot, q, qd, qdd, [heard.sliding], onset)
+            demand_ratios = {heard.sliding.name: float(demand.ratios[0])}
         event = slip_event_msg(
             robot_tray_motion(self.robot, q, qd, qdd),
             nearest[0] if nearest else onset_ns,
             onset_ns,
             nearest[1] if nearest else None,
-            self.object if rehearsed else heard.sliding,
+            heard.sliding,
             heard.score,
+            demand_ratios,
         )
         event.confidence, event.background = heard.confidence, heard.background
-        if rehearsed:
-            event.object_names, event.demand_ratios = [event.object_name], [event.alpha]
-        else:
-            event.alpha = float(heard.alpha)
-            event.object_names = list(heard.demand_ratios)
-            event.demand_ratios = [float(r) for r in heard.demand_ratios.values()]
         self._event_pub.publish(event)
         self._counts["slip_events"] += 1
         self.get_logger().info(
