@@ -7,6 +7,7 @@ import pytest
 
 from hearing import synthetic
 from tray_transport.hearing.detector_settings import DetectorSettings, GainEstimate
+from tray_transport.hearing.onset_location import withstood
 
 FS = 44100
 
@@ -82,6 +83,7 @@ def test_a_knock_is_not_a_slide(calibration):
         max_impulsiveness=1.0,
         max_decay_db=100.0,
         confirm_s=0.0,
+        persist_s=0.0,
         min_confirm_s=0.0,
         max_reference_z=1e3,
     )
@@ -99,11 +101,71 @@ def test_a_burst_that_stops_while_the_motion_still_drives_a_slide_is_not_a_slide
     detector = run(calibration, states, burst, start)
     assert detector.event is None
     assert any(why.startswith(("not sustained", "broadband")) for _, why in detector.rejected)
-    # Without the confirmation and the reference band it would have been taken for a slide.
-    unchecked = dataclasses.replace(calibration.settings, confirm_s=0.0, min_confirm_s=0.0, max_reference_z=1e3)
+    # Without the confirmation, the reference band and the persistence it would have been taken for a slide.
+    unchecked = dataclasses.replace(
+        calibration.settings, confirm_s=0.0, min_confirm_s=0.0, max_reference_z=1e3, persist_s=0.0
+    )
     bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
     bare.feed(0, burst)
     assert bare.event is not None and abs(bare.event.onset_s - 0.4) < 0.01
+
+
+def test_friction_noise_that_stops_while_the_demand_stays_is_not_a_slide(calibration):
+    """100 ms of friction-like noise (a slide's own spectrum, past the 30 ms confirmation) that stops while the
+    motion still demands 0.9 of the friction: a slide the motion drives would go on, so it is rejected at
+    persist_s; without that check it would have been taken for one. The same noise that goes on is heard."""
+    import dataclasses
+
+    states = synthetic.states(1.0, 0.8, ratio=0.9)
+    audio, start = synthetic.background(states, FS, seed=8)
+    stopped = synthetic.add_slide(audio, start, FS, 0.3, 0.1, sbr_db=0.0, seed=8, states_=states)
+    detector = run(calibration, states, stopped, start)
+    assert detector.event is None
+    assert any(why.startswith("stopped") for _, why in detector.rejected)
+    unchecked = dataclasses.replace(calibration.settings, persist_s=0.0)
+    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
+    bare.feed(0, stopped)
+    assert bare.event is not None and abs(bare.event.onset_s - 0.3) < 0.01
+    going_on = run(calibration, states, synthetic.add_slide(audio, start, FS, 0.3, 0.5, 0.0, 8, states), start)
+    assert going_on.event is not None and abs(going_on.event.onset_s - 0.3) < 0.01
+    assert going_on.event.decided_s >= going_on.event.onset_s + calibration.settings.persist_s - 0.01
+    assert going_on.event.persistence >= calibration.settings.persist_fraction
+
+
+def test_withstood_is_the_closed_form_of_alpha_non_increasing_in_speed():
+    """Held at (r', v') earlier: no first slide at r <= r' / (1 + margin) and v <= v'; at a higher speed or a
+    higher ratio it may start; a lifted object (+inf) never counts as held."""
+    ratios = np.array([[0.9, np.inf], [0.6, 0.5]])
+    speeds = np.array([[0.5, 0.5], [0.4, 0.4]])
+    assert withstood(ratios, speeds, 0, 0, 1, 0.05).tolist() == [True, False]
+    faster = speeds.copy()
+    faster[1] = 0.6
+    assert not withstood(ratios, faster, 0, 0, 1, 0.05).any()
+    higher = ratios.copy()
+    higher[1, 0] = 0.88  # 0.9 < 1.05 * 0.88
+    assert not withstood(higher, speeds, 0, 0, 1, 0.05)[0]
+    assert not withstood(ratios, speeds, 1, 0, 1, 0.05).any()  # no earlier bins
+
+
+def test_a_slide_where_the_object_held_at_more_demand_and_speed_is_not_heard(calibration):
+    """Friction noise in the slowing half of a motion whose demand fell from 0.9: the object held at 0.9 and
+    a higher speed before, so (alpha non-increasing in speed) it cannot start to slide at 0.65; without the
+    check it would have been heard."""
+    import dataclasses
+
+    def falling(times):
+        return np.where((times >= 0) & (times <= 1.0), np.interp(times, [0.0, 0.4, 1.0], [0.9, 0.9, 0.5]), 0.0)
+
+    states = synthetic.states(1.0, 0.8, ratio=falling)
+    audio, start = synthetic.background(states, FS, seed=9)
+    late = synthetic.add_slide(audio, start, FS, 0.75, 0.25, sbr_db=0.0, seed=9, states_=states)
+    detector = run(calibration, states, late, start)
+    assert detector.event is None
+    assert any(why.startswith("withstood") for _, why in detector.rejected)
+    unchecked = dataclasses.replace(calibration.settings, withstood_margin=100.0)
+    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
+    bare.feed(0, late)
+    assert bare.event is not None and abs(bare.event.onset_s - 0.75) < 0.02
 
 
 def test_a_gain_change_does_not_move_the_score(calibration):

@@ -28,6 +28,13 @@ class DetectorSettings:
         0.3, "Demand ratio ||t||/(mu_s a.n) some object needs for an onset to be heard", 0.0, 2.0
     )
     gate_window_s: float = _setting(0.01, "s after a candidate onset within which the gate may open", 0.0, 0.1)
+    withstood_margin: float = _setting(
+        0.05,
+        "An object is not heard starting to slide where earlier in the motion it held at a demand ratio this "
+        "fraction higher and a speed as high (alpha does not grow with speed); a large value turns it off",
+        0.0,
+        100.0,
+    )
     cusum_drift: float = _setting(1.0, "CUSUM drift k, in units of the normalised evidence", 0.0, 10.0)
     evidence_cap: float = _setting(3.0, "Most evidence one 2 ms bin adds to the CUSUM", 0.1, 100.0)
     threshold_margin: float = _setting(
@@ -49,6 +56,19 @@ class DetectorSettings:
     )
     confirm_s: float = _setting(0.03, "s of sustained evidence asked after the alarm", 0.0, 0.5)
     min_confirm_s: float = _setting(0.008, "s of confirmation asked even where the demand falls", 0.0, 0.5)
+    persist_s: float = _setting(
+        0.16,
+        "s after the alarm at which a confirmed slide must still be heard: longer than a burst not tied to the "
+        "motion, shorter than a slide the motion drives (0: not asked; the event waits for it)",
+        0.0,
+        1.0,
+    )
+    persist_window_s: float = _setting(
+        0.04, "s of evidence, ending persist_s after the alarm, it is judged on", 0.002, 0.5
+    )
+    persist_fraction: float = _setting(
+        0.5, "Mean capped evidence over that window, in units of the CUSUM drift, a slide keeps", 0.0, 10.0
+    )
     kinetic_fraction: float = _setting(
         0.8, "Confirmation ends where the demand falls below this times its onset value", 0.0, 1.0
     )
@@ -152,11 +172,12 @@ class HeardSlip:
     speed: float  # m/s, its centroid's speed at the onset
     demand_ratios: dict[str, float]  # every object's ratio at the onset (+inf: lifted)
     confidence: float  # in [0, 1]
-    score: float  # the CUSUM at the decision over the threshold
+    score: float  # the CUSUM at the confirmation over the threshold
     impulsiveness: float  # the largest 2 ms share of the excess energy, onset to alarm
     sustain: float  # mean evidence during confirmation over the CUSUM drift
     gain_db: float  # the tracked gain at the onset
     gain_tracked: bool  # whether the gain rested on enough bins
+    persistence: float = math.inf  # mean capped evidence persist_s after the alarm over the drift (inf: not asked)
 
 
 @dataclasses.dataclass

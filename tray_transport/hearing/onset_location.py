@@ -83,3 +83,51 @@ def expected_band_energy(prediction: BackgroundPrediction, layout: BandLayout) -
     e^gamma times the exponential of its mean log)."""
     spectrum = prediction.spectrum_db[:, : layout.frequency_bins]
     return np.sum(10.0 ** (spectrum / 10.0), axis=1) * math.exp(0.5772156649)
+
+
+def withstood(ratios: np.ndarray, speeds: np.ndarray, first: int, last: int, onset: int, margin: float) -> np.ndarray:
+    """Per object (columns), whether it held at an earlier bin in [first, last] of the motion at a demand ratio
+    at least (1 + margin) times its ratio at `onset` and a centroid speed at least its speed there.
+
+    Before its first slide an object held at every bin, and alpha(v) does not increase with speed (vibration
+    grows with it): having held at (r', v'), it holds at (r, v) for every r <= r', v <= v' (alpha(v) >=
+    alpha(v') >= r' >= r), so its first slide cannot start there. ratios, speeds: (T, m); +inf ratios
+    (lifted) never count as held."""
+    if last < first:
+        return np.zeros(ratios.shape[1], dtype=bool)
+    before_r, before_v = ratios[first : last + 1], speeds[first : last + 1]
+    here_r, here_v = ratios[onset], speeds[onset]
+    held = np.isfinite(before_r) & (before_r >= (1.0 + margin) * here_r) & (before_v >= here_v)
+    return held.any(axis=0) & np.isfinite(here_r)
+
+
+def slide_onset(record, first_listened: int, start: int, end: int, settings, bin_s: float) -> int:
+    """The onset (a bin) of a confirmed excursion of the detector's `record` (BinRecord; CUSUM start `start`,
+    decided at `end`; DetectorSettings `settings`; bins of `bin_s` s).
+
+    The change point of the evidence (`change_point`), looked for from onset_search_s before `start`; with
+    onset_method 'ramp', the rise of the excess power after it extrapolated back to zero (`ramp_start`: a
+    slide's sound follows its sliding speed, which grows from zero at the breakaway); and where a breakaway
+    transient (one bin of evidence >= transient_evidence) lies between the search's start and 10 ms after the
+    change point, that transient (moved by transient_offset_s). Then moved by onset_offset_s.
+    """
+
+    def bins(seconds: float) -> int:
+        return int(round(seconds / bin_s))
+
+    low = max(first_listened, start - bins(settings.onset_search_s))
+    split = change_point(record.evidence, low, end, settings.evidence_cap)
+    onset = split
+    if settings.onset_method == "ramp":
+        onset = ramp_start(
+            record.excess_db,
+            max(low, split - bins(settings.ramp_back_s)),
+            split,
+            min(end, split + bins(settings.ramp_window_s)),
+        )
+    if settings.transient_evidence > 0.0:
+        evidence = record.evidence[low : min(end, split + bins(0.01)) + 1]
+        marks = np.flatnonzero(evidence >= settings.transient_evidence)
+        if len(marks):
+            onset = low + int(marks[0]) + bins(settings.transient_offset_s)
+    return int(np.clip(onset + bins(settings.onset_offset_s), first_listened, end))

@@ -44,11 +44,18 @@ normalisation and threshold (`calibration.Calibration`). Per bin i, in time orde
      decision stays below `max_impulsiveness` (a knock's sits in one or two 2 ms bins);
    - decay: the excess's median falls by at most `max_decay_db` from the first to the last third
      of onset to decision (a knock's ringing decays; a slide's noise does not while it slides).
-8. The event (`HeardSlip`): the onset, the object with the highest demand ratio there and every
+8. Persistence: a slide the motion drives goes on while the demand does (the tray physics' slip
+   episodes last hundreds of ms), a burst not tied to the motion stops. So the event waits until
+   `persist_s` after the alarm (sooner where the demand falls below `kinetic_fraction` of its
+   onset value, when a slide may stop) and asks that the capped evidence of the last
+   `persist_window_s` still come at `persist_fraction` of the drift on average; else the excursion
+   is rejected as stopped.
+9. The event (`HeardSlip`): the onset, the object with the highest demand ratio there and every
    object's ratio (alpha = that ratio), its centroid's speed, and a confidence in [0, 1]: the
    product of 1 - exp(-C / h), the gate's margin sqrt(min(1, (ratio - gate) / 0.2)), one minus the
-   impulsiveness and min(1, sustain / 2), halved where the level rests on fewer than
-   `min_tracked_bins` bins. It is a ranking of how clear the evidence was, not a probability.
+   impulsiveness, min(1, sustain / 2) and min(1, persistence), halved where the level rests on fewer
+   than `min_tracked_bins` bins. It is a ranking of how clear the evidence was, not a probability.
+   Its onset is back-dated; `decided_s` is when it was decided (up to persist_s after the alarm).
 
 Times are s from the motion start; bins every 2 ms on the controller's grid.
 """
@@ -56,7 +63,6 @@ Times are s from the motion start; bins every 2 ms on the controller's grid.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -65,13 +71,8 @@ from tray_transport.hearing.detector_settings import DetectorSettings, GainEstim
 from tray_transport.hearing.evidence_scorer import ExecutionScorer
 from tray_transport.hearing.motion_background import BackgroundPrediction
 from tray_transport.hearing.motion_state import MotionStates
-from tray_transport.hearing.onset_location import (
-    band_contrast,
-    change_point,
-    excess_decay,
-    expected_band_energy,
-    ramp_start,
-)
+from tray_transport.hearing.onset_location import expected_band_energy, slide_onset, withstood
+from tray_transport.hearing.slide_checks import evidence_rate, heard_slip, impulsiveness, knock_or_burst
 
 
 @dataclasses.dataclass
@@ -81,6 +82,9 @@ class _Candidate:
     confirm_until: int  # last bin of the confirmation
     impulsiveness: float
     evidence: list[float] = dataclasses.field(default_factory=list)
+    heard: HeardSlip | None = None  # confirmed, waiting for persist_until
+    heard_bin: int = -1  # its onset, bins
+    persist_until: int = -1
 
 
 class StreamingSlipDetector:
@@ -112,16 +116,13 @@ class StreamingSlipDetector:
         self._candidate: _Candidate | None = None
         self.event: HeardSlip | None = None
         self.rejected: list[tuple[float, str]] = []  # (onset s, why) of excursions that were not slides
-        offset_bins = int(round(settings.onset_offset_s / layout.bin_s))
-        self._onset_offset_bins = offset_bins
         self._search_bins = int(round(settings.onset_search_s / layout.bin_s))
-        self._ramp_bins = int(round(settings.ramp_window_s / layout.bin_s))
-        self._transient_bins = int(round(0.01 / layout.bin_s))  # a transient within 10 ms after the change point
-        self._transient_offset_bins = int(round(settings.transient_offset_s / layout.bin_s))
-        self._ramp_back_bins = int(round(settings.ramp_back_s / layout.bin_s))
         self._gate_bins = int(round(settings.gate_window_s / layout.bin_s))
         self._confirm_bins = int(round(settings.confirm_s / layout.bin_s))
         self._min_confirm_bins = int(round(settings.min_confirm_s / layout.bin_s))
+        self._bin_s = layout.bin_s
+        self._persist_bins = int(round(settings.persist_s / layout.bin_s))
+        self._persist_window_bins = max(1, int(round(settings.persist_window_s / layout.bin_s)))
 
     @property
     def done(self) -> bool:
@@ -151,7 +152,10 @@ class StreamingSlipDetector:
             if self.event is not None:
                 break
         if final and self.event is None and self._candidate is not None:
-            self._conclude(self._candidate, int(features.bins[-1]))
+            if self._candidate.heard is not None:
+                self._reject(self._candidate.heard_bin, "the audio ended before it could be told from a burst")
+            else:
+                self._conclude(self._candidate, int(features.bins[-1]))
         return self.event
 
     def _decide(self, i: int, evidence: float) -> None:
@@ -159,49 +163,25 @@ class StreamingSlipDetector:
         candidate = self._candidate
         if candidate is not None:
             candidate.evidence.append(evidence)
-            if i >= candidate.confirm_until:
+            if candidate.heard is not None:
+                if i >= candidate.persist_until:
+                    self._persist(candidate, i)
+            elif i >= candidate.confirm_until:
                 self._conclude(candidate, i)
             return
         if not scorer.listened[i] or scorer.cusum < scorer.normalisation.threshold or scorer.excursion_start is None:
             return
         start = scorer.excursion_start
-        self._candidate = _Candidate(start, i, self._confirmation_end(start, i), 0.0)
+        self._candidate = _Candidate(start, i, self._confirmation_end(start, i, self._confirm_bins), 0.0)
         scorer.held = True
         if self._candidate.confirm_until <= i:
             self._conclude(self._candidate, i)
 
-    def _onset(self, start: int, end: int) -> int:
-        """The onset of a confirmed excursion (CUSUM start `start`, decided at `end`), bins.
-
-        The change point of the evidence (`onset_location.change_point`); with onset_method 'ramp', the rise of
-        the excess power after it extrapolated back to zero (a slide's sound follows its sliding
-        speed, which grows from zero at the breakaway); and where a breakaway transient (one
-        bin of evidence >= transient_evidence) lies between the search's start and 10 ms after
-        the change point, that transient. Moved by onset_offset_s.
-        """
-        settings = self.settings
-        first_listened = int(np.flatnonzero(self.scorer.listened)[0])
-        low = max(first_listened, start - self._search_bins)
-        split = change_point(self.scorer.record.evidence, low, end, settings.evidence_cap)
-        onset = split
-        if settings.onset_method == "ramp":
-            onset = ramp_start(
-                self.scorer.record.excess_db,
-                max(low, split - self._ramp_back_bins),
-                split,
-                min(end, split + self._ramp_bins),
-            )
-        if settings.transient_evidence > 0.0:
-            evidence = self.scorer.record.evidence[low : min(end, split + self._transient_bins) + 1]
-            marks = np.flatnonzero(evidence >= settings.transient_evidence)
-            if len(marks):
-                onset = low + int(marks[0]) + self._transient_offset_bins
-        return int(np.clip(onset + self._onset_offset_bins, first_listened, end))
-
-    def _confirmation_end(self, onset: int, alarm: int) -> int:
-        """The last bin of the confirmation: confirm_s after the alarm, sooner where the demand falls."""
+    def _confirmation_end(self, onset: int, alarm: int, bins: int) -> int:
+        """The last bin of a confirmation: `bins` after the alarm, sooner where the demand falls (the slide may
+        stop there) or the listening ends."""
         ratios = self.states.max_demand_ratio
-        last = min(len(ratios) - 1, alarm + self._confirm_bins)
+        last = min(len(ratios) - 1, alarm + bins)
         if self.settings.kinetic_fraction > 0.0 and np.isfinite(ratios[onset]):
             falling = np.flatnonzero(ratios[alarm : last + 1] < self.settings.kinetic_fraction * ratios[onset])
             if len(falling):
@@ -209,75 +189,84 @@ class StreamingSlipDetector:
         end_of_listening = int(np.flatnonzero(self.scorer.listened)[-1])
         return min(last, end_of_listening)
 
-    def _impulsiveness(self, start: int, end: int) -> float:
-        gain = 10.0 ** (self.scorer.gain / 10.0)
-        excess = np.maximum(0.0, self._recent[start : end + 1] - gain * self._expected_energy[start : end + 1])
-        total = float(excess.sum())
-        return float(excess.max() / total) if total > 0.0 else 0.0
-
     def _conclude(self, candidate: _Candidate, i: int) -> None:
-        settings, scorer = self.settings, self.scorer
+        settings, scorer, states = self.settings, self.scorer, self.states
         self._candidate = None
         scorer.held = False
-        drift = settings.cusum_drift
-        # The second half of the confirmation, each bin's evidence capped: a burst that has stopped
-        # does not count for its loud start.
-        late = np.minimum(candidate.evidence[len(candidate.evidence) // 2 :], settings.evidence_cap)
-        sustain = float(np.mean(late)) / drift if len(late) and drift > 0 else math.inf
+        # The second half of the confirmation: a burst that has stopped does not count for its loud start.
+        sustain = evidence_rate(candidate.evidence[len(candidate.evidence) // 2 :], settings)
         if candidate.evidence and sustain < 1.0:
             self._reject(
                 candidate.onset_bin, f"not sustained: evidence {sustain:.2f} x the drift after the alarm (a burst)"
             )
             return
-        states = self.states
-        onset = self._onset(candidate.onset_bin, i)
+        first = int(np.flatnonzero(scorer.listened)[0])
+        onset = slide_onset(scorer.record, first, candidate.onset_bin, i, settings, self._bin_s)
         window = states.max_demand_ratio[onset : min(len(states), onset + self._gate_bins + 1)]
         open_bins = np.flatnonzero(window >= settings.gate_ratio)
         if len(open_bins) == 0:
             self._reject(onset, "gate: no object's demand could make it slide there")
             return
         onset += int(open_bins[0])  # a slide starts no earlier than the demand allows
-        candidate.impulsiveness = self._impulsiveness(onset, i)
-        if candidate.impulsiveness > settings.max_impulsiveness:
-            self._reject(onset, f"impulsive: {candidate.impulsiveness:.2f} of its energy in one 2 ms bin (a knock)")
+        candidate.impulsiveness = impulsiveness(
+            self._recent[onset : i + 1], self._expected_energy[onset : i + 1], scorer.gain
+        )
+        why = knock_or_burst(scorer.record, candidate.impulsiveness, onset, i, settings)
+        if why is not None:
+            self._reject(onset, why)
             return
-        decay = excess_decay(scorer.record.excess_db, onset, i)
-        if decay > settings.max_decay_db:
-            self._reject(onset, f"decaying: its excess fell {decay:.1f} dB from onset to decision (a knock ringing)")
+        held = withstood(
+            states.demand_ratios,
+            states.centroid_speeds,
+            first,
+            onset - self._search_bins,
+            onset,
+            settings.withstood_margin,
+        )
+        ratios = states.demand_ratios[onset]
+        possible = (ratios >= settings.gate_ratio) & ~held
+        if not possible.any():
+            self._reject(onset, "withstood: every object held earlier in this motion at a higher demand and speed")
             return
-        reference, sliding = band_contrast(scorer.record, onset, i)
-        if reference > settings.max_reference_z and reference > settings.reference_fraction * sliding:
+        heard = heard_slip(
+            states,
+            scorer.record,
+            onset,
+            i,
+            int(np.argmax(np.where(possible, ratios, -np.inf))),
+            scorer.cusum / scorer.normalisation.threshold,
+            candidate.impulsiveness,
+            sustain,
+            scorer.tracked_bins >= settings.min_tracked_bins,
+            settings,
+        )
+        persist_until = self._confirmation_end(onset, candidate.alarm_bin, self._persist_bins)
+        if persist_until <= i:
+            self.event = heard
+            return
+        candidate.heard, candidate.heard_bin, candidate.persist_until = heard, onset, persist_until
+        self._candidate, scorer.held = candidate, True
+
+    def _persist(self, candidate: _Candidate, i: int) -> None:
+        """persist_s after the alarm (sooner where the demand falls): a slide the motion drives is still heard,
+        a burst has stopped."""
+        settings = self.settings
+        self._candidate, self.scorer.held = None, False
+        heard_for = i - candidate.alarm_bin
+        persistence = evidence_rate(candidate.evidence[-min(self._persist_window_bins, heard_for) :], settings)
+        if persistence < settings.persist_fraction:
             self._reject(
-                onset,
-                f"broadband: {reference:.1f} spreads above the background below the sliding band "
-                f"too ({sliding:.1f} in it), not friction noise (a burst)",
+                candidate.heard_bin,
+                f"stopped: evidence {persistence:.2f} x the drift {heard_for * self._bin_s * 1e3:.0f} ms "
+                "after the alarm (a burst not tied to the motion)",
             )
             return
-        ratios = states.demand_ratios[onset]
-        worst = int(np.argmax(ratios))
-        threshold = scorer.normalisation.threshold
-        score = scorer.cusum / threshold
-        gate = (
-            float(np.clip((ratios[worst] - settings.gate_ratio) / 0.2, 0.0, 1.0)) if np.isfinite(ratios[worst]) else 1.0
-        )
-        confidence = (1.0 - math.exp(-score)) * math.sqrt(gate) * (1.0 - candidate.impulsiveness)
-        confidence *= min(1.0, sustain / 2.0) if math.isfinite(sustain) else 1.0
-        tracked = scorer.tracked_bins >= settings.min_tracked_bins
-        if not tracked:
-            confidence *= 0.5
-        self.event = HeardSlip(
-            onset_s=float(states.times[onset]),
-            decided_s=float(states.times[i]),
-            object_name=states.object_names[worst],
-            alpha=float(ratios[worst]),
-            speed=float(states.centroid_speeds[onset, worst]),
-            demand_ratios={name: float(r) for name, r in zip(states.object_names, ratios)},
-            confidence=float(np.clip(confidence, 0.0, 1.0)),
-            score=float(score),
-            impulsiveness=candidate.impulsiveness,
-            sustain=sustain if math.isfinite(sustain) else 0.0,
-            gain_db=float(scorer.record.gain_db[onset]),
-            gain_tracked=tracked,
+        heard = candidate.heard
+        self.event = dataclasses.replace(
+            heard,
+            decided_s=float(self.states.times[i]),
+            confidence=float(np.clip(heard.confidence * min(1.0, persistence), 0.0, 1.0)),
+            persistence=persistence,
         )
 
     def _reject(self, onset: int, why: str) -> None:
