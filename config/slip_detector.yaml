@@ -15,6 +15,7 @@
     report_period: 1.0                  # s between /diagnostics reports of what is heard
     threshold_margin: 1.0               # z units above the largest calibration score
     data_dir: ~/.ros/tray_transport/noise   # noise references and calibration executions
+    max_calibration_executions: 400     # object-free executions kept for the motion calibration (the newest)
     robot_config: ""                    # empty: the package's config/ur5e.yaml
     # The object on the tray (settable at run time: ros2 param set /slip_detector mu_s 0.17)
     object_name: object

@@ -5,7 +5,9 @@ workcell's microphone (config/contact_mic.yaml) against the simulator's slip tru
 from __future__ import annotations
 
 import math
+import multiprocessing
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -234,3 +236,43 @@ def test_the_background_build_runs_in_a_worker_builds_again_when_asked_meanwhile
         assert (kept.root / CALIBRATION_FILE).exists()
     finally:
         build.shutdown()
+
+
+def test_a_build_under_way_is_stopped_at_shutdown_without_waiting_for_it(store, tmp_path):
+    """A node stopped mid-build exits at once: the worker is terminated, no file is left torn, nothing is
+    reported, and a request after shutdown builds nothing."""
+    kept = MotionExecutionStore(tmp_path / "kept")
+    for path in store.paths():
+        kept.add(store.read(path))
+    results = []
+    build = BackgroundBuild(kept, "", lambda *result: results.append(result))
+    assert build.request()[0]
+    time.sleep(1.5)  # the worker is up (spawned) and building
+    began = time.monotonic()
+    build.shutdown()
+    assert time.monotonic() - began < 5.0
+    assert multiprocessing.active_children() == [], "the worker still runs: the process would wait for it at exit"
+    time.sleep(0.5)
+    assert results == [] and not build.building
+    assert not (kept.root / CALIBRATION_FILE).exists() and not list(kept.root.glob("*.tmp*"))
+    assert build.request() == (False, "motion calibration not built: the node is shutting down")
+    assert not build.building and results == []
+
+
+def test_the_store_keeps_the_newest_executions_and_never_overwrites_one(store, tmp_path):
+    """Beyond max_executions the oldest go; a new execution is numbered after its motion's kept ones, so it
+    never overwrites a newer one whose older siblings went."""
+    bounded = MotionExecutionStore(tmp_path / "bounded", max_executions=5)
+    added = []
+    for path in store.paths():  # 8 executions of 4 motions
+        added.append(bounded.add(store.read(path)))
+        time.sleep(0.01)
+    kept = bounded.paths()
+    assert sorted(kept) == sorted(added[-5:]) and all(p.exists() for p in added[-5:])
+    before = set(kept)
+    for path in store.paths()[-3:]:  # motions whose oldest execution went, whose newest is kept
+        again = bounded.add(store.read(path))
+        assert again not in before and again.exists() and len(bounded.paths()) == 5
+        before = set(bounded.paths())
+    with pytest.raises(ValueError, match="at least 4"):
+        MotionExecutionStore(tmp_path / "tiny", max_executions=3)

@@ -4,8 +4,9 @@ The slip detector node keeps every object-free execution it hears while calibrat
 the per-trajectory reference of its trajectory (hearing.calibration.ReferenceStore, which removes
 them once that reference is built) and here, for the motion model
 (hearing.motion_calibration), which is built from every execution kept, of every calibration
-so far: more motions heard object-free make a model that predicts more motions. To start
-afresh, remove `<root>/motion_calibration/`.
+so far (the newest `max_executions`; older ones are removed as new ones come): more motions
+heard object-free make a model that predicts more motions. To start afresh, remove
+`<root>/motion_calibration/`.
 
 Layout under `root`: `motion_calibration/<motion>_<n>.npz` per execution (the executed motion,
 t = 0 at its start, columns in the robot's joint order; its audio, mono float32, audio[0] at
@@ -18,11 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import multiprocessing.pool
 import os
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,7 @@ EXECUTIONS_FOLDER = "motion_calibration"
 WORKER_NICENESS = 10
 MIN_EXECUTIONS = 4  # motion_calibration.calibrate's least
 MIN_MOTIONS = 2
+DEFAULT_MAX_EXECUTIONS = 400  # ~9 min of object-free motion
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,15 +88,22 @@ def _read_optional(array: np.ndarray) -> np.ndarray | None:
 class MotionExecutionStore:
     """The motion calibration's executions and its file under one folder (made if missing)."""
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, max_executions: int = DEFAULT_MAX_EXECUTIONS):
+        """max_executions: the newest kept; older ones are removed as new ones come (disk and build time stay
+        bounded; the benchmark's figures level off well below this many, docs/hearing.md)."""
+        if max_executions < MIN_EXECUTIONS:
+            raise ValueError(f"max_executions must be at least {MIN_EXECUTIONS}, got {max_executions}")
         self.root = Path(root)
         self.folder = self.root / EXECUTIONS_FOLDER
         self.folder.mkdir(parents=True, exist_ok=True)
         self.calibration_path = self.root / CALIBRATION_FILE
+        self.max_executions = int(max_executions)
 
     def add(self, execution: StoredExecution) -> Path:
-        """Keeps one object-free execution as the next `<motion>_<n>.npz`."""
-        n = len(list(self.folder.glob(f"{execution.motion}_*.npz")))
+        """Keeps one object-free execution as the next `<motion>_<n>.npz`, then removes the oldest beyond
+        max_executions."""
+        taken = [p.stem.rsplit("_", 1)[1] for p in self.folder.glob(f"{execution.motion}_*.npz")]
+        n = max((int(k) for k in taken if k.isdigit()), default=-1) + 1
         path = self.folder / f"{execution.motion}_{n}.npz"
         executed = execution.executed
         write_npz_atomically(
@@ -108,7 +117,17 @@ class MotionExecutionStore:
             audio_start=float(execution.audio_start),
             sample_rate=int(execution.sample_rate),
         )
+        self._prune()
         return path
+
+    def _prune(self) -> None:
+        """Removes the oldest executions (by the time they were written) beyond max_executions."""
+        paths = self.paths()
+        if len(paths) <= self.max_executions:
+            return
+        by_age = sorted(paths, key=lambda p: (p.stat().st_mtime_ns, p.name))
+        for old in by_age[: len(paths) - self.max_executions]:
+            old.unlink(missing_ok=True)
 
     def paths(self) -> list[Path]:
         """The kept executions' files, in name order."""
@@ -195,7 +214,9 @@ def build_in_worker(root: str, robot_config: str = "") -> tuple[str, list[str]]:
 class BackgroundBuild:
     """Builds the motion calibration in one worker process (`build_in_worker`), one build at a time: a
     request while one runs makes one more after it, of every execution kept by then. `on_built`
-    (calibration or None, message, skipped files' messages) is called in the pool's thread."""
+    (calibration or None, message, skipped files' messages) is called in the pool's result thread.
+    `shutdown` terminates a build under way at once (its file is written whole or not at all), so a
+    node stopped mid-build exits without waiting for it."""
 
     def __init__(
         self,
@@ -204,11 +225,11 @@ class BackgroundBuild:
         on_built: Callable[[Calibration | None, str, list[str]], None],
     ):
         self.store, self.robot_config, self.on_built = store, robot_config, on_built
-        # Started when first needed; "spawn": a fork would copy the caller's threads (DDS's) half-way.
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        self._pool: multiprocessing.pool.Pool | None = None  # started when first needed
         self._lock = threading.Lock()
         self._building = False
         self._again = False
+        self._closed = False
 
     @property
     def building(self) -> bool:
@@ -221,6 +242,8 @@ class BackgroundBuild:
         if not self.store.enough(executions, motions):
             return False, f"motion calibration not built: {self.store.too_few(executions, motions)}"
         with self._lock:
+            if self._closed:
+                return False, "motion calibration not built: the node is shutting down"
             if self._building:
                 self._again = True
                 return True, "motion calibration: a build is under way; it is built again from every execution after"
@@ -232,26 +255,52 @@ class BackgroundBuild:
         )
 
     def shutdown(self) -> None:
-        """A build under way is abandoned (its file is written whole or not at all)."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Stops the worker, abandoning a build under way; later requests build nothing."""
+        with self._lock:
+            self._closed, self._building, self._again = True, False, False
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.terminate()
 
     def _submit(self) -> None:
+        with self._lock:
+            if self._closed:
+                self._building = False
+                return
+            if self._pool is None:
+                # "spawn": a fork would copy the caller's threads (DDS's) half-way.
+                self._pool = multiprocessing.get_context("spawn").Pool(processes=1)
+            pool = self._pool
         try:
-            future = self._pool.submit(build_in_worker, str(self.store.root), self.robot_config)
-        except RuntimeError:  # shut down meanwhile
+            pool.apply_async(
+                build_in_worker,
+                (str(self.store.root), self.robot_config),
+                callback=self._built,
+                error_callback=self._failed,
+            )
+        except ValueError:  # terminated meanwhile
             with self._lock:
                 self._building = False
-            return
-        future.add_done_callback(self._done)
 
-    def _done(self, future: Future) -> None:
+    def _built(self, result: tuple[str, list[str]]) -> None:
+        message, skipped = result
         try:
-            message, skipped = future.result()
             calibration = self.store.load()
         except CalibrationError as error:
             calibration, message, skipped = None, f"motion calibration not built: {error}", []
-        except Exception as error:  # noqa: BLE001 - whatever the worker raised, the caller goes on
-            calibration, message, skipped = None, f"motion calibration failed: {type(error).__name__}: {error}", []
+        self._finish(calibration, message, skipped)
+
+    def _failed(self, error: BaseException) -> None:
+        if isinstance(error, CalibrationError):
+            message = f"motion calibration not built: {error}"
+        else:
+            message = f"motion calibration failed: {type(error).__name__}: {error}"
+        self._finish(None, message, [])
+
+    def _finish(self, calibration: Calibration | None, message: str, skipped: list[str]) -> None:
+        with self._lock:
+            if self._closed:
+                return
         self.on_built(calibration, message, skipped)
         with self._lock:
             again, self._again = self._again, False

@@ -97,7 +97,13 @@ from tray_transport.hearing.execution_listener import (
     MotionListener,
     RehearsedListener,
 )
-from tray_transport.hearing.execution_store import BackgroundBuild, MotionExecutionStore, StoredExecution
+from tray_transport.hearing.execution_store import (
+    DEFAULT_MAX_EXECUTIONS,
+    MIN_EXECUTIONS,
+    BackgroundBuild,
+    MotionExecutionStore,
+    StoredExecution,
+)
 from tray_transport.hearing.motion_calibration import CalibrationError
 from tray_transport.hearing.motion_state import MotionStates, object_demand_at
 from tray_transport.hearing.onset import check_listenable, listening_bins
@@ -249,6 +255,13 @@ class SlipDetectorSettings:
     threshold_margin: float = setting(
         1.0, "Added to the largest calibration score (references built from then on)", unit="z", low=0.0, high=100.0
     )
+    max_calibration_executions: int = setting(
+        DEFAULT_MAX_EXECUTIONS,
+        "Object-free executions kept for the motion calibration: the newest; older ones are removed as new ones come",
+        low=MIN_EXECUTIONS,
+        high=100_000,
+        read_only=f"{AT_START} (the store is made)",
+    )
     data_dir: str = setting(
         "~/.ros/tray_transport/noise",
         "Noise references and calibration executions ('~' is expanded)",
@@ -295,7 +308,7 @@ class SlipDetectorNode(Node):
         )
         self._frames_missing_reported = 0
         self.references = ReferenceStore(self.data_dir)
-        self.motion_executions = MotionExecutionStore(self.data_dir)
+        self.motion_executions = MotionExecutionStore(self.data_dir, settings.max_calibration_executions)
         self._objects: tuple[TransportedObject, ...] = ()  # the latest tray_objects (empty: the configured object)
         self._builder = BackgroundBuild(self.motion_executions, settings.robot_config, self._on_built)
 
