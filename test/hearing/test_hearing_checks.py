@@ -156,7 +156,7 @@ def test_one_chunk_longer_than_the_bound_is_cut_to_its_newest_frames():
 
 # Trajectories -----------------------------------------------------------------------------------
 def joint_speed(q, qd):
-    return abs(qd[0])
+    return np.abs(qd[:, 0])
 
 
 @pytest.mark.parametrize(

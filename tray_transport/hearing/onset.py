@@ -222,19 +222,19 @@ def check_listenable(duration: float, bin_s: float, max_duration_s: float) -> No
 
 def listening_bins(
     executed: JointTrajectoryData,
-    tray_speed: Callable[[np.ndarray, np.ndarray], float],
+    tray_speeds: Callable[[np.ndarray, np.ndarray], np.ndarray],
     bin_s: float,
     max_duration_s: float,
 ) -> tuple[np.ndarray, float]:
     """The bins an execution is heard in and the time of its planned peak tray speed (onsets are looked for before it).
 
     executed: the trajectory as the controller runs it (from the start state, validated);
-    tray_speed(q, qd): the tray's speed, m/s. Returns the bin times (s from the motion
-    start, every `bin_s`) and the peak's time (s). Raises TrajectoryRejected as
-    `check_listenable` does.
+    tray_speeds(q, qd): the tray's speed (m/s) at each row of q, qd (N, n), one batched call. Returns
+    the bin times (s from the motion start, every `bin_s`) and the peak's time (s). Raises
+    TrajectoryRejected as `check_listenable` does.
     """
     check_listenable(executed.duration, bin_s, max_duration_s)
     times = np.arange(0.0, executed.duration, bin_s)
     q, qd, _ = sample(executed, times)
-    speeds = np.array([tray_speed(a, b) for a, b in zip(q, qd)])
+    speeds = np.asarray(tray_speeds(q, qd), dtype=float)
     return times, float(times[int(np.argmax(speeds))])

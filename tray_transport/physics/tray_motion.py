@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from tray_transport.model.robot import TrayRobot
+from tray_transport.physics.inertial import inertial_kinematics
 
 
 @dataclasses.dataclass
@@ -64,3 +65,10 @@ def specific_force_split(
     force = np.asarray(acceleration, dtype=float) + np.array([0.0, 0.0, gravity])
     s = float(force @ normal)
     return s, float(np.linalg.norm(force - s * normal))
+
+
+def tray_speeds(robot: TrayRobot, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """The tray origin's speed (m/s) at each row of q, qd (N, 6; robot.joint_names order), in one batched call."""
+    q, qd = np.atleast_2d(np.asarray(q, dtype=float)), np.atleast_2d(np.asarray(qd, dtype=float))
+    kin = inertial_kinematics(robot, q, qd, np.zeros_like(qd), np.zeros((1, 3)), derivatives=False)
+    return np.linalg.norm(kin.velocity[:, 0, :], axis=1)

@@ -119,7 +119,7 @@ from tray_transport.model.trajectory import (
     sample,
     validate,
 )
-from tray_transport.physics.tray_motion import robot_tray_motion
+from tray_transport.physics.tray_motion import robot_tray_motion, tray_speeds
 from tray_transport.planning.request import RequestError, check_objects
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import (
@@ -514,9 +514,7 @@ class SlipDetectorNode(Node):
         index = [list(q_start.name).index(n) for n in robot.joint_names]
         executed = trajectory.with_start_state(np.asarray(q_start.position)[index])
         try:
-            times, until = listening_bins(
-                executed, lambda q, qd: float(np.linalg.norm(robot.point_velocity(q, qd))), BIN, self.max_execution_s
-            )
+            times, until = listening_bins(executed, lambda q, qd: tray_speeds(robot, q, qd), BIN, self.max_execution_s)
         except TrajectoryRejected as error:
             self.get_logger().warning(f"ignoring a trajectory: {error}", throttle_duration_sec=2.0)
             self._ignore_trajectory()
