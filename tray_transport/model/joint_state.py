@@ -28,6 +28,7 @@ class JointStateCheck:
         self.restart_after = restart_after
         self._last_stamp_ns: int | None = None
         self._last_arrival = -math.inf
+        self._checked_names: tuple[tuple[str, ...], list[int]] | None = None  # the last good name list, its index
 
     def check(
         self,
@@ -38,20 +39,18 @@ class JointStateCheck:
         arrival: float = 0.0,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """(positions in rad, velocities in rad/s or None) in `joint_names` order; arrival in s (monotonic)."""
-        names = list(names)
-        if len(set(names)) != len(names):
-            raise BadJointState(f"duplicate joint names in name {names}")
-        missing = [n for n in self.joint_names if n not in names]
-        if missing:
-            raise BadJointState(f"name lacks the joints {missing}")
+        names = tuple(names)
+        if self._checked_names is not None and self._checked_names[0] == names:
+            index = self._checked_names[1]  # a publisher sends the same names every time: checked once
+        else:
+            index = self._index(names)
         if len(positions) != len(names):
             raise BadJointState(f"{len(positions)} positions for {len(names)} names")
         if len(velocities) not in (0, len(names)):
             raise BadJointState(f"{len(velocities)} velocities for {len(names)} names")
-        index = [names.index(n) for n in self.joint_names]
         q = np.asarray(positions, dtype=float)[index]
         qd = np.asarray(velocities, dtype=float)[index] if len(velocities) else None
-        if not np.all(np.isfinite(q)) or (qd is not None and not np.all(np.isfinite(qd))):
+        if not np.isfinite(q).all() or (qd is not None and not np.isfinite(qd).all()):
             raise BadJointState("non-finite position or velocity")
         recent = arrival - self._last_arrival <= self.restart_after
         if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns and recent:
@@ -61,3 +60,13 @@ class JointStateCheck:
             )
         self._last_stamp_ns, self._last_arrival = stamp_ns, arrival
         return q, qd
+
+    def _index(self, names: tuple[str, ...]) -> list[int]:
+        if len(set(names)) != len(names):
+            raise BadJointState(f"duplicate joint names in name {list(names)}")
+        missing = [n for n in self.joint_names if n not in names]
+        if missing:
+            raise BadJointState(f"name lacks the joints {missing}")
+        index = [names.index(n) for n in self.joint_names]
+        self._checked_names = (names, index)
+        return index

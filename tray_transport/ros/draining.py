@@ -21,12 +21,21 @@ MAX_PER_WAKE_UP = 200  # then back to the executor, so other callbacks of the no
 
 
 def create_draining_subscription(
-    node: Node, msg_type, topic: str, callback: Callable, qos: QoSProfile, *, raw: bool = False, callback_group=None
+    node: Node,
+    msg_type,
+    topic: str,
+    callback: Callable,
+    qos: QoSProfile,
+    *,
+    raw: bool = False,
+    callback_group=None,
+    event_callbacks=None,
 ) -> Subscription:
     """node.create_subscription(...) whose callback also receives the messages waiting behind the first.
 
     Only for a mutually exclusive callback group (a node's default): no other thread may take
-    from the same subscription. `raw` hands the callback CDR bytes, as create_subscription does.
+    from the same subscription. `raw` hands the callback CDR bytes and `event_callbacks` sets the
+    QoS event handlers, as create_subscription does.
     """
     subscription: Subscription | None = None
 
@@ -42,5 +51,7 @@ def create_draining_subscription(
                 return
             callback(taken[0])
 
-    subscription = node.create_subscription(msg_type, topic, take_burst, qos, raw=raw, callback_group=callback_group)
+    subscription = node.create_subscription(
+        msg_type, topic, take_burst, qos, raw=raw, callback_group=callback_group, event_callbacks=event_callbacks
+    )
     return subscription

@@ -75,6 +75,7 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -341,24 +342,35 @@ class SlipDetectorNode(Node):
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
+        # rclpy visits every QoS event handler at each executor wake-up (~500 a second here): the streams
+        # whose silence the diagnostics and warnings report anyway (joint states, the project's own topics)
+        # go without the default incompatible-QoS/type handlers; the audio, the controller's topic and
+        # slip_events keep theirs.
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         create_draining_subscription(
             self,
             JointState,
             "joint_states",
             self._on_joint_state,
             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
+            event_callbacks=quiet,
         )
         self.create_subscription(JointTrajectory, settings.trajectory_topic, self._on_trajectory, reliable)
-        self.create_subscription(JointTrajectory, settings.execution_topic, self._on_trajectory, reliable)
+        self.create_subscription(
+            JointTrajectory, settings.execution_topic, self._on_trajectory, reliable, event_callbacks=quiet
+        )
         self.create_subscription(
             TrayObjects,
             "tray_objects",
             self._on_tray_objects,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            event_callbacks=quiet,
         )
         self.create_service(SetBool, "~/calibrate", self._on_calibrate)
         # /diagnostics is global by ROS convention (diagnostic_aggregator reads it); statuses carry the node's name.
-        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, "/diagnostics", 10, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)
+        )
         self.create_timer(settings.report_period, self._report)
         self.get_logger().info(
             f"slip detector up: {len(self._detectors)} calibrated trajectories, "
