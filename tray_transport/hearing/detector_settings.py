@@ -79,7 +79,7 @@ class DetectorSettings:
     )
     max_impulsiveness: float = _setting(0.4, "Largest share of an excess's energy one 2 ms bin may hold", 0.0, 1.0)
     max_reference_z: float = _setting(
-        0.5,
+        2.0,
         "Median z-score of the reference band (below the sliding band) from onset to decision above which an excess "
         "is broadband, not friction noise (a burst)",
         0.0,
