@@ -18,9 +18,11 @@ from tray_transport.hearing.onset_location import band_contrast, excess_decay
 
 def evidence_rate(evidence, settings: DetectorSettings) -> float:
     """Mean of the evidence, each bin capped at evidence_cap (a loud start does not count for a stop), in units
-    of the CUSUM drift; inf without a drift."""
+    of the CUSUM drift; inf without a drift or without evidence."""
     capped = np.minimum(np.asarray(evidence, dtype=float), settings.evidence_cap)
-    return float(np.mean(capped)) / settings.cusum_drift if settings.cusum_drift > 0 else math.inf
+    if settings.cusum_drift <= 0 or len(capped) == 0:
+        return math.inf
+    return float(np.mean(capped)) / settings.cusum_drift
 
 
 def impulsiveness(recent_energy: np.ndarray, expected_energy: np.ndarray, gain_db: float) -> float:

@@ -43,7 +43,12 @@ normalisation and threshold (`calibration.Calibration`). Per bin i, in time orde
    - impulsiveness: the largest 2 ms share of the excess energy in the sliding band from onset to
      decision stays below `max_impulsiveness` (a knock's sits in one or two 2 ms bins);
    - decay: the excess's median falls by at most `max_decay_db` from the first to the last third
-     of onset to decision (a knock's ringing decays; a slide's noise does not while it slides).
+     of onset to decision (a knock's ringing decays; a slide's noise does not while it slides);
+   - broadband: the reference band below the sliding band is not as loud (median z above
+     `max_reference_z`: a burst; friction noise is heard above the arm's band);
+   - withstood: the sliding object is one that did not hold earlier in the motion at a demand ratio
+     `withstood_margin` higher and as high a speed (alpha does not grow with speed), the one of
+     those with the highest ratio at the onset.
 8. Persistence: a slide the motion drives goes on while the demand does (the tray physics' slip
    episodes last hundreds of ms), a burst not tied to the motion stops. So the event waits until
    `persist_s` after the alarm (sooner where the demand falls below `kinetic_fraction` of its
