@@ -24,6 +24,17 @@ def robot():
     return TrayRobot()
 
 
+def held_tilted(robot: TrayRobot, theta: float) -> JointTrajectoryData:
+    """One second at rest with the tray tilted by theta (rad) about its x axis, at (0, 0.55, 0.25) m."""
+    level = robot.ik_tray_nearest(level_tray_pose((0.0, 0.55, 0.25)), seed=np.array(PAPER_START_POSITIONS))
+    tilt = np.eye(4)
+    tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
+    q = robot.ik_tray_nearest(robot.tray_pose(level) @ tilt, seed=level)
+    return JointTrajectoryData(
+        robot.joint_names, np.array([0.0, 1.0]), np.vstack([q, q]), np.zeros((2, 6)), np.zeros((2, 6))
+    )
+
+
 def test_on_a_level_line_the_ratio_is_the_papers_acceleration_over_mu_g(robot):
     profile = straight_line_profile(*LINE, 2.5, 10.0)
     seed = robot.ik_tray_nearest(level_tray_pose(LINE[0]), seed=np.array(PAPER_START_POSITIONS))
@@ -44,14 +55,8 @@ def test_on_a_level_line_the_ratio_is_the_papers_acceleration_over_mu_g(robot):
 
 
 def test_on_a_tray_tilted_at_rest_the_ratio_is_tan_theta_over_mu(robot):
-    level = robot.ik_tray_nearest(level_tray_pose((0.0, 0.55, 0.25)), seed=np.array(PAPER_START_POSITIONS))
     theta = 0.15
-    tilt = np.eye(4)
-    tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
-    q = robot.ik_tray_nearest(robot.tray_pose(level) @ tilt, seed=level)
-    held = JointTrajectoryData(
-        robot.joint_names, np.array([0.0, 1.0]), np.vstack([q, q]), np.zeros((2, 6)), np.zeros((2, 6))
-    )
+    held = held_tilted(robot, theta)
     objects = [TransportedObject("a", (0.0, 0.0, 0.03), 0.3), TransportedObject("b", (0.05, 0.02, 0.02), 0.5)]
     demand = object_demand(robot, held, 0.5, objects)
     np.testing.assert_allclose(demand.ratios, [math.tan(theta) / 0.3, math.tan(theta) / 0.5], rtol=1e-9)

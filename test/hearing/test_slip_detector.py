@@ -31,6 +31,16 @@ def run(calibration, states, audio, audio_start, sample_rate=FS, chunk=1024, gai
     return detector
 
 
+def heard_without(calibration, states, audio, audio_start, **changes):
+    """The event heard with `changes` to the calibration's detector settings (a check turned off), all at once."""
+    import dataclasses
+
+    settings = dataclasses.replace(calibration.settings, **changes)
+    detector = calibration.detector(states, FS, int(round(-audio_start * FS)), settings=settings)
+    detector.feed(0, audio)
+    return detector.event
+
+
 def test_a_sustained_slide_is_heard_at_its_onset_with_the_objects_demand(calibration):
     states = synthetic.states(1.0, 0.8, ratio=lambda t: np.clip(t, 0, None) * 1.2)  # ratio grows with time
     audio, start = synthetic.background(states, FS, seed=1)
@@ -67,7 +77,6 @@ def test_the_gate_refuses_a_slide_where_the_motion_demands_little_friction(calib
 
 
 def test_a_knock_is_not_a_slide(calibration):
-    import dataclasses
 
     states = synthetic.states(1.0, 0.8, ratio=0.9)
     audio, start = synthetic.background(states, FS, seed=3)
@@ -78,8 +87,11 @@ def test_a_knock_is_not_a_slide(calibration):
     assert detector.event is None
     assert any(why.startswith(("impulsive", "not sustained", "decaying", "broadband")) for _, why in detector.rejected)
     # Without those checks the ringing knock would have been taken for a slide.
-    unchecked = dataclasses.replace(
-        calibration.settings,
+    bare = heard_without(
+        calibration,
+        states,
+        ringing,
+        start,
         max_impulsiveness=1.0,
         max_decay_db=100.0,
         confirm_s=0.0,
@@ -87,13 +99,10 @@ def test_a_knock_is_not_a_slide(calibration):
         min_confirm_s=0.0,
         max_reference_z=1e3,
     )
-    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
-    bare.feed(0, ringing)
-    assert bare.event is not None and abs(bare.event.onset_s - 0.45) < 0.01
+    assert bare is not None and abs(bare.onset_s - 0.45) < 0.01
 
 
 def test_a_burst_that_stops_while_the_motion_still_drives_a_slide_is_not_a_slide(calibration):
-    import dataclasses
 
     states = synthetic.states(1.0, 0.8, ratio=0.9)
     audio, start = synthetic.background(states, FS, seed=4)
@@ -102,19 +111,16 @@ def test_a_burst_that_stops_while_the_motion_still_drives_a_slide_is_not_a_slide
     assert detector.event is None
     assert any(why.startswith(("not sustained", "broadband")) for _, why in detector.rejected)
     # Without the confirmation, the reference band and the persistence it would have been taken for a slide.
-    unchecked = dataclasses.replace(
-        calibration.settings, confirm_s=0.0, min_confirm_s=0.0, max_reference_z=1e3, persist_s=0.0
+    bare = heard_without(
+        calibration, states, burst, start, confirm_s=0.0, min_confirm_s=0.0, max_reference_z=1e3, persist_s=0.0
     )
-    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
-    bare.feed(0, burst)
-    assert bare.event is not None and abs(bare.event.onset_s - 0.4) < 0.01
+    assert bare is not None and abs(bare.onset_s - 0.4) < 0.01
 
 
 def test_friction_noise_that_stops_while_the_demand_stays_is_not_a_slide(calibration):
     """100 ms of friction-like noise (a slide's own spectrum, past the 30 ms confirmation) that stops while the
     motion still demands 0.9 of the friction: a slide the motion drives would go on, so it is rejected at
     persist_s; without that check it would have been taken for one. The same noise that goes on is heard."""
-    import dataclasses
 
     states = synthetic.states(1.0, 0.8, ratio=0.9)
     audio, start = synthetic.background(states, FS, seed=8)
@@ -122,10 +128,8 @@ def test_friction_noise_that_stops_while_the_demand_stays_is_not_a_slide(calibra
     detector = run(calibration, states, stopped, start)
     assert detector.event is None
     assert any(why.startswith("stopped") for _, why in detector.rejected)
-    unchecked = dataclasses.replace(calibration.settings, persist_s=0.0)
-    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
-    bare.feed(0, stopped)
-    assert bare.event is not None and abs(bare.event.onset_s - 0.3) < 0.01
+    bare = heard_without(calibration, states, stopped, start, persist_s=0.0)
+    assert bare is not None and abs(bare.onset_s - 0.3) < 0.01
     going_on = run(calibration, states, synthetic.add_slide(audio, start, FS, 0.3, 0.5, 0.0, 8, states), start)
     assert going_on.event is not None and abs(going_on.event.onset_s - 0.3) < 0.01
     assert going_on.event.decided_s >= going_on.event.onset_s + calibration.settings.persist_s - 0.01
@@ -151,7 +155,6 @@ def test_a_slide_where_the_object_held_at_more_demand_and_speed_is_not_heard(cal
     """Friction noise in the slowing half of a motion whose demand fell from 0.9: the object held at 0.9 and
     a higher speed before, so (alpha non-increasing in speed) it cannot start to slide at 0.65; without the
     check it would have been heard."""
-    import dataclasses
 
     def falling(times):
         return np.where((times >= 0) & (times <= 1.0), np.interp(times, [0.0, 0.4, 1.0], [0.9, 0.9, 0.5]), 0.0)
@@ -162,10 +165,8 @@ def test_a_slide_where_the_object_held_at_more_demand_and_speed_is_not_heard(cal
     detector = run(calibration, states, late, start)
     assert detector.event is None
     assert any(why.startswith("withstood") for _, why in detector.rejected)
-    unchecked = dataclasses.replace(calibration.settings, withstood_margin=100.0)
-    bare = calibration.detector(states, FS, int(round(-start * FS)), settings=unchecked)
-    bare.feed(0, late)
-    assert bare.event is not None and abs(bare.event.onset_s - 0.75) < 0.02
+    bare = heard_without(calibration, states, late, start, withstood_margin=100.0)
+    assert bare is not None and abs(bare.onset_s - 0.75) < 0.02
 
 
 def test_a_gain_change_does_not_move_the_score(calibration):

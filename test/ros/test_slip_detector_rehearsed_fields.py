@@ -10,18 +10,16 @@ it, but one motion cannot make a motion calibration (4 executions of 2 or more m
 import math
 import types
 
-import numpy as np
 import pytest
 import rclpy
 from std_srvs.srv import SetBool
 
+from hearing.test_motion_state import held_tilted
 from ros.test_slip_detector_ordering import CUBE, LINE, Feed
 from tray_transport.data.collection import line_joint_trajectory, straight_line_profile
 from tray_transport.hearing.execution_listener import REHEARSED, HeardOnset
 from tray_transport.hearing.motion_calibration import CALIBRATION_FILE
-from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.robot import TrayRobot, level_tray_pose
-from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.ros.conversions import trajectory_to_msg
 from tray_transport.ros.slip_detector_node import key_of
 
@@ -71,15 +69,8 @@ def test_a_rehearsed_event_names_its_background_object_ratio_and_confidence(dete
 def test_a_rehearsed_event_on_a_tilted_tray_carries_the_demand_ratio_not_the_acceleration(detector):
     """At rest with the tray tilted by theta, the cube's demand ratio is tan(theta) / mu_s, though |a| = 0."""
     node, events, _ = detector
-    robot = TrayRobot()
-    level = robot.ik_tray_nearest(level_tray_pose((0.0, 0.55, 0.25)), seed=np.array(PAPER_START_POSITIONS))
     theta = 0.12
-    tilt = np.eye(4)
-    tilt[1:3, 1:3] = [[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]]
-    q = robot.ik_tray_nearest(robot.tray_pose(level) @ tilt, seed=level)
-    held = JointTrajectoryData(
-        robot.joint_names, np.array([0.0, 1.0]), np.vstack([q, q]), np.zeros((2, 6)), np.zeros((2, 6))
-    )
+    held = held_tilted(TrayRobot(), theta)
     events.clear()
     run = types.SimpleNamespace(start_ns=10**9, trajectory=held)
     with node._lock:
