@@ -276,3 +276,26 @@ def test_the_store_keeps_the_newest_executions_and_never_overwrites_one(store, t
         before = set(bounded.paths())
     with pytest.raises(ValueError, match="at least 4"):
         MotionExecutionStore(tmp_path / "tiny", max_executions=3)
+
+
+def test_a_calibration_that_cannot_be_read_back_is_reported_and_the_build_can_run_again(store, tmp_path):
+    """An error reading the built file back is reported as a failed build; raised in the pool's result thread
+    it would have ended that thread, and every later build would never be reported."""
+    kept = MotionExecutionStore(tmp_path / "kept")
+    for path in store.paths():
+        kept.add(store.read(path))
+    results, done = [], threading.Event()
+
+    def unreadable():
+        raise OSError("disk gone")
+
+    kept.load = unreadable
+    build = BackgroundBuild(kept, "", lambda *result: (results.append(result), done.set()))
+    try:
+        assert build.request()[0]
+        assert done.wait(300), "the build was never reported"
+        calibration, message, _ = results[0]
+        assert calibration is None and "failed: OSError: disk gone" in message
+        assert eventually(lambda: not build.building, 30)
+    finally:
+        build.shutdown()

@@ -288,6 +288,8 @@ class BackgroundBuild:
             calibration = self.store.load()
         except CalibrationError as error:
             calibration, message, skipped = None, f"motion calibration not built: {error}", []
+        except Exception as error:  # noqa: BLE001 - raised here it would end the pool's result thread
+            calibration, message, skipped = None, f"motion calibration failed: {type(error).__name__}: {error}", []
         self._finish(calibration, message, skipped)
 
     def _failed(self, error: BaseException) -> None:
