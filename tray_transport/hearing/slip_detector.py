@@ -126,6 +126,8 @@ class StreamingSlipDetector:
         self._confirm_bins = int(round(settings.confirm_s / layout.bin_s))
         self._min_confirm_bins = int(round(settings.min_confirm_s / layout.bin_s))
         self._bin_s = layout.bin_s
+        listened = np.flatnonzero(self.scorer.listened)  # fixed for the execution: the motion plus its tail
+        self._first_listened, self._last_listened = int(listened[0]), int(listened[-1])
         self._persist_bins = int(round(settings.persist_s / layout.bin_s))
         self._persist_window_bins = max(1, int(round(settings.persist_window_s / layout.bin_s)))
 
@@ -191,8 +193,7 @@ class StreamingSlipDetector:
             falling = np.flatnonzero(ratios[alarm : last + 1] < self.settings.kinetic_fraction * ratios[onset])
             if len(falling):
                 last = alarm + max(int(falling[0]), self._min_confirm_bins)
-        end_of_listening = int(np.flatnonzero(self.scorer.listened)[-1])
-        return min(last, end_of_listening)
+        return min(last, self._last_listened)
 
     def _conclude(self, candidate: _Candidate, i: int) -> None:
         settings, scorer, states = self.settings, self.scorer, self.states
@@ -205,8 +206,7 @@ class StreamingSlipDetector:
                 candidate.onset_bin, f"not sustained: evidence {sustain:.2f} x the drift after the alarm (a burst)"
             )
             return
-        first = int(np.flatnonzero(scorer.listened)[0])
-        onset = slide_onset(scorer.record, first, candidate.onset_bin, i, settings, self._bin_s)
+        onset = slide_onset(scorer.record, self._first_listened, candidate.onset_bin, i, settings, self._bin_s)
         window = states.max_demand_ratio[onset : min(len(states), onset + self._gate_bins + 1)]
         open_bins = np.flatnonzero(window >= settings.gate_ratio)
         if len(open_bins) == 0:
@@ -223,7 +223,7 @@ class StreamingSlipDetector:
         held = withstood(
             states.demand_ratios,
             states.centroid_speeds,
-            first,
+            self._first_listened,
             onset - self._search_bins,
             onset,
             settings.withstood_margin,
