@@ -61,6 +61,11 @@ class ObjectDemand:
         """Index of the object with the highest demand ratio."""
         return int(np.argmax(self.ratios))
 
+    @property
+    def ratios_by_name(self) -> dict[str, float]:
+        """Every object's ratio by name, in the objects' order (SlipEvent's object_names, demand_ratios)."""
+        return {name: float(r) for name, r in zip(self.names, self.ratios)}
+
 
 def object_demand(
     robot: TrayRobot, executed: JointTrajectoryData, time: float, objects: Sequence[TransportedObject]

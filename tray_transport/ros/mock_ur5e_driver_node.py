@@ -752,8 +752,7 @@ class MockUR5eDriver(Node):
         state.header.stamp = nanoseconds_to_time(stamp_ns)
         motion = robot_tray_motion(self.robot, q, qd, qdd)
         objects = self.workcell.objects
-        demand = object_demand_at(self.robot, q, qd, qdd, objects, t)
-        ratios = {name: float(r) for name, r in zip(demand.names, demand.ratios)}
+        ratios = object_demand_at(self.robot, q, qd, qdd, objects, t).ratios_by_name
         # score inf: ground truth, not a detection
         return slip_event_msg(motion, stamp_ns, stamp_ns, state, objects[index], math.inf, ratios)
 

@@ -669,8 +669,7 @@ class SlipDetectorNode(Node):
         q, qd, qdd = (x[0] for x in sample(run.trajectory, [onset]))
         demand_ratios = heard.demand_ratios
         if demand_ratios is None:  # rehearsed: the configured object as it is now, its ratio along the motion
-            demand = object_demand_at(self.robot, q, qd, qdd, [heard.sliding], onset)
-            demand_ratios = {heard.sliding.name: float(demand.ratios[0])}
+            demand_ratios = object_demand_at(self.robot, q, qd, qdd, [heard.sliding], onset).ratios_by_name
         event = slip_event_msg(
             robot_tray_motion(self.robot, q, qd, qdd),
             nearest[0] if nearest else onset_ns,
