@@ -67,19 +67,18 @@ def test_file_replay_at_real_speed_with_exact_samples(ros_node, tmp_path):
     stamps = np.array([time_to_nanoseconds(c.header.stamp) for c in chunks])
     start_ns = stamps[0] - frames_to_ns(first, RATE)
     assert np.abs(stamps - start_ns - [frames_to_ns(c.first_sample_index, RATE) for c in chunks]).max() <= 1
-    # real speed: each chunk arrives once its last frame's time has passed, and not much later
+    # real speed: each chunk arrives once its last frame's time has passed, and most not much later. The stamps
+    # advance exactly at the sample rate (above), so no chunk arriving before its end means the replay never runs
+    # ahead of real time. A chunk or a few may come late while discovery settles or the machine stalls (CI measured
+    # one 289 ms late first chunk), so the lag is bounded by its median and the faster-than-real-time bound by the
+    # minimum, not by the span of all arrivals.
     delay = (np.array(audio.arrivals) - stamps - frames_to_ns(1024, RATE)) * 1e-9
-    print(
-        f"file replay: chunk arrival after its end: median {np.median(delay) * 1e3:.1f} ms, "
-        f"max {delay.max() * 1e3:.1f} ms"
-    )
-    span = (audio.arrivals[-1] - audio.arrivals[0]) * 1e-9
     measured = (
-        f"delays min {delay.min() * 1e3:.1f} / median {np.median(delay) * 1e3:.1f} / max {delay.max() * 1e3:.1f} ms, "
-        f"{len(chunks)} chunks in {span:.3f} s"
+        f"chunk arrival after its end: min {delay.min() * 1e3:.1f} / median {np.median(delay) * 1e3:.1f} / "
+        f"max {delay.max() * 1e3:.1f} ms over {len(chunks)} chunks"
     )
+    print(f"file replay: {measured}")
     assert delay.min() > -0.002 and np.median(delay) < 0.05, measured
-    assert span == pytest.approx((len(chunks) - 1) * 1024 / RATE, abs=0.1), measured
 
 
 def test_sim_source_republishes_the_simulator_stream_rechunked(ros_node):
