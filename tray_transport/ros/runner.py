@@ -1,4 +1,10 @@
-"""The one `main()` every node shares: spin until Ctrl-C or shutdown, then clean up."""
+"""The one `main()` every node shares: spin until Ctrl-C or shutdown, then clean up.
+
+A node whose streams arrive at hundreds of messages a second (the slip detector: /joint_states at
+500 Hz beside the audio) spins on rclpy's EventsExecutor (`events_executor`): the middleware
+queues one event per message, where the wait-set executors rebuild their wait set at every
+wake-up, which was half of the detector's Python time.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +12,31 @@ from collections.abc import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from tray_transport.ros.parameters import BadParameters
 
 BAD_PARAMETERS_EXIT = 2  # the exit status of a node that cannot start with its parameters
+EVENTS_WAKE_UP_S = 0.2  # how often an EventsExecutor's loop looks at rclpy.ok() when nothing arrives
+
+
+def events_executor() -> Executor:
+    """rclpy's EventsExecutor (experimental in Jazzy), for `run_node(..., make_executor=events_executor)`."""
+    return EventsExecutor()
+
+
+def _spin(executor: Executor) -> None:
+    """Spin until the context shuts down.
+
+    rclpy 7.1's EventsExecutor.spin() runs no timer and does not return on SIGINT (measured here);
+    its spin_once with a timeout does both, so it is spun in a loop that also sees the shutdown.
+    """
+    if isinstance(executor, Executor):
+        executor.spin()
+        return
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=EVENTS_WAKE_UP_S)
 
 
 def run_node(
@@ -30,7 +56,7 @@ def run_node(
         node = make_node()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        _spin(executor)
     except BadParameters as error:
         bad = error
         _logger(make_node).fatal(f"bad parameters: {error}")

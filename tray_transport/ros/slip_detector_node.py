@@ -132,7 +132,7 @@ from tray_transport.ros.conversions import (
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
-from tray_transport.ros.runner import run_node
+from tray_transport.ros.runner import events_executor, run_node
 
 BIN = 0.002  # s, one controller step
 MAX_RUNS = 8  # executions listened to at once (waiting for their audio)
@@ -342,10 +342,10 @@ class SlipDetectorNode(Node):
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
-        # rclpy visits every QoS event handler at each executor wake-up (~500 a second here): the streams
-        # whose silence the diagnostics and warnings report anyway (joint states, the project's own topics)
-        # go without the default incompatible-QoS/type handlers; the audio, the controller's topic and
-        # slip_events keep theirs.
+        # A wait-set executor visits every QoS event handler at each wake-up (~500 a second here), and the
+        # node runs on one in tests that spin it in-process: the streams whose silence the diagnostics and
+        # warnings report anyway (joint states, the project's own topics) go without the default
+        # incompatible-QoS/type handlers; the audio, the controller's topic and slip_events keep theirs.
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
         create_draining_subscription(
             self,
@@ -689,7 +689,7 @@ class SlipDetectorNode(Node):
 
 
 def main(args=None):
-    run_node(SlipDetectorNode, args)
+    run_node(SlipDetectorNode, args, make_executor=events_executor)
 
 
 if __name__ == "__main__":
