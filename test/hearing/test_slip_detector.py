@@ -136,6 +136,28 @@ def test_friction_noise_that_stops_while_the_demand_stays_is_not_a_slide(calibra
     assert going_on.event.persistence >= calibration.settings.persist_fraction
 
 
+def test_friction_noise_that_stops_as_the_demand_falls_by_a_third_is_not_a_slide(calibration):
+    """The same 100 ms of noise while the demand falls from 0.9 to 0.6 within 60 ms of its start and stays:
+    a slide stops only after the demand has fallen below the kinetic friction (mu_k / mu_s, 0.8 in the
+    simulator, lower for other pairs; the detector assumes no less than kinetic_fraction) and its sliding
+    speed has been braked away, so the persistence is still asked there. With the confirmation ended at
+    0.8 of the onset's demand (the old setting) the noise was taken for a slide."""
+
+    def falling(times):
+        return np.where(
+            (times >= 0) & (times <= 1.0), np.interp(times, [0.0, 0.3, 0.36, 1.0], [0.9, 0.9, 0.6, 0.6]), 0.0
+        )
+
+    states = synthetic.states(1.0, 0.8, ratio=falling)
+    audio, start = synthetic.background(states, FS, seed=8)
+    stopped = synthetic.add_slide(audio, start, FS, 0.3, 0.1, sbr_db=0.0, seed=8, states_=states)
+    detector = run(calibration, states, stopped, start)
+    assert detector.event is None
+    assert any(why.startswith("stopped") for _, why in detector.rejected)
+    ended_early = heard_without(calibration, states, stopped, start, kinetic_fraction=0.8)
+    assert ended_early is not None and abs(ended_early.onset_s - 0.3) < 0.01
+
+
 def test_withstood_is_the_closed_form_of_alpha_non_increasing_in_speed():
     """Held at (r', v') earlier: no first slide at r <= r' / (1 + margin) and v <= v'; at a higher speed or a
     higher ratio it may start; a lifted object (+inf) never counts as held."""

@@ -70,7 +70,11 @@ class DetectorSettings:
         0.5, "Mean capped evidence over that window, in units of the CUSUM drift, a slide keeps", 0.0, 10.0
     )
     kinetic_fraction: float = _setting(
-        0.8, "Confirmation ends where the demand falls below this times its onset value", 0.0, 1.0
+        0.6,
+        "The confirmation and the persistence end sooner where the demand falls below this times its onset value, "
+        "where a slide may stop: a lower bound on the objects' mu_k / mu_s (0: never; they wait their full time)",
+        0.0,
+        1.0,
     )
     combination: str = _setting(
         "matched",

@@ -28,9 +28,11 @@ normalisation and threshold (`calibration.Calibration`). Per bin i, in time orde
    noise, so its evidence adds up bin after bin, while a transient's is capped per bin. The alarm
    is C >= h (h: the largest C over the calibration's object-free executions, plus a margin).
 5. Confirmation: for `confirm_s` after the alarm (less where the demand falls below
-   `kinetic_fraction` of its value, when a slide may stop), the capped evidence of the second
-   half must keep coming at the drift rate on average: a burst not tied to the motion stops,
-   a slide the motion drives goes on.
+   `kinetic_fraction` of its value, when a slide may stop: a slide brakes only once the demand is
+   below mu_k / mu_s of its onset value, and kinetic_fraction is a lower bound on that ratio, 0.6
+   against the simulator's 0.8, so a burst that a falling demand would otherwise excuse early is
+   still asked to go on), the capped evidence of the second half must keep coming at the drift
+   rate on average: a burst not tied to the motion stops, a slide the motion drives goes on.
 6. The onset. The change point of the evidence around the excursion (the split into a before and
    an after of the most different means); with onset_method 'ramp' the excess power's rise after
    it, c + A max(0, t - t0), extrapolated back to t0 (a slide's sound follows its sliding speed,
