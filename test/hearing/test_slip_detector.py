@@ -41,6 +41,18 @@ def heard_without(calibration, states, audio, audio_start, **changes):
     return detector.event
 
 
+def demand_through(knots, ratios):
+    """The demand ratio of a 1 s motion, interpolated through (knots s, ratios), 0 outside the motion."""
+    return lambda times: np.where((times >= 0) & (times <= 1.0), np.interp(times, knots, ratios), 0.0)
+
+
+def friction_noise_under(ratio, seed, onset, duration):
+    """(states, audio, audio_start): the 1 s motion with that demand and friction noise at 0 dB from `onset`."""
+    states = synthetic.states(1.0, 0.8, ratio=ratio)
+    audio, start = synthetic.background(states, FS, seed=seed)
+    return states, synthetic.add_slide(audio, start, FS, onset, duration, sbr_db=0.0, seed=seed, states_=states), start
+
+
 def test_a_sustained_slide_is_heard_at_its_onset_with_the_objects_demand(calibration):
     states = synthetic.states(1.0, 0.8, ratio=lambda t: np.clip(t, 0, None) * 1.2)  # ratio grows with time
     audio, start = synthetic.background(states, FS, seed=1)
@@ -143,14 +155,9 @@ def test_friction_noise_that_stops_as_the_demand_falls_by_a_third_is_not_a_slide
     speed has been braked away, so the persistence is still asked there. With the confirmation ended at
     0.8 of the onset's demand (the old setting) the noise was taken for a slide."""
 
-    def falling(times):
-        return np.where(
-            (times >= 0) & (times <= 1.0), np.interp(times, [0.0, 0.3, 0.36, 1.0], [0.9, 0.9, 0.6, 0.6]), 0.0
-        )
-
-    states = synthetic.states(1.0, 0.8, ratio=falling)
-    audio, start = synthetic.background(states, FS, seed=8)
-    stopped = synthetic.add_slide(audio, start, FS, 0.3, 0.1, sbr_db=0.0, seed=8, states_=states)
+    states, stopped, start = friction_noise_under(
+        demand_through([0.0, 0.3, 0.36, 1.0], [0.9, 0.9, 0.6, 0.6]), 8, 0.3, 0.1
+    )
     detector = run(calibration, states, stopped, start)
     assert detector.event is None
     assert any(why.startswith("stopped") for _, why in detector.rejected)
@@ -178,12 +185,7 @@ def test_a_slide_where_the_object_held_at_more_demand_and_speed_is_not_heard(cal
     a higher speed before, so (alpha non-increasing in speed) it cannot start to slide at 0.65; without the
     check it would have been heard."""
 
-    def falling(times):
-        return np.where((times >= 0) & (times <= 1.0), np.interp(times, [0.0, 0.4, 1.0], [0.9, 0.9, 0.5]), 0.0)
-
-    states = synthetic.states(1.0, 0.8, ratio=falling)
-    audio, start = synthetic.background(states, FS, seed=9)
-    late = synthetic.add_slide(audio, start, FS, 0.75, 0.25, sbr_db=0.0, seed=9, states_=states)
+    states, late, start = friction_noise_under(demand_through([0.0, 0.4, 1.0], [0.9, 0.9, 0.5]), 9, 0.75, 0.25)
     detector = run(calibration, states, late, start)
     assert detector.event is None
     assert any(why.startswith("withstood") for _, why in detector.rejected)
