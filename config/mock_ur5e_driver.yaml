@@ -42,6 +42,9 @@
     vibration_tangential_gain: 0.0
     vibration_exponent: 1.5
     truth_rate: 50.0            # Hz of mock/object_truth
+    # robot_description and tf_static (latched, once) and tf of the arm's links at this rate, as
+    # robot_state_publisher beside ur_robot_driver
+    tf_publish_rate: 50.0       # Hz
     # Simulated time: publish /clock and run faster than real time (other nodes: use_sim_time)
     fast_mode: false
     fast_mode_steps_per_tick: 10  # controller periods (2 ms) per 2 ms of wall time, at most

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import TransformStamped
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from tray_transport.model.link_transforms import LinkTransform
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import BASE_FROM_BASE_LINK
 from tray_transport.model.trajectory import JointTrajectoryData, TrajectoryRejected
@@ -27,6 +30,19 @@ def time_to_nanoseconds(stamp: Time) -> int:
 
 def nanoseconds_to_time(nanoseconds: int) -> Time:
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def transform_msg(link: LinkTransform, stamp: Time) -> TransformStamped:
+    """A link's pose in its parent's frame as a TF transform (m, unit quaternion)."""
+    msg = TransformStamped()
+    msg.header.stamp, msg.header.frame_id, msg.child_frame_id = stamp, link.parent, link.child
+    x, y, z = (float(v) for v in link.matrix[:3, 3])
+    msg.transform.translation.x, msg.transform.translation.y, msg.transform.translation.z = x, y, z
+    rotation = pin.Quaternion(link.matrix[:3, :3])
+    rotation.normalize()
+    msg.transform.rotation.x, msg.transform.rotation.y = float(rotation.x), float(rotation.y)
+    msg.transform.rotation.z, msg.transform.rotation.w = float(rotation.z), float(rotation.w)
+    return msg
 
 
 def trajectory_from_msg(msg: JointTrajectory) -> JointTrajectoryData:

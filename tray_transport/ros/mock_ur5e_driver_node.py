@@ -10,6 +10,9 @@ scaled_joint_trajectory_controller/follow_joint_trajectory, as ur_robot_driver d
 JTC's semantics (tray_transport.ros.follow_joint_trajectory_server): a goal gets the topic's
 checks and the action's own and is rejected when it fails them (the code and reason logged),
 feedback while it runs, tolerances checked every cycle, preemption, a smooth stop on cancel.
+As robot_state_publisher beside ur_robot_driver, it publishes robot_description (the URDF) and
+tf_static once (latched) and the arm's links on tf at `tf_publish_rate` from the last joint state
+(tray_transport.ros.robot_state_broadcast).
 Names are relative, resolved in the node's namespace (`-r __ns:=/cell1`: /cell1/joint_states,
 /cell1/mock/set_objects, ...); only /clock is global, by ROS convention.
 
@@ -84,7 +87,7 @@ from tray_transport_interfaces.msg import AudioChunk, FrictionModel, ObjectTruth
 from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.hearing.motion_state import object_demand_at
-from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
+from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig, urdf_xml
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot
 from tray_transport.model.trajectory import MAX_TRAJECTORY_POINTS, JointTrajectoryData, TrajectoryRejected, validate
@@ -100,6 +103,7 @@ from tray_transport.ros.conversions import (
 )
 from tray_transport.ros.follow_joint_trajectory_server import FollowJointTrajectoryServer
 from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, SettingsParameters, setting
+from tray_transport.ros.robot_state_broadcast import RobotStateBroadcaster
 from tray_transport.ros.runner import run_node
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.mock_arm import MockArm
@@ -376,6 +380,14 @@ class DriverSettings:
     truth_rate: float = setting(
         50.0, "mock/object_truth rate", unit="Hz", low=0.1, high=1000.0, read_only=f"{AT_START} (the timer is made)"
     )
+    tf_publish_rate: float = setting(
+        50.0,
+        "tf rate of the arm's links, from the last joint state (robot_state_publisher's publish_frequency)",
+        unit="Hz",
+        low=0.1,
+        high=1000.0,
+        read_only=f"{AT_START} (the timer is made)",
+    )
 
 
 class MockUR5eDriver(Node):
@@ -413,6 +425,10 @@ class MockUR5eDriver(Node):
         # sharing a group with the subscription and services keeps them waiting); the services take the arm's
         # lock where they touch what the cycle steps.
         self._control_group = MutuallyExclusiveCallbackGroup()
+        self.robot = TrayRobot(config)
+        self._robot_state = RobotStateBroadcaster(
+            self, urdf_xml(config), self.robot.model, settings.tf_publish_rate, self._control_group
+        )
         # Received trajectories (CDR bytes, arrival ns) for the worker thread, and how many it has still to finish.
         self._inbox: queue.Queue = queue.Queue()
         self._waiting = 0
@@ -570,7 +586,6 @@ class MockUR5eDriver(Node):
             tangential_gain=settings.vibration_tangential_gain,
             exponent=settings.vibration_exponent,
         )
-        self.robot = TrayRobot(config)
         self.workcell = WorkcellSimulation(
             self.robot,
             self.arm,
@@ -719,6 +734,7 @@ class MockUR5eDriver(Node):
         msg.position = q.tolist()
         msg.velocity = qd.tolist()
         self._state_pub.publish(msg)
+        self._robot_state.on_state(stamp_ns, q)
         self.follow_joint_trajectory.on_state(t, q, qd)
         if self.workcell is not None:
             with self.arm.lock:  # the objects may be set meanwhile (mock/set_objects)
