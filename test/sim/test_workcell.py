@@ -8,7 +8,7 @@ from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.planning import TransportPlanner, TransportProblem
 from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import VibrationModel
-from tray_transport.sim.workcell import WorkcellSimulation
+from tray_transport.sim.workcell import MAX_STEPS_PER_ADVANCE, WorkcellSimulation
 
 CUBE = TransportedObject("cube", (0.0, 0.0, 0.025), 0.21, 0.1, "PLA")
 
@@ -76,3 +76,22 @@ def test_object_at_rest_on_a_still_arm_stays_put_and_quiet(setting):
     assert truth.slip_onsets == [] and truth.final_displacement_mm == 0.0
     audio = np.concatenate([c.samples for c in workcell.pop_chunks(1024)]).astype(float) / 32767
     assert 20 * np.log10(np.sqrt(np.mean(audio**2))) < -65.0
+
+
+def test_a_long_gap_between_states_is_crossed_in_bounded_work(setting):
+    """A driver starved for 30 s reports its next state 30 s on: the physics crosses the gap in at most
+    MAX_STEPS_PER_ADVANCE steps (at the full 2 kHz it would be 60,000, and the next cycle's gap longer still),
+    reaches the reported time, and says so; the ordinary 2 ms states are stepped at the full rate."""
+    robot, q_start, _ = setting
+    arm = MockArm(robot.joint_names, q_start)
+    workcell = WorkcellSimulation(robot, arm, 0.0, seed=1)
+    workcell.set_objects([CUBE])
+    steps = []
+    step = workcell.physics.step
+    workcell.physics.step = lambda motion, t: (steps.append(t), step(motion, t))
+    arm.report(0.002)
+    assert len(steps) == 4 and workcell.coarse_advances == 0  # 2 ms at 2 kHz
+    arm.report(30.002)
+    assert len(steps) - 4 == MAX_STEPS_PER_ADVANCE and steps[-1] == pytest.approx(30.002)
+    assert workcell.coarse_advances == 1
+    assert workcell.truth()[0].final_displacement_mm == 0.0  # at rest it stays at rest, coarse steps or not

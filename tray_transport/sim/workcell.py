@@ -7,6 +7,11 @@ the microphone (tray speed and jerk, the fastest joint's speed, sum N |v_slip|^0
 slip onsets and arrests), and renders the audio up to the reported time, to be taken in
 whole chunks. Times are seconds
 on the driver's clock; audio sample k is at time `audio_start + k / sample_rate`.
+
+A gap between two reported states of more than MAX_STEPS_PER_ADVANCE physics steps (the
+driver's process was starved of CPU) is crossed in that many longer steps, counted in
+`coarse_advances`: stepping it at the full rate would take the next cycle longer still, and a
+starved driver would fall further behind at every cycle and never answer again.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from tray_transport.physics.tray_motion import robot_tray_motion
 from tray_transport.sim.contact_mic import ContactMic, ContactMicConfig, MicDrive
 from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import NO_VIBRATION, ObjectTruth, TrayPhysics, VibrationModel
+
+MAX_STEPS_PER_ADVANCE = 200  # 0.1 s of physics at 2 kHz per reported state, at most
 
 
 @dataclasses.dataclass
@@ -60,6 +67,7 @@ class WorkcellSimulation:
         self._pending = np.zeros(0, dtype=np.int16)  # rendered, not yet taken
         self._pending_index = 0  # sample index of _pending[0]
         self.physics: TrayPhysics | None = None
+        self.coarse_advances = 0  # gaps crossed in longer physics steps than 1 / physics_rate
         self.objects: list[TransportedObject] = []
         self.set_objects([])
         arm.add_observer(self._on_state)
@@ -98,6 +106,9 @@ class WorkcellSimulation:
         if t <= self._time:
             return
         steps = max(1, int(math.ceil((t - self._time) * self.physics_rate - 1e-9)))
+        if steps > MAX_STEPS_PER_ADVANCE:
+            steps = MAX_STEPS_PER_ADVANCE
+            self.coarse_advances += 1
         masses = np.array([o.mass for o in self.objects])
         for k in range(1, steps + 1):
             tau = self._time + (t - self._time) * k / steps
