@@ -17,14 +17,14 @@ import threading
 import time
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import SlipEvent, TrayObjects
 
 from tray_transport.apps.demo_protocol import HEARD_AFTER_END_S
 from tray_transport.model.objects import TransportedObject
 from tray_transport.ros.conversions import time_to_nanoseconds, transport_object_to_msg
-from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC, SLIP_EVENTS_TOPIC
+from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC, LATCHED, SLIP_EVENTS_TOPIC
 
 HEARING_GRACE = 2.0  # s (wall) the detector may lag the simulation before a window's events are counted
 TRAY_OBJECTS_TOPIC = "tray_objects"
@@ -45,10 +45,7 @@ class TransportHearing:
         self._received = [0, 0]  # slip events, true onsets, since start
         self._pending: list[tuple[dict, int, int]] = []  # (record, window start, window end), ns
         self._last_window_closed = 0.0  # time.monotonic() when the latest window was recorded
-        latched = QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        )
-        self._objects_pub = node.create_publisher(TrayObjects, TRAY_OBJECTS_TOPIC, latched)
+        self._objects_pub = node.create_publisher(TrayObjects, TRAY_OBJECTS_TOPIC, LATCHED)
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         self._announce = node.create_publisher(JointTrajectory, DETECTOR_EXECUTIONS_TOPIC, reliable)
         node.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._keep(self._heard, 0), reliable)

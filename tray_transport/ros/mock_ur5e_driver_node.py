@@ -77,7 +77,7 @@ from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -103,6 +103,7 @@ from tray_transport.ros.conversions import (
 )
 from tray_transport.ros.follow_joint_trajectory_server import FollowJointTrajectoryServer
 from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, SettingsParameters, setting
+from tray_transport.ros.qos import LATCHED
 from tray_transport.ros.robot_state_broadcast import RobotStateBroadcaster
 from tray_transport.ros.runner import run_node
 from tray_transport.sim.contact_mic import ContactMicConfig
@@ -606,10 +607,7 @@ class MockUR5eDriver(Node):
         self.create_service(Trigger, "mock/reset_objects", self._on_reset_objects)
         self.create_timer(1.0 / settings.truth_rate, self._publish_truth, callback_group=self._control_group)
         # The oracle: the simulator's own alpha_true(v) (simulation only), latched like the trainer's models.
-        latched = QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-        )
-        self._oracle_pub = self.create_publisher(FrictionModel, "friction_model", latched)
+        self._oracle_pub = self.create_publisher(FrictionModel, "friction_model", LATCHED)
         speeds, alphas = sim_truth_curve(vibration)
         oracle = FrictionModel(name=SIM_TRUTH_NAME, version=1, material="simulated", mu_s=SIM_TRUTH_MU_S)
         oracle.speeds, oracle.alphas = speeds.tolist(), alphas.tolist()

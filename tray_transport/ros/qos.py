@@ -1,4 +1,5 @@
-"""QoS of slip_events, in one place for the detector, the trainer and whoever stands in for them.
+"""QoS of slip_events, in one place for the detector, the trainer and whoever stands in for them; and LATCHED,
+the one profile of every topic whose latest message a late joiner must get (ROS 1's latched topics).
 
 The slip detector publishes reliable + transient local with a bounded KEEP_LAST history, so a
 trainer that was down (crashed, restarted) is sent the events it missed as soon as it matches
@@ -18,6 +19,7 @@ SLIP_EVENTS_TOPIC = "slip_events"  # relative: resolved in the node's namespace
 # The slip detector's `~/executions`, where a trajectory sent through the controller's action is announced.
 DETECTOR_EXECUTIONS_TOPIC = "slip_detector/executions"
 DEFAULT_SLIP_EVENT_HISTORY = 1000  # events kept for late joiners: days of executions at one slip each
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def slip_events_publisher_qos(history: int = DEFAULT_SLIP_EVENT_HISTORY) -> QoSProfile:

@@ -15,14 +15,14 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from tray_transport.model.link_transforms import LinkTransforms
 from tray_transport.ros.conversions import nanoseconds_to_time, transform_msg
+from tray_transport.ros.qos import LATCHED
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # tf2_ros's TransformBroadcaster's
 
 

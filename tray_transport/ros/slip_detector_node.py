@@ -77,7 +77,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
@@ -131,7 +131,7 @@ from tray_transport.ros.conversions import (
 )
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
-from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
+from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, LATCHED, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.ros.runner import events_executor, run_node
 
 BIN = 0.002  # s, one controller step
@@ -363,7 +363,7 @@ class SlipDetectorNode(Node):
             TrayObjects,
             "tray_objects",
             self._on_tray_objects,
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            LATCHED,
             event_callbacks=quiet,
         )
         self.create_service(SetBool, "~/calibrate", self._on_calibrate)

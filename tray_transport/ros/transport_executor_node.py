@@ -38,7 +38,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -66,7 +66,7 @@ from tray_transport.ros.conversions import (
 )
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
-from tray_transport.ros.qos import SLIP_EVENTS_TOPIC
+from tray_transport.ros.qos import LATCHED, SLIP_EVENTS_TOPIC
 from tray_transport.ros.runner import run_node
 
 AT_START = FIXED_AT_START
@@ -166,7 +166,7 @@ class TransportExecutor(Node):
         self._objects_pub = self.create_publisher(
             TrayObjects,
             "tray_objects",
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            LATCHED,
         )
         self._executions_pub = self.create_publisher(
             JointTrajectory,
