@@ -75,7 +75,7 @@ from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import Point
 from rclpy.action import ActionServer
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
@@ -106,6 +106,7 @@ from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, Setting
 from tray_transport.ros.qos import LATCHED
 from tray_transport.ros.robot_state_broadcast import RobotStateBroadcaster
 from tray_transport.ros.runner import run_node
+from tray_transport.ros.spin_thread import SpinThread
 from tray_transport.sim.contact_mic import ContactMicConfig
 from tray_transport.sim.mock_arm import MockArm
 from tray_transport.sim.tray_physics import VibrationModel
@@ -461,10 +462,9 @@ class MockUR5eDriver(Node):
             **self.follow_joint_trajectory.callbacks(),
             callback_group=ReentrantCallbackGroup(),
         )
-        self._action_executor = MultiThreadedExecutor(num_threads=3, context=self.context)
-        self._action_executor.add_node(self._action_node)
-        self._action_thread = threading.Thread(target=self._spin_actions, name="action", daemon=True)
-        self._action_thread.start()
+        action_executor = MultiThreadedExecutor(num_threads=3, context=self.context)
+        action_executor.add_node(self._action_node)
+        self._action_spin = SpinThread(action_executor, "action")
 
         self._friction_check = settings.reject_friction_violations
         self._friction_tolerance = settings.friction_tolerance
@@ -528,12 +528,6 @@ class MockUR5eDriver(Node):
         if tick > self._last_tick:
             self._last_tick = tick
             self._publish_state(self._grid_origin_ns + tick * self._period_ns)
-
-    def _spin_actions(self) -> None:
-        try:
-            self._action_executor.spin()
-        except ExternalShutdownException:  # Ctrl-C shut the context down: destroy_node follows
-            pass
 
     # For the FollowJointTrajectory server ----------------------------------------------------
     def now_ns(self) -> int:
@@ -808,10 +802,11 @@ class MockUR5eDriver(Node):
         return response
 
     def destroy_node(self) -> None:
-        self._action_executor.shutdown()  # out of its wait before its entities are freed
-        self._action_thread.join(timeout=5.0)
-        self._action_server.destroy()
-        self._action_node.destroy_node()
+        # The action's entities are freed only once no thread waits on them or runs their callbacks (a goal's
+        # loop ends within a monitor period of the shutdown); else they are left to the process's exit.
+        if self._action_spin.stop():
+            self._action_server.destroy()
+            self._action_node.destroy_node()
         self._inbox.put(None)
         self._checker.join(timeout=10)
         self._parser.close()

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import threadpoolctl
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -60,6 +60,7 @@ from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_ms
 from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.runner import run_node
+from tray_transport.ros.spin_thread import SpinThread
 
 RESERVED_MODEL_NAMES = ("none", "coulomb", "learned")
 # The PlannerSettings that cannot change at run time, and why (every other one is read per plan).
@@ -164,10 +165,9 @@ class PlannerNode(Node):
             self._on_joint_state,
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
-        self._state_executor = SingleThreadedExecutor(context=self.context)
-        self._state_executor.add_node(self._state_listener)
-        self._state_thread = threading.Thread(target=self._spin_state_listener, daemon=True)
-        self._state_thread.start()
+        state_executor = SingleThreadedExecutor(context=self.context)
+        state_executor.add_node(self._state_listener)
+        self._state_spin = SpinThread(state_executor, "joint states")
         latched = QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
@@ -325,18 +325,10 @@ class PlannerNode(Node):
             self.get_logger().warn(f"planning failed: {response.message}")
         return response
 
-    def _spin_state_listener(self) -> None:
-        try:
-            self._state_executor.spin()
-        except ExternalShutdownException:  # Ctrl-C shut the context down: destroy_node follows
-            pass
-
     def destroy_node(self):
         self._model_worker.shutdown(wait=False, cancel_futures=True)
-        # The listener's thread must be out of its wait before its subscription is freed.
-        self._state_executor.shutdown()
-        self._state_thread.join(timeout=5.0)
-        self._state_listener.destroy_node()
+        if self._state_spin.stop():  # out of its wait before its subscription is freed
+            self._state_listener.destroy_node()
         return super().destroy_node()
 
 

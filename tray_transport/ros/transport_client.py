@@ -55,6 +55,7 @@ from tray_transport.ros.conversions import (
     transport_object_to_msg,
 )
 from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC
+from tray_transport.ros.spin_thread import SpinThread
 
 FOLLOW_JOINT_TRAJECTORY = "scaled_joint_trajectory_controller/follow_joint_trajectory"
 EXECUTE_TRANSPORT = "execute_transport"
@@ -161,10 +162,9 @@ class TransportClient:
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = rclpy.create_node(node_name, namespace=namespace, context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._executor.spin, daemon=True)
-        self._thread.start()
+        executor = SingleThreadedExecutor(context=self._context)
+        executor.add_node(self.node)
+        self._spin = SpinThread(executor, "transport client")
         self.server_timeout = server_timeout
         self._planner = self.node.create_client(PlanTransport, PLAN_TRANSPORT)
         self._transport = ThreadSafeActionClient(self.node, ExecuteTransport, EXECUTE_TRANSPORT)
@@ -264,11 +264,10 @@ class TransportClient:
 
     def close(self) -> None:
         """Stop the node and its executor; the client cannot be used after."""
-        self._executor.shutdown()
-        self._thread.join(timeout=5.0)
-        self._transport.destroy()
-        self._controller.destroy()
-        self.node.destroy_node()
+        if self._spin.stop():
+            self._transport.destroy()
+            self._controller.destroy()
+            self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
 
     def __enter__(self) -> TransportClient:
