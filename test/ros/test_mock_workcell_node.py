@@ -8,6 +8,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_srvs.srv import Trigger
 from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent, TransportObject
 from tray_transport_interfaces.srv import SetObjects
+from visualization_msgs.msg import Marker, MarkerArray
 
 from helpers.ros import NodeProcess
 from tray_transport.model.description import PAPER_START_POSITIONS
@@ -32,11 +33,12 @@ def driver():
 
 @pytest.fixture(scope="module")
 def streams(driver, ros_node):
-    record = {"audio": [], "onsets": [], "truth": []}
+    record = {"audio": [], "onsets": [], "truth": [], "markers": []}
     reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     ros_node.create_subscription(AudioChunk, "/mock/contact_mic", record["audio"].append, qos_profile_sensor_data)
     ros_node.create_subscription(SlipEvent, "/mock/slip_onsets", record["onsets"].append, reliable)
     ros_node.create_subscription(ObjectTruth, "/mock/object_truth", record["truth"].append, reliable)
+    ros_node.create_subscription(MarkerArray, "/markers", record["markers"].append, reliable)
     client = DriverClient(ros_node)
     client.wait_for_joint_state(timeout=30)
     return client, record
@@ -113,6 +115,31 @@ def test_fast_motion_slides_the_cube_with_ground_truth_and_gapless_audio(ros_nod
     before = times < start_ns
     assert near_onset.any() and before.any()
     assert np.sqrt(np.mean(audio[near_onset] ** 2)) > 10 * np.sqrt(np.mean(audio[before] ** 2))
+
+
+def test_the_object_markers_show_the_truth_and_turn_orange_while_the_cube_slides(streams):
+    """After the slide above: each MarkerArray on /markers draws the objects where the truth of the same
+    stamp has them (tray frame, standing on the tray), green at rest and orange while sliding."""
+    _, record = streams
+    truth_at = {(t.header.stamp.sec, t.header.stamp.nanosec): t for t in record["truth"]}
+    colours, paired = set(), 0
+    for array in record["markers"]:
+        cylinders = [m for m in array.markers if m.ns == "objects" and m.action == Marker.ADD]
+        if not cylinders:  # before the cube was set
+            continue
+        truth = truth_at.get((cylinders[0].header.stamp.sec, cylinders[0].header.stamp.nanosec))
+        if truth is None:
+            continue
+        paired += 1
+        (cube,) = cylinders
+        assert array.markers[0].action == Marker.DELETEALL and cube.header.frame_id == "tray" and cube.text == "cube"
+        assert (cube.pose.position.x, cube.pose.position.y) == (truth.positions[0].x, truth.positions[0].y)
+        assert cube.pose.position.z == pytest.approx(truth.positions[0].z) and cube.scale.z == pytest.approx(0.05)
+        rgb = tuple(round(c, 3) for c in (cube.color.r, cube.color.g, cube.color.b))  # float32 fields
+        assert rgb == ((1.0, 0.6, 0.0) if truth.sliding[0] else (0.2, 0.75, 0.3)) or truth.fell_off[0]
+        colours.add(rgb)
+    assert paired > 20, f"{paired} marker arrays paired with a truth message"
+    assert len(colours) >= 2, "the cube was never drawn both at rest and sliding"
 
 
 def test_reset_puts_the_objects_back(ros_node, streams):

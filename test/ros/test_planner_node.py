@@ -9,10 +9,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.msg import TransportObject
 from tray_transport_interfaces.srv import PlanTransport
+from visualization_msgs.msg import Marker, MarkerArray
 
 from helpers.ros import NodeProcess
 from tray_transport.model.description import UR_JOINT_NAMES
 from tray_transport.resources import CONFIG_DIR
+from tray_transport.ros.qos import LATCHED
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +77,28 @@ def test_paper_task_is_planned_over_dds(client):
     assert response.min_friction_margin >= 0.0
     assert response.sqp_iterations > 0 and response.search_steps > 0
     assert response.t_step == pytest.approx(response.duration / 32)
+
+
+def test_the_planned_tray_path_is_latched_on_markers_from_start_to_goal(node, client):
+    """A viewer that joins after the plan still gets its tray path, in `base`, from the requested start
+    to the requested goal (the tray origin's positions at the plan's knots)."""
+    response = call(client, paper_request())
+    assert response.success, response.message
+    arrays = []
+    subscription = node.create_subscription(MarkerArray, "/markers", arrays.append, LATCHED)
+    deadline = time.monotonic() + 10
+    while not arrays and time.monotonic() < deadline:
+        time.sleep(0.02)
+    node.destroy_subscription(subscription)
+    assert arrays, "no latched MarkerArray on /markers"
+    (path,) = arrays[-1].markers
+    assert path.ns == "planned_tray_path" and path.type == Marker.LINE_STRIP and path.header.frame_id == "base"
+    points = np.array([[p.x, p.y, p.z] for p in path.points])
+    assert len(points) == 33  # H = 32 steps
+    np.testing.assert_allclose(points[0], (0.75, 0.30, 0.20), atol=1e-6)
+    np.testing.assert_allclose(points[-1], (0.15, 0.80, 0.20), atol=1e-6)
+    # The path is the tray's: its steps are no longer than the tray's peak speed allows in one t_step.
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() < 3.0 * response.t_step
 
 
 def bad(**changes):

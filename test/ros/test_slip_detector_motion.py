@@ -20,6 +20,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 from tray_transport_interfaces.msg import SlipEvent, TrayObjects
 from tray_transport_interfaces.srv import SetObjects
+from visualization_msgs.msg import MarkerArray
 
 from helpers.polling import eventually
 from helpers.ros import NodeProcess, Topic, last_counters
@@ -29,9 +30,10 @@ from tray_transport.hearing.execution_store import MotionExecutionStore
 from tray_transport.hearing.motion_calibration import CALIBRATION_FILE
 from tray_transport.hearing.motion_state import object_demand
 from tray_transport.model.robot import TrayRobot, level_tray_pose
-from tray_transport.model.trajectory import minimum_jerk
+from tray_transport.model.trajectory import minimum_jerk, sample
 from tray_transport.ros.conversions import time_to_nanoseconds, transport_object_from_msg
 from tray_transport.ros.driver_client import DriverClient, wait_until
+from tray_transport.ros.qos import LATCHED
 
 A, B, C, D = (0.20, 0.60, 0.20), (-0.30, 0.60, 0.20), (0.10, 0.45, 0.20), (-0.20, 0.70, 0.25)
 NEW = (0.0, 0.50, 0.22)  # the line A -> NEW is never rehearsed
@@ -220,6 +222,26 @@ def check_heard_slide(cell, start_ns, q_start, out, onset_tolerance=ONSET_TOLERA
     assert event.alpha == event.demand_ratios[0] and event.alpha > event.demand_ratios[1]
     assert len(event.joint_state.position) == 6
     assert abs(time_to_nanoseconds(event.header.stamp) - time_to_nanoseconds(event.onset_time)) <= 10_000_000
+    check_onset_marker(cell, event, executed, onset_s, objects[0])
+
+
+def check_onset_marker(cell, event, executed, onset_s, cube):
+    """The onset is drawn on the latched /markers where the cube was then: its centroid carried by the
+    executed motion's tray pose at the onset, in `base`."""
+    arrays = []
+    subscription = cell.node.create_subscription(MarkerArray, "/markers", arrays.append, LATCHED)
+
+    def onset_markers():
+        return [m for a in arrays for m in a.markers if m.ns == "slip_onsets" and m.header.stamp == event.onset_time]
+
+    assert eventually(onset_markers, 10.0), "no slip onset marker for the event"
+    cell.node.destroy_subscription(subscription)
+    marker = onset_markers()[-1]
+    q, _, _ = sample(executed, [onset_s])
+    expected = cell.robot.tray_pose(q[0]) @ np.append(cube.centroid, 1.0)
+    assert marker.header.frame_id == "base" and marker.text == "cube"
+    position = (marker.pose.position.x, marker.pose.position.y, marker.pose.position.z)
+    np.testing.assert_allclose(position, expected[:3], atol=1e-6)
 
 
 def test_a_new_object_free_motion_is_listened_to_and_not_heard(cell, calibrated):

@@ -41,6 +41,7 @@ objects set through mock/set_objects slide under the tray physics, a synthetic c
 microphone streams AudioChunk on `audio_topic` (stamped on the joint_states clock), and the
 ground truth is published under mock/ (object_truth, slip_onsets), and the simulator's own friction law
 on friction_model as the model 'sim_truth' (tray_transport.sim.truth_model; latched): the oracle.
+The objects are drawn for RViz on `markers` with the truth (tray_transport.ros.markers).
 
 Friction check (`reject_friction_violations`, default true, read-only: set at start-up): a
 trajectory whose executed motion, sampled at 500 Hz from the state it starts from, breaks the
@@ -85,6 +86,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, FrictionModel, ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
+from visualization_msgs.msg import MarkerArray
 
 from tray_transport.hearing.motion_state import object_demand_at
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig, urdf_xml
@@ -102,6 +104,7 @@ from tray_transport.ros.conversions import (
     transport_object_from_msg,
 )
 from tray_transport.ros.follow_joint_trajectory_server import FollowJointTrajectoryServer
+from tray_transport.ros.markers import MARKERS_TOPIC, object_markers
 from tray_transport.ros.parameters import FIXED_AT_START, BadParameters, SettingsParameters, setting
 from tray_transport.ros.qos import LATCHED
 from tray_transport.ros.robot_state_broadcast import RobotStateBroadcaster
@@ -596,6 +599,7 @@ class MockUR5eDriver(Node):
         self._audio_pub = self.create_publisher(AudioChunk, settings.audio_topic, qos_profile_sensor_data)
         self._truth_pub = self.create_publisher(ObjectTruth, "mock/object_truth", reliable)
         self._onset_pub = self.create_publisher(SlipEvent, "mock/slip_onsets", reliable)
+        self._object_markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED)
         self._onsets_sent: list[int] = []  # slip onsets already published, per object
         self.create_service(SetObjects, "mock/set_objects", self._on_set_objects)
         self.create_service(Trigger, "mock/reset_objects", self._on_reset_objects)
@@ -779,6 +783,10 @@ class MockUR5eDriver(Node):
         msg.fell_off = [bool(f) for f in physics.fallen]
         msg.slip_count = [len(o) for o in physics.slip_onsets]
         self._truth_pub.publish(msg)
+        centroids = np.column_stack([physics.position, physics.height])
+        self._object_markers_pub.publish(
+            object_markers(msg.header.stamp, msg.names, centroids, msg.sliding, msg.fell_off)
+        )
 
     def _on_set_objects(self, request: SetObjects.Request, response: SetObjects.Response) -> SetObjects.Response:
         objects = [transport_object_from_msg(o) for o in request.objects]

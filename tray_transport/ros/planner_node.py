@@ -4,7 +4,7 @@ Plans the fastest trajectory that keeps every object on the tray from sliding, w
 SQP of tray_transport.planning. Listens to joint_states (for "start from the current
 state") and to friction_model (transient local) for learned friction models, which take
 effect for the next request without a restart. A request whose friction_model is empty is
-planned with `default_friction_model`.
+planned with `default_friction_model`. The last plan's tray path is drawn on `markers` (latched).
 
 Names are relative, resolved in the node's namespace: under `-r __ns:=/cell1` it serves
 /cell1/plan_transport and listens to /cell1/joint_states and /cell1/friction_model.
@@ -47,6 +47,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
 from tray_transport_interfaces.srv import PlanTransport
+from visualization_msgs.msg import MarkerArray
 
 from tray_transport.learning.friction_intake import FrictionModelTable, ModelRefused, load_weights
 from tray_transport.model.description import PAPER_START_POSITIONS, RobotConfig
@@ -58,7 +59,9 @@ from tray_transport.planning.request import RequestError, TransportRequest, buil
 from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_to_msg, transport_object_from_msg
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.markers import MARKERS_TOPIC, tray_path_marker
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
+from tray_transport.ros.qos import LATCHED
 from tray_transport.ros.runner import run_node
 from tray_transport.ros.spin_thread import SpinThread
 
@@ -174,6 +177,7 @@ class PlannerNode(Node):
         self.create_subscription(
             FrictionModelMsg, "friction_model", self._on_friction_model, latched, callback_group=topics
         )
+        self._markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED)  # the last plan's tray path
         self.create_service(
             PlanTransport, "plan_transport", self._on_plan, callback_group=MutuallyExclusiveCallbackGroup()
         )
@@ -306,6 +310,8 @@ class PlannerNode(Node):
         response.friction_model_version = 0 if friction is None else friction.version
         if result.success:
             response.trajectory = trajectory_to_msg(result.trajectory(self.robot.joint_names))
+            tray_path = np.array([self.robot.tray_pose(q)[:3, 3] for q in result.positions])  # knots 0..H
+            self._markers_pub.publish(tray_path_marker(self.get_clock().now().to_msg(), tray_path))
             response.duration = result.duration
             response.t_step = result.t_step
             response.min_friction_margin = (

@@ -28,6 +28,7 @@ Listening (tray_transport.hearing.execution_listener), for each execution accept
   ||t|| / (mu_s s) at the onset, alpha = that ratio, object_names and demand_ratios every object's
   (+inf: lifted), background "motion", the detector's confidence and score;
 - otherwise it is not listened to (an info line says so).
+Each event is also drawn on `markers` (latched, the last 100): where its object was, in `base`.
 The SlipEvent: header stamp = the nearest joint_states stamp, that joint state, the executed
 motion's tray velocity and acceleration at the onset (base frame), score, the sliding object
 (object_name, material, mu_s), alpha, confidence, object_names, demand_ratios, background.
@@ -82,6 +83,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TrayObjects
+from visualization_msgs.msg import MarkerArray
 
 from tray_transport.hearing.calibration import (
     BuildOutcome,
@@ -130,6 +132,7 @@ from tray_transport.ros.conversions import (
     transport_object_from_msg,
 )
 from tray_transport.ros.draining import create_draining_subscription
+from tray_transport.ros.markers import MARKERS_TOPIC, slip_onset_markers
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DEFAULT_SLIP_EVENT_HISTORY, LATCHED, SLIP_EVENTS_TOPIC, slip_events_publisher_qos
 from tray_transport.ros.runner import events_executor, run_node
@@ -140,6 +143,7 @@ LEAD = 0.1  # s of audio before a motion's start its rehearsed reference hears
 REHEARSED_TAIL = 0.05  # s of audio after a motion's end its rehearsed reference hears
 JOINT_STATE_TIMEOUT = 0.5  # s: a trajectory sent after /joint_states stalled for longer is ignored
 AUDIO_TIMEOUT = 2.0  # s without an AudioChunk before /diagnostics reports the microphone unheard
+MAX_ONSET_MARKERS = 100  # the last heard onsets drawn on `markers`
 
 
 def key_of(msg: JointTrajectory) -> str:
@@ -339,6 +343,9 @@ class SlipDetectorNode(Node):
         self._event_pub = self.create_publisher(
             SlipEvent, SLIP_EVENTS_TOPIC, slip_events_publisher_qos(settings.slip_event_history)
         )
+        # The sliding object's place in `base` at each of the last onsets heard, for RViz (latched: all of them).
+        self._onset_markers: deque = deque(maxlen=MAX_ONSET_MARKERS)
+        self._markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED)
         # Sensor-data QoS (best effort) with a deep queue: in fast mode ~250 chunks/s arrive.
         audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
         create_draining_subscription(self, AudioChunk, audio_topic, self._on_audio, audio_qos)
@@ -681,6 +688,9 @@ class SlipDetectorNode(Node):
         )
         event.confidence, event.background = heard.confidence, heard.background
         self._event_pub.publish(event)
+        where = self.robot.tray_pose(q) @ np.append(np.asarray(heard.sliding.centroid, dtype=float), 1.0)
+        self._onset_markers.append((event.onset_time, where[:3], heard.sliding.name))
+        self._markers_pub.publish(slip_onset_markers(self._onset_markers))
         self._counts["slip_events"] += 1
         self.get_logger().info(
             f"slip heard {onset:.3f} s into the motion ({heard.background}): |v| {event.speed:.3f} m/s, "
