@@ -31,6 +31,7 @@
       <profiles>
         <profile ns="/" node="planner">
           <topics publish="ALLOW">
+            <topic>/markers</topic>
             <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
             <topic>/rosout</topic>
             <topic>/parameter_events</topic>
@@ -57,6 +58,10 @@
       <profiles>
         <profile ns="/" node="mock_ur5e_driver">
           <topics publish="ALLOW">
+            <topic>/robot_description</topic>
+            <topic>/tf</topic>
+            <topic>/tf_static</topic>
+            <topic>/markers</topic>
             <topic>/joint_states</topic>
             <topic>/clock</topic>
             <topic>/mock/contact_mic</topic>
@@ -90,6 +95,7 @@
       <profiles>
         <profile ns="/" node="slip_detector">
           <topics publish="ALLOW">
+            <topic>/markers</topic>
             <topic>/slip_events</topic>
             <topic>/diagnostics</topic>
             <topic>/rosout</topic>
@@ -216,6 +222,10 @@
             <topic>/parameter_events</topic>
           </topics>
           <topics subscribe="ALLOW">
+            <topic>/robot_description</topic>
+            <topic>/tf</topic>
+            <topic>/tf_static</topic>
+            <topic>/markers</topic>
             <topic>/joint_states</topic>
             <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
             <topic>/friction_model</topic>

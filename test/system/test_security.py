@@ -479,3 +479,14 @@ def test_wheel_path_refuses_security_instead_of_ignoring_it(keystore):
     assert f"Found security directory: {enclave_dir(keystore, '/tray_transport/planner_node')}" in output, output
     if "NODE CREATED" not in output:  # the wheel path (a native Fast DDS with security creates the node)
         assert "doesn't have the security libraries" in output, output
+
+
+def test_the_drivers_robot_state_broadcaster_is_granted_its_topics(keystore):
+    """robot_description, tf_static and tf come from a helper of the driver's (its own module), on the
+    driver's participant: the driver's enclave grants them, and only it."""
+    _, found = names_in_source(NODES / "robot_state_broadcast.py")
+    topics = {"rt" + resolve(name, "mock_ur5e_driver") for kind, name in found if kind == "create_publisher"}
+    assert topics == {"rt/robot_description", "rt/tf", "rt/tf_static"}
+    allowed = grants(keystore)
+    for topic in topics:
+        assert {e for e, g in allowed.items() if topic in g["publish"]} == {"/tray_transport/mock_ur5e_driver_node"}
