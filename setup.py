@@ -30,6 +30,7 @@ setup(
             "slip_detector_node = tray_transport.ros.slip_detector_node:main",
             "mic_capture_node = tray_transport.ros.mic_capture_node:main",
             "transport_executor_node = tray_transport.ros.transport_executor_node:main",
+            "view_node = tray_transport.ros.view_node:main",
             "tray-transport = tray_transport.apps.cli:main",
         ],
     },

@@ -212,6 +212,37 @@
         </profile>
       </profiles>
     </enclave>
+    <enclave path="/tray_transport/view_node">
+      <!-- The web view: reads what it draws, publishes nothing of the cell's. -->
+      <profiles>
+        <profile ns="/" node="view">
+          <topics publish="ALLOW">
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/joint_states</topic>
+            <topic>/markers</topic>
+            <topic>/audio/contact_mic</topic>
+            <topic>/slip_events</topic>
+            <topic>/friction_model</topic>
+            <topic>/tray_objects</topic>
+            <topic>/scaled_joint_trajectory_controller/joint_trajectory</topic>
+            <topic>/slip_detector/executions</topic>
+            <topic>/clock</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>/view/describe_parameters</service>
+            <service>/view/get_parameter_types</service>
+            <service>/view/get_parameters</service>
+            <service>/view/get_type_description</service>
+            <service>/view/list_parameters</service>
+            <service>/view/set_parameters</service>
+            <service>/view/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/tray_transport/operator">
       <!-- Tools a person runs (service calls, ros2 param, monitoring): calls every service,
            reads every topic, and publishes no command. -->

@@ -19,7 +19,7 @@ EXECUTABLES = {
     "python -m tray_transport.apps.cli": [sys.executable, "-m", "tray_transport.apps.cli"],
     "installed": [str(INSTALLED)],
 }
-SUBCOMMANDS = ("urdf", "ik", "plan", "sample-run", "collect", "calibrate", "detect", "demo")
+SUBCOMMANDS = ("urdf", "ik", "plan", "sample-run", "collect", "calibrate", "detect", "demo", "view")
 
 
 def run(executable, *args, cwd=None):
@@ -128,6 +128,10 @@ INVALID = [
     (("detect", "--calibration", "{tmp}", "--centroid", "0", "0", "bag"), "", "argument --centroid: not a number"),
     (("demo", "--out", "{file}"), "", "argument --out: cannot make the folder"),
     (("demo", "--quick", "extra"), "", "unrecognized arguments: extra"),
+    (("view", "--port", "0"), "", "argument --port: a port is 1..65535, got 0"),
+    (("view", "--port", "http"), "", "argument --port: invalid _port value"),
+    (("view", "{tmp}/no_such_bag"), "", "no bag or recording folder at"),
+    (("view", "--audio-topic", "bad topic"), "", "argument --audio-topic"),
 ]
 
 

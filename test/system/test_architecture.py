@@ -1,7 +1,7 @@
 """The rooms of tray_transport and what each may import, checked over its folders.
 
 Every module lies in a room: a folder of tray_transport (model, physics, planning, hearing,
-learning, data, sim, ros, apps) or resources.py. The core (every room but ros and apps) imports
+learning, data, sim, view, ros, apps) or resources.py. The core (every room but ros and apps) imports
 no rclpy and no ROS message package, by its import statements (lazy ones included) and by
 importing it (rclpy stays out of sys.modules). Outside sim/, only the modules in SIM_USERS import
 the simulator. A room imports only the rooms it may (MAY_IMPORT: the core never imports ros or
@@ -21,7 +21,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = REPO / "tray_transport"
-CORE = ("resources", "model", "physics", "planning", "hearing", "learning", "data", "sim")
+CORE = ("resources", "model", "physics", "planning", "hearing", "learning", "data", "sim", "view")
 ROOMS = (*CORE, "ros", "apps")
 # The rooms each room may import besides itself.
 MAY_IMPORT = {
@@ -33,8 +33,9 @@ MAY_IMPORT = {
     "hearing": {"resources", "model", "physics", "data"},
     "learning": {"resources", "model", "physics", "data"},
     "sim": {"resources", "model", "physics"},
-    "ros": {"resources", "model", "physics", "planning", "hearing", "learning", "data", "sim"},
-    "apps": {"resources", "model", "physics", "planning", "hearing", "learning", "data", "sim", "ros"},
+    "view": {"resources", "model", "physics"},
+    "ros": {"resources", "model", "physics", "planning", "hearing", "learning", "data", "sim", "view"},
+    "apps": {"resources", "model", "physics", "planning", "hearing", "learning", "data", "sim", "view", "ros"},
 }
 # The modules outside sim/ that import the simulator, and why.
 SIM_USERS = {

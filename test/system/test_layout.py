@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "tray_transport"
-CORE = ("model", "physics", "planning", "hearing", "learning", "data", "sim")
+CORE = ("model", "physics", "planning", "hearing", "learning", "data", "sim", "view")
 TYPED = ("model", "physics", "planning")
 MODULES = sorted(path for room in CORE for path in (PACKAGE / room).glob("*.py"))
 MAX_MODULE_LINES = 400

@@ -30,6 +30,7 @@ NODE_ENCLAVES = {
     "trainer_node.py": ("/tray_transport/trainer_node", "trainer.yaml"),
     "mic_capture_node.py": ("/tray_transport/mic_capture_node", "mic_capture.yaml"),
     "transport_executor_node.py": ("/tray_transport/transport_executor_node", "transport_executor.yaml"),
+    "view_node.py": ("/tray_transport/view_node", None),
 }
 ACTION_SERVICES, ACTION_TOPICS = ("send_goal", "cancel_goal", "get_result"), ("feedback", "status")
 ENCLAVES = [e for e, _ in NODE_ENCLAVES.values()] + ["/tray_transport/operator"]
@@ -137,6 +138,7 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
     assert {e for e, g in allowed.items() if TRAJECTORY in g["subscribe"]} == {
         "/tray_transport/mock_ur5e_driver_node",
         "/tray_transport/slip_detector_node",
+        "/tray_transport/view_node",
         "/tray_transport/operator",
     }
     assert not any("*" in topic for g in allowed.values() for topics in g.values() for topic in topics)
@@ -152,13 +154,14 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
                 "/tray_transport/planner_node",
                 "/tray_transport/slip_detector_node",
                 "/tray_transport/transport_executor_node",
+                "/tray_transport/view_node",
                 "/tray_transport/operator",
             },
         ),
         (
             "rt/friction_model",
             {"/tray_transport/trainer_node", "/tray_transport/mock_ur5e_driver_node"},
-            {"/tray_transport/planner_node", "/tray_transport/operator"},
+            {"/tray_transport/planner_node", "/tray_transport/view_node", "/tray_transport/operator"},
         ),
     ],
 )

@@ -364,6 +364,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=_output_folder, default="demo_output", help="folder for logs, data, results.json and report.md"
     )
     demo.add_argument("--quick", action="store_true", help="the small variant (CI): fewer configurations and runs")
+
+    view = command(
+        "view",
+        _cmd_view,
+        "a live web view of the running cell (or of a bag): prints its URL first, serves until Ctrl-C",
+    )
+    view.add_argument("bag", nargs="?", type=_existing_bag, metavar="BAG", help="replay this bag instead")
+    view.add_argument("--port", type=_port, default=8080, help="port of the page")
+    view.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
+    view.add_argument("--namespace", default="", help="the cell's namespace (/cell1); its ROS_DOMAIN_ID from the env")
+    view.add_argument("--audio-topic", type=_ros_topic_name, default="audio/contact_mic", help="microphone topic")
     return parser
 
 
@@ -377,6 +388,25 @@ def _check_combinations(args) -> None:
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
+
+
+def _cmd_view(args) -> int:
+    from tray_transport.ros.view_node import run_view
+
+    return run_view(args.bag, args.port, args.host, args.namespace, args.audio_topic)
+
+
+def _port(text: str) -> int:
+    port = int(text)
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 1..65535, got {port}")
+    return port
+
+
+def _existing_bag(text: str) -> str:
+    if not Path(text).exists():
+        raise argparse.ArgumentTypeError(f"no bag or recording folder at {text}")
+    return text
 
 
 def main(argv=None) -> int:

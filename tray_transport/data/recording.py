@@ -245,3 +245,12 @@ def read_bag(path: Path, typestore: Typestore | None = None) -> Iterator[tuple[s
         with Reader(bag) as reader:
             for connection, stamp_ns, raw in reader.messages():
                 yield connection.topic, stamp_ns, store.deserialize_cdr(raw, connection.msgtype)
+
+
+def read_bag_cdr(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, ROS type name, log time ns, CDR bytes) of every message of a bag or recording folder,
+    in log-time order per bag: for a reader that deserializes them itself (rclpy's deserialize_message)."""
+    for bag in bag_paths(path):
+        with Reader(bag) as reader:
+            for connection, stamp_ns, raw in reader.messages():
+                yield connection.topic, connection.msgtype, stamp_ns, bytes(raw)

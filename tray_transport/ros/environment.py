@@ -50,15 +50,31 @@ def isolated_ros_environment(respect_user_settings: bool = False) -> dict[str, s
     Sets the variables in os.environ (so child processes inherit them) and returns them.
     A domain already claimed by this process is kept.
     """
+    _discovery_settings(respect_user_settings)
+    if _held_lock is None and not (respect_user_settings and "ROS_DOMAIN_ID" in os.environ):
+        os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
+    return _settings()
+
+
+def joined_ros_environment(respect_user_settings: bool = False) -> dict[str, str]:
+    """Loopback DDS as `isolated_ros_environment`, on the domain already in ROS_DOMAIN_ID (ROS's 0 if
+    unset): for a process that joins a running cell (the view; the demo logs its domain) instead of
+    claiming one of its own."""
+    _discovery_settings(respect_user_settings)
+    return _settings()
+
+
+def _discovery_settings(respect_user_settings: bool) -> None:
     if not respect_user_settings:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ.pop("ROS_STATIC_PEERS", None)
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
     else:
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if _held_lock is None and not (respect_user_settings and "ROS_DOMAIN_ID" in os.environ):
-        os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+
+
+def _settings() -> dict[str, str]:
     return {
         key: os.environ[key]
         for key in (

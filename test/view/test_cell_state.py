@@ -1,0 +1,69 @@
+"""The view's reductions against independent computations: the stick figure's ends are the kinematics'
+base and tool0, the spectrogram puts a tone in its row and a gap as silence, and the margin of a tray at
+rest is mu_s g (level tray: the normal acceleration is g, no tangential one)."""
+
+import numpy as np
+import pytest
+
+from tray_transport.model.description import PAPER_START_POSITIONS
+from tray_transport.model.objects import TransportedObject
+from tray_transport.model.robot import TrayRobot
+from tray_transport.model.trajectory import JointTrajectoryData
+from tray_transport.physics.friction import FrictionModel, SampledFrictionScale
+from tray_transport.view.cell_state import ROW_BINS, ArmSkeleton, SpectrogramStrip, margin_over_time
+
+FS = 44100
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return TrayRobot()
+
+
+def test_the_skeleton_runs_from_the_base_to_tool0(robot):
+    rng = np.random.default_rng(3)
+    skeleton = ArmSkeleton(robot)
+    for q in [PAPER_START_POSITIONS, *rng.uniform(-2.0, 2.0, (5, 6))]:
+        origins = skeleton.origins(q)
+        np.testing.assert_allclose(origins[0], 0.0, atol=1e-12)
+        np.testing.assert_allclose(origins[-1], robot.tool0_pose(q)[:3, 3], atol=1e-9)
+        # The shoulder sits d1 above the base whatever the joints (UR5e: 0.1625 m), and the
+        # upper arm and forearm keep their lengths a2, a3.
+        assert origins[1][2] == pytest.approx(robot.config.dh.d[0], abs=1e-9)
+        assert np.linalg.norm(origins[3] - origins[2]) == pytest.approx(abs(robot.config.dh.a[1]), abs=1e-9)
+
+
+def test_a_tone_lights_its_row_and_a_gap_stays_dark():
+    strip = SpectrogramStrip(FS, seconds=2.0)
+    t = np.arange(FS) / FS
+    noise = 1e-3 * np.random.default_rng(0).standard_normal(FS)
+    strip.add(0, noise + np.sin(2 * np.pi * 5000.0 * t))  # the first second: a 5 kHz tone
+    strip.add(int(1.5 * FS), noise[: FS // 2])  # 1.0-1.5 s never arrives
+    image = strip.image().astype(float).sum(axis=2)
+    columns = image.shape[1]
+    row_hz = FS / strip.window * ROW_BINS
+    tone_row = image.shape[0] - 1 - int(5000.0 // row_hz)  # the lowest frequency is the bottom row
+    first_second = image[:, : columns // 2 - 1]
+    assert np.all(np.argmax(first_second, axis=0) == tone_row)
+    gap = image[:, columns // 2 + 1 : 3 * columns // 4 - 1]
+    assert gap.max() <= image.min() + 1e-9, "the missing samples are not silence"
+    assert strip.column_of(0) == 0.0 and strip.column_of(2 * FS - 1) == pytest.approx(columns - 1, abs=1)
+    assert strip.column_of(2 * FS) is None
+    strip.add(int(4.5 * FS), noise[:10])  # 2.5 s later: the strip has moved on, the tone is gone
+    assert strip.column_of(0) is None
+    assert strip.image().shape == (image.shape[0], columns, 3)
+
+
+def test_the_margin_of_a_tray_at_rest_is_mu_s_g_and_the_model_scales_it(robot):
+    at_rest = JointTrajectoryData(
+        tuple(robot.joint_names), np.array([0.0, 1.0]), np.array([PAPER_START_POSITIONS, PAPER_START_POSITIONS])
+    )
+    objects = [TransportedObject("cube", (0.0, 0.0, 0.025), 0.21), TransportedObject("mug", (0.05, 0.0, 0.05), 0.5)]
+    times, margins = margin_over_time(robot, at_rest, objects, FrictionModel.coulomb(), rate=10.0)
+    np.testing.assert_allclose(times, np.linspace(0.0, 1.0, 11))
+    np.testing.assert_allclose(margins, 0.21 * 9.81, rtol=1e-6)  # the smaller mu_s of the two
+    half = FrictionModel.learned("half", SampledFrictionScale([0.0, 2.0], [0.5, 0.5]), 1)
+    _, scaled = margin_over_time(robot, at_rest, objects, half, rate=10.0)
+    np.testing.assert_allclose(scaled, 0.5 * 0.21 * 9.81, rtol=1e-6)
+    _, none = margin_over_time(robot, at_rest, [], half)
+    assert np.all(np.isnan(none))
