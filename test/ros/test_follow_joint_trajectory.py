@@ -18,7 +18,7 @@ from control_msgs.msg import JointTolerance
 
 from helpers.ros import NodeProcess
 from tray_transport.model.description import UR_JOINT_NAMES
-from tray_transport.model.trajectory import minimum_jerk
+from tray_transport.model.trajectory import minimum_jerk, sample
 from tray_transport.model.trajectory_following import FollowError
 from tray_transport.ros.action_client import ThreadSafeActionClient
 from tray_transport.ros.conversions import nanoseconds_to_time, seconds_to_duration, trajectory_to_msg
@@ -249,9 +249,14 @@ def test_a_newer_goal_preempts_the_running_one(client, action):
     first, first_result = send(action, goal)
     assert first.accepted
     wait_until(client.node, start_ns + int(0.8e9))
-    q_now = client.record.latest()[1]
+    # The second goal takes over at its stamp, 0.5 s ahead, from where the first puts the arm then: its
+    # checks see the same motion however late this process runs (an unstamped goal from the state read
+    # here met an arm that had moved on by the time it took over, on a loaded machine).
+    takeover_ns = client.node.get_clock().now().nanoseconds + int(0.5e9)
+    first_plan = minimum_jerk(UR_JOINT_NAMES, q0, q0 + np.full(6, 0.3), 3.0, 25)
+    (q_then,), _, _ = sample(first_plan, [(takeover_ns - start_ns) * 1e-9])
     target = q0 + np.full(6, -0.1)
-    second, second_result = send(action, move_goal(q_now, target - q_now, 2.0))
+    second, second_result = send(action, move_goal(q_then, target - q_then, 2.0, stamp_ns=takeover_ns))
     assert second.accepted
     preempted = wait(first_result, "first result")
     assert preempted.status == GoalStatus.STATUS_ABORTED
