@@ -33,7 +33,7 @@ from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import minimum_jerk, sample
 from tray_transport.ros.conversions import time_to_nanoseconds, transport_object_from_msg
 from tray_transport.ros.driver_client import DriverClient, wait_until
-from tray_transport.ros.qos import LATCHED
+from tray_transport.ros.qos import LATCHED_MANY_PUBLISHERS
 
 A, B, C, D = (0.20, 0.60, 0.20), (-0.30, 0.60, 0.20), (0.10, 0.45, 0.20), (-0.20, 0.70, 0.25)
 NEW = (0.0, 0.50, 0.22)  # the line A -> NEW is never rehearsed
@@ -229,7 +229,7 @@ def check_onset_marker(cell, event, executed, onset_s, cube):
     """The onset is drawn on the latched /markers where the cube was then: its centroid carried by the
     executed motion's tray pose at the onset, in `base`."""
     arrays = []
-    subscription = cell.node.create_subscription(MarkerArray, "/markers", arrays.append, LATCHED)
+    subscription = cell.node.create_subscription(MarkerArray, "/markers", arrays.append, LATCHED_MANY_PUBLISHERS)
 
     def onset_markers():
         return [m for a in arrays for m in a.markers if m.ns == "slip_onsets" and m.header.stamp == event.onset_time]

@@ -20,6 +20,12 @@ SLIP_EVENTS_TOPIC = "slip_events"  # relative: resolved in the node's namespace
 DETECTOR_EXECUTIONS_TOPIC = "slip_detector/executions"
 DEFAULT_SLIP_EVENT_HISTORY = 1000  # events kept for late joiners: days of executions at one slip each
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A subscriber of a latched topic with several publishers (`markers`: the driver at 50 Hz, the planner and
+# the detector now and then): each publisher's latest on matching, queued deep enough that the driver's
+# stream does not overwrite the others' before the callback takes them (a depth of 1 lost them under load).
+LATCHED_MANY_PUBLISHERS = QoSProfile(
+    depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def slip_events_publisher_qos(history: int = DEFAULT_SLIP_EVENT_HISTORY) -> QoSProfile:

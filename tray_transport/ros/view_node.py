@@ -45,7 +45,7 @@ from tray_transport.resources import DEFAULT_ROBOT_CONFIG
 from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_from_msg, transport_object_from_msg
 from tray_transport.ros.markers import MARKERS_TOPIC, OBJECTS_NS, SLIP_ONSETS_NS, TRAY_PATH_NS
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
-from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC, LATCHED, SLIP_EVENTS_TOPIC
+from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC, LATCHED, LATCHED_MANY_PUBLISHERS, SLIP_EVENTS_TOPIC
 from tray_transport.ros.runner import events_executor, run_node
 from tray_transport.view.cell_state import margin_over_time
 from tray_transport.view.page import CellPage
@@ -129,7 +129,7 @@ class ViewNode(Node):
         audio = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability)
         # 500 Hz (2,850 in fast mode): kept as bytes, the newest deserialized at each refresh.
         self.create_subscription(JointState, "joint_states", self._keep_joint_state, reliable, raw=True)
-        self.create_subscription(MarkerArray, MARKERS_TOPIC, self._on_markers, LATCHED)
+        self.create_subscription(MarkerArray, MARKERS_TOPIC, self._on_markers, LATCHED_MANY_PUBLISHERS)
         self.create_subscription(AudioChunk, settings.audio_topic, self._on_audio, audio)
         self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip_event, reliable)
         self.create_subscription(FrictionModelMsg, "friction_model", self._on_friction_model, versions)
