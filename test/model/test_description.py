@@ -92,3 +92,33 @@ def test_ur5_of_example_robot_data_agrees_with_this_code_on_ur5_dh():
         np.testing.assert_allclose(ur_ik.forward(ours.config.dh, q), tool0.homogeneous, atol=1e-10)
         for solution in ours.ik_tool0(tool0.homogeneous, "base", seed=q):
             np.testing.assert_allclose(ours.tool0_pose(solution), tool0.homogeneous, atol=1e-9)
+
+
+def test_drawn_links_join_joint_to_joint_at_any_pose(tmp_path):
+    """The visuals RViz draws: each arm link's housing lies on its joint's axis, and its tubes run from
+    its joint to the next one, so the drawn arm is connected wherever the joints are."""
+    urdf = tmp_path / "ur5e_tray.urdf"
+    urdf.write_text(urdf_xml(RobotConfig.load()))
+    model, _, visual = pin.buildModelsFromUrdf(str(urdf))
+    data, placements = model.createData(), pin.GeometryData(visual)
+    links = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(-np.pi, np.pi, (5, 6)):
+        pin.forwardKinematics(model, data, q)
+        pin.updateGeometryPlacements(model, data, visual, placements)
+        segments = {}
+        for geometry, placement in zip(visual.geometryObjects, placements.oMg):
+            half = placement.rotation[:, 2] * geometry.geometry.halfLength
+            link = model.frames[geometry.parentFrame].name
+            segments.setdefault(link, []).append((placement.translation - half, placement.translation + half))
+        for index, link in enumerate(links):
+            frame = data.oMi[model.getJointId(model.names[index + 1])]
+            housing = [s for s in segments[link] if np.allclose((s[0] + s[1]) / 2, frame.translation, atol=1e-9)]
+            assert housing, link
+            axis = housing[0][1] - housing[0][0]
+            assert abs(axis @ frame.rotation[:, 2]) == pytest.approx(np.linalg.norm(axis), abs=1e-9)
+            after = None if index + 1 == len(links) else data.oMi[model.getJointId(model.names[index + 2])].translation
+            if after is not None and np.linalg.norm(after - frame.translation) > 1e-9:  # else no tube to draw
+                ends = [p for s in segments[link] for p in s]
+                assert min(np.linalg.norm(p - after) for p in ends) < 1e-9, link
+                assert min(np.linalg.norm(p - frame.translation) for p in ends) < 1e-9, link

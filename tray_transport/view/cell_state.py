@@ -23,7 +23,7 @@ ARM_LINKS = ("base_link", *UR_LINK_NAMES, "tool0")  # the stick figure, base to 
 
 class ArmSkeleton:
     """The origins of the arm's links (ARM_LINKS, base to tool0) in `base` (m), for a stick figure of
-    the arm: the generated URDF carries no meshes for its links. Constant model, own scratch data."""
+    the arm (six points a refresh, lighter to stream than the URDF's cylinders). Constant model, own scratch data."""
 
     def __init__(self, robot: TrayRobot):
         self.model = robot.model
