@@ -4,12 +4,12 @@ put it for the published joint positions."""
 
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from helpers.ros import NodeProcess, Topic
+from helpers.tf import pose_in
 from tray_transport.model.description import RobotConfig, urdf_xml
 from tray_transport.model.robot import TrayRobot
 from tray_transport.ros.conversions import time_to_nanoseconds
@@ -17,22 +17,6 @@ from tray_transport.ros.conversions import time_to_nanoseconds
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 START = [0.3, -1.2, 1.0, -0.5, 0.4, 0.2]  # rad: not the default start, so nothing can come from a constant
-
-
-def matrix_of(transform) -> np.ndarray:
-    pose = np.eye(4)
-    r, t = transform.transform.rotation, transform.transform.translation
-    pose[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
-    pose[:3, 3] = t.x, t.y, t.z
-    return pose
-
-
-def pose_in(transforms, root: str, link: str) -> np.ndarray:
-    by_child = {t.child_frame_id: t for t in transforms}
-    pose = np.eye(4)
-    while link != root:
-        pose, link = matrix_of(by_child[link]) @ pose, by_child[link].header.frame_id
-    return pose
 
 
 def test_description_and_tf_of_the_arm_from_its_joint_states(ros_node):

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers.tf import pose_in
 from tray_transport.data.collection import CollectionGrid
 from tray_transport.data.recording import read_bag
+from tray_transport.model.description import RobotConfig, urdf_xml
 from tray_transport.model.robot import TrayRobot
 from tray_transport.resources import DEFAULT_COLLECTION_GRID
 
@@ -67,16 +69,17 @@ def collection(tmp_path_factory):
     grid_path = root / "grid.yaml"
     grid_path.write_text(yaml.safe_dump(raw))
     out = root / "out"
+    wall_start = time.time_ns()
     kills = [
         kill_9_when_recorded(out, grid_path, 3, then=0.3),  # into the next execution, its bag half written
         kill_9_when_recorded(out, grid_path, 6),
     ]
     resumed = subprocess.run(collect_command(out, grid_path), capture_output=True, text=True, timeout=300)
-    return CollectionGrid.load(grid_path), out, kills, resumed
+    return CollectionGrid.load(grid_path), out, kills, resumed, (wall_start, time.time_ns())
 
 
 def test_resume_after_kill_9_loses_at_most_the_execution_in_flight(collection):
-    grid, out, kills, resumed = collection
+    grid, out, kills, resumed, _ = collection
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     (first, first_partial), (second, second_partial) = kills
     assert 3 <= len(first) < 6 <= len(second) < 12
@@ -96,7 +99,7 @@ def test_bag_holds_the_planned_trajectory_the_audio_and_the_joint_states(collect
     record = next(r for r in manifest(out) if r["purpose"] == "object" and r["direction"] == "out")
     messages = list(read_bag(out / record["bag"]))
     topics = {topic for topic, _, _ in messages}
-    assert topics == {"/audio/contact_mic", "/joint_states", TRAJECTORY_TOPIC}  # the microphone via mic_capture_node
+    assert {"/audio/contact_mic", "/joint_states", TRAJECTORY_TOPIC} <= topics  # the microphone via mic_capture_node
     (planned,) = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
     robot = TrayRobot()
     final = np.array(planned.points[-1].positions)
@@ -112,8 +115,55 @@ def test_bag_holds_the_planned_trajectory_the_audio_and_the_joint_states(collect
     assert len(states) == pytest.approx(500 * recorded_for, rel=0.05)  # 500 Hz throughout
 
 
+def test_every_bag_replays_the_execution_whole_at_wall_clock_log_times(collection):
+    """TF, the robot description and the truth beside what the detector heard, in every bag (the
+    latched ones too, published once when the driver started), logged at the wall clock of the run."""
+    _, out, _, _, (wall_start, wall_end) = collection
+    robot = TrayRobot()
+    for record in manifest(out):
+        messages = list(read_bag(out / record["bag"]))
+        by_topic = {}
+        for topic, log_ns, message in messages:
+            by_topic.setdefault(topic, []).append(message)
+            assert wall_start <= log_ns <= wall_end, (record["id"], topic)  # not the simulated clock's 1970
+        (description,) = by_topic["/robot_description"]
+        assert description.data == urdf_xml(RobotConfig.load())
+        (static,) = by_topic["/tf_static"]
+        assert {(t.header.frame_id, t.child_frame_id) for t in static.transforms} >= {("base_link", "base")}
+        # /tf throughout the motion (50 Hz of wall time: sparser in fast mode's simulated time), each
+        # stamped as a recorded joint state and placing the tray where the kinematics put it for it.
+        states = {(s.header.stamp.sec, s.header.stamp.nanosec): s for s in by_topic["/joint_states"]}
+        moving = by_topic["/tf"]
+
+        def stamp_of(tf):
+            return tf.transforms[0].header.stamp.sec, tf.transforms[0].header.stamp.nanosec
+
+        stamps_ns = np.array([sec * 10**9 + nsec for sec, nsec in map(stamp_of, moving)])
+        end_ns = record["start_ns"] + record["duration_s"] * 1e9
+        assert stamps_ns[0] <= record["start_ns"] and stamps_ns[-1] >= end_ns
+        assert np.max(np.diff(stamps_ns)) <= 0.25e9
+
+        matched = [tf for tf in moving if stamp_of(tf) in states]
+        assert len(matched) >= len(moving) - 2, record["id"]  # the first may be of a state before the bag opened
+        for tf in matched[:: max(1, len(matched) // 5)]:
+            state = states[stamp_of(tf)]
+            q = np.array(state.position)[[list(state.name).index(n) for n in robot.joint_names]]
+            tray = pose_in(static.transforms + tf.transforms, "base_link", "tray")
+            np.testing.assert_allclose(tray, robot.tray_pose(q, "base_link"), atol=1e-6)
+        truth = by_topic["/mock/object_truth"]
+        if record["object"] is None:
+            assert all(len(t.displacement_mm) == 0 for t in truth)
+            assert "/mock/slip_onsets" not in by_topic and "/slip_events" not in by_topic
+        else:
+            assert truth[-1].displacement_mm[0] == pytest.approx(record["displacement_mm"][0], abs=0.5)
+            assert len(by_topic["/mock/slip_onsets"]) == len(record["truth_onsets_s"])
+            assert len(by_topic.get("/slip_events", [])) >= len(record["heard"])
+        objects = [m for array in by_topic["/markers"] for m in array.markers if m.ns == "objects"]
+        assert len(objects) >= (25 if record["object"] else 0)
+
+
 def test_manifest_has_the_slip_heard_and_the_ground_truth(collection):
-    _, out, _, resumed = collection
+    _, out, _, resumed, _ = collection
     records = manifest(out)
     free = [r for r in records if r["object"] is None]
     cube = [r for r in records if r["object"] is not None]

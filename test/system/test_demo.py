@@ -10,6 +10,7 @@ duration.
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -17,6 +18,7 @@ import pytest
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
+    wall_start_ns = time.time_ns()
     run = subprocess.run(
         [sys.executable, "-m", "tray_transport.apps.cli", "demo", "--quick", "--out", str(out)],
         capture_output=True,
@@ -24,7 +26,7 @@ def demo(tmp_path_factory):
         timeout=1500,
     )
     assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-4000:]
-    return out, json.loads((out / "results.json").read_text()), run.stdout
+    return out, json.loads((out / "results.json").read_text()), run.stdout, (wall_start_ns, time.time_ns())
 
 
 def cells(results):
@@ -34,7 +36,7 @@ def cells(results):
 
 
 def test_measured_mu_s_is_the_first_tilt_past_the_true_one(demo):
-    _, results, _ = demo
+    _, results, *_ = demo
     import math
 
     from tray_transport.apps.demo_protocol import DemoProtocol
@@ -47,7 +49,7 @@ def test_measured_mu_s_is_the_first_tilt_past_the_true_one(demo):
 
 
 def test_unconstrained_drops_and_coulomb_keeps_the_objects(demo):
-    _, results, _ = demo
+    _, results, *_ = demo
     assert not results["planning_failures"], results["planning_failures"]
     for configuration, methods in cells(results).items():
         assert methods["none"]["falls"] > 0, configuration
@@ -55,7 +57,7 @@ def test_unconstrained_drops_and_coulomb_keeps_the_objects(demo):
 
 
 def test_learned_models_displace_less_than_coulomb_and_take_longer(demo):
-    _, results, _ = demo
+    _, results, *_ = demo
     table = cells(results)
     for learned in ("learned_pla", "learned_glass"):
         for configuration, methods in table.items():
@@ -70,14 +72,14 @@ def test_learned_models_displace_less_than_coulomb_and_take_longer(demo):
 
 
 def test_as_coulomb_displaces_more_than_learned_glass_at_the_same_duration(demo):
-    _, results, _ = demo
+    _, results, *_ = demo
     for methods in cells(results).values():
         assert methods["as_coulomb"]["duration_s"] == pytest.approx(methods["learned_glass"]["duration_s"], abs=1e-6)
         assert methods["as_coulomb"]["mean_displacement_mm"] > methods["learned_glass"]["mean_displacement_mm"]
 
 
 def test_report_has_both_tables_beside_the_paper_and_the_plots(demo):
-    out, _, stdout = demo
+    out, _, stdout, _ = demo
     report = (out / "report.md").read_text()
     for heading in ("Table I", "Table II", "Against Coulomb", "Planning time"):
         assert heading in report
@@ -92,7 +94,7 @@ def test_every_timing_has_the_machine_beside_it(demo):
     """Planning and wall times carry the CPU count and the load average at their start and end."""
     import os
 
-    _, results, _ = demo
+    _, results, *_ = demo
     contexts = [results["machine"], results["collection"]["machine"]]
     assert list(results["phases"]) == [
         "start-up and tilt test",
@@ -117,7 +119,7 @@ def test_every_timing_has_the_machine_beside_it(demo):
 def test_report_shows_the_load_with_the_planning_times(demo):
     import os
 
-    out, results, _ = demo
+    out, results, *_ = demo
     report = (out / "report.md").read_text()
     assert f"Wall time {results['wall_time_s']:.0f} s on {os.cpu_count()} CPUs, load average" in report
     first = results["transports"][0]
@@ -132,7 +134,7 @@ def test_online_rounds_run_the_loop_and_keep_every_object_on_the_tray(demo):
     from tray_transport.apps.online_rounds import OnlineRounds
     from tray_transport.resources import CONFIG_DIR
 
-    out, results, _ = demo
+    out, results, *_ = demo
     budget = OnlineRounds.load(CONFIG_DIR / "demo.yaml", quick=True).rounds
     rounds, table = results["online_rounds"], cells(results)
     assert 1 <= len(rounds) <= budget and [r["round"] for r in rounds] == list(range(1, len(rounds) + 1))
@@ -154,7 +156,7 @@ def test_models_learned_from_heard_slips_match_the_simulators_alpha(demo):
     """The MLP near alpha_true over the heard speeds (the arcs' slips, 1-1.6 m/s, are upper bounds: heard
     where the demand rose past the threshold, by up to ~0.1), and the alpha the planner gets never above
     alpha_true by more than 0.03 (the issue's bound) at the speeds transports reach."""
-    _, results, _ = demo
+    _, results, *_ = demo
     for name, model in results["models"].items():
         assert model["samples"] >= 5, name
         assert model["speed_range_m_s"][1] > 1.0, (name, model)  # the arcs reach transport speeds
@@ -168,7 +170,7 @@ def test_every_transport_is_listened_to_beside_the_simulators_truth(demo):
     sliding), and the summary in results.json and the report counts exactly those records."""
     from tray_transport.apps.demo_protocol import HEARD_AFTER_END_S, hearing_summary, transport_slid
 
-    out, results, _ = demo
+    out, results, *_ = demo
     transports = results["transports"]
     for t in transports:
         assert t["slid"] == transport_slid(t)
@@ -182,3 +184,31 @@ def test_every_transport_is_listened_to_beside_the_simulators_truth(demo):
     assert results["hearing"] == hearing_summary(transports)
     assert sum(cell["transports"] for cell in results["hearing"].values()) == len(transports)
     assert "## Slips heard during the transports" in (out / "report.md").read_text()
+
+
+def test_every_transport_has_a_bag_that_replays_it(demo):
+    """Evaluation and rounds alike: the executed trajectory, the arm, the audio, TF and the description, the
+    model in force, and the truth of the simulator (its final displacement as the record says) with the events
+    the detector heard, all logged at the wall clock of the run."""
+    from tray_transport.apps.demo_protocol import METHODS
+    from tray_transport.data.recording import read_bag
+
+    out, results, _, (wall_start_ns, wall_end_ns) = demo
+    transports = results["transports"] + [t for r in results["online_rounds"] for t in r["transports"]]
+    bags = {t["bag"] for t in transports}
+    assert len(bags) == len(transports)  # one each
+    for t in transports[:: max(1, len(transports) // 12)]:
+        by_topic = {}
+        for topic, log_ns, message in read_bag(out / t["bag"]):
+            by_topic.setdefault(topic, []).append(message)
+            assert wall_start_ns <= log_ns <= wall_end_ns, (t["bag"], topic)  # not the simulated clock's 1970
+        (trajectory,) = by_topic["/scaled_joint_trajectory_controller/joint_trajectory"]
+        end = trajectory.points[-1].time_from_start
+        assert end.sec + end.nanosec * 1e-9 == pytest.approx(t["duration_s"], abs=1e-6)
+        for topic in ("/joint_states", "/audio/contact_mic", "/tf", "/tf_static", "/robot_description"):
+            assert topic in by_topic, (t["bag"], topic)
+        model = METHODS.get(t["method"], (t["method"],))[0]  # a round's method is its model
+        if model not in ("none", "coulomb"):
+            assert model in {m.name for m in by_topic["/friction_model"]}, t["bag"]
+        assert list(by_topic["/mock/object_truth"][-1].displacement_mm) == pytest.approx(t["displacement_mm"], abs=0.5)
+        assert len(by_topic.get("/slip_events", [])) >= t["hearing"]["events"]

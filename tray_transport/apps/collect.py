@@ -7,9 +7,10 @@ the grid's arcs, the planner's transport at a constant friction scale, planned h
 and direction: tray_transport.planning.collection_arcs) through the controller's FollowJointTrajectory
 action, which answers a refusal, announces it to the slip detector on `<detector>/executions` (the
 action publishes it nowhere), and records, from just before the start to `settle_time` after the
-end, the microphone's AudioChunks, /joint_states and the trajectory (under the controller's topic
-name) into a rosbag2 bag of its own (`<out>/bags/<id>`, mcap, complete once closed). The moves
-between executions go through the action too.
+end, the microphone's AudioChunks, /joint_states, the trajectory (under the controller's topic
+name), TF, the robot description, the markers, /slip_events and the mock's truth into a rosbag2
+bag of its own (`<out>/bags/<id>`, mcap, complete once closed, wall-clock log times:
+tray_transport.ros.cell_recorder). The moves between executions go through the action too.
 A line per execution then goes to `<out>/manifest.jsonl` (fsynced): the setting, what was heard on
 /slip_events and, on the mock, the ground truth.
 
@@ -37,26 +38,24 @@ import numpy as np
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import serialize_message
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
-from tray_transport_interfaces.msg import AudioChunk, ObjectTruth, SlipEvent
+from tray_transport_interfaces.msg import ObjectTruth, SlipEvent
 from tray_transport_interfaces.srv import SetObjects
 
 from tray_transport.data.collection import ARC, LINE, CollectionGrid, GridExecution, line_joint_trajectory
 from tray_transport.data.jsonl import JsonLinesLog
-from tray_transport.data.recording import BagRecorder
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.planning.collection_arcs import constant_alpha_arc
 from tray_transport.planning.time_search import TransportPlanner
+from tray_transport.ros.cell_recorder import TRAJECTORY_TOPIC, CellRecorder
 from tray_transport.ros.conversions import (
     time_to_nanoseconds,
     trajectory_to_msg,
     transport_object_to_msg,
 )
-from tray_transport.ros.draining import create_draining_subscription
 from tray_transport.ros.driver_client import (
     DriverClient,
     call_service,
@@ -66,7 +65,6 @@ from tray_transport.ros.driver_client import (
 )
 from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
 
-TRAJECTORY_TOPIC = "scaled_joint_trajectory_controller/joint_trajectory"  # names relative: in the node's namespace
 REPOSITION_SPEED = 0.5  # rad/s of the farthest joint, for the unrecorded moves to a line's start
 GOAL_ATTEMPTS = (
     3  # a refused goal is resent with twice the lead (DriverClient.send_goal_ahead): late on a loaded machine
@@ -78,7 +76,7 @@ class GridCollector:
     """Runs a CollectionGrid on the driver behind `node`, recording each execution (see module doc).
 
     `client`: the node's DriverClient if it has one already (keep_history=False), so that the
-    joint states are received once.
+    joint states are received once; `recorder`: the node's CellRecorder on that client, if it has one.
     """
 
     def __init__(
@@ -94,6 +92,7 @@ class GridCollector:
         progress: Callable[[str], None] = print,
         ask: Callable[[str], object] = input,
         client: DriverClient | None = None,
+        recorder: CellRecorder | None = None,
     ):
         self.node, self.grid, self.robot = node, grid, robot or TrayRobot()
         self.out_dir = Path(out_dir)
@@ -104,7 +103,6 @@ class GridCollector:
             node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=GOAL_ATTEMPTS
         )
         self._lock = threading.Lock()
-        self._recorder: BagRecorder | None = None
         self._heard: list[SlipEvent] = []
         self._hearing = False  # from an execution's start until its events are collected: heard and truth are kept
         self._truth_onsets: list[SlipEvent] = []
@@ -112,23 +110,16 @@ class GridCollector:
         self._trajectories: dict[tuple, JointTrajectoryData] = {}
         self._planner: TransportPlanner | None = None  # for the grid's arcs, made at the first arc
         self._last_summary = ""
-        # Recorded under their names as resolved in the node's namespace (/audio/contact_mic, /cell1/...).
-        self.audio_topic = node.resolve_topic_name(audio_topic)
-        self.joint_states_topic = node.resolve_topic_name("joint_states")
+        # Everything the cell streams during an execution, into its bag (the node's if it has one).
+        self.recorder = recorder or CellRecorder(node, self.client, audio_topic, mock=mock)
+        self.audio_topic = self.recorder.audio_topic
         self.trajectory_topic = node.resolve_topic_name(TRAJECTORY_TOPIC)
-        self._audio_arrived = threading.Event()  # the microphone's stream reaches this node
         self._detector_heard: dict[str, str] = {}  # the detector's latest /diagnostics values
         reliable = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
         # Each execution is announced to the detector, which cannot see a FollowJointTrajectory goal.
         self._announce = (
             node.create_publisher(JointTrajectory, f"{detector}/executions", reliable) if detector else None
         )
-        # Best effort as the microphone publishes, with a deep queue: fast mode sends ~250 chunks/s.
-        audio_qos = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
-        create_draining_subscription(
-            node, AudioChunk, self.audio_topic, self._recorded(self.audio_topic), audio_qos, raw=True
-        )
-        self.client.add_raw_listener(self._recorded(self.joint_states_topic))
         node.create_subscription(SlipEvent, "slip_events", self._during(self._heard), reliable)
         if detector:
             node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)  # global, by convention
@@ -137,16 +128,6 @@ class GridCollector:
             node.create_subscription(ObjectTruth, "mock/object_truth", self._on_truth, reliable)
 
     # Streams ----------------------------------------------------------------------------------
-    def _recorded(self, topic: str):
-        def write(cdr: bytes) -> None:
-            if topic == self.audio_topic:
-                self._audio_arrived.set()
-            with self._lock:
-                if self._recorder is not None:
-                    self._recorder.write(topic, self.node.get_clock().now().nanoseconds, cdr)
-
-        return write
-
     def _during(self, sink: list):
         def keep(msg) -> None:
             with self._lock:
@@ -186,7 +167,7 @@ class GridCollector:
         pending = [e for e in executions if e.id not in done]
         self.progress(f"{len(executions)} executions in the grid, {len(done)} already recorded, {len(pending)} to run")
         self.client.wait_for_joint_state(timeout=30.0)
-        if not self._audio_arrived.wait(timeout=30.0):
+        if not self.recorder.audio_arrived.wait(timeout=30.0):
             raise TimeoutError(
                 f"no audio on {self.audio_topic} within 30 s: is the microphone (mic_capture_node) running?"
             )
@@ -314,14 +295,10 @@ class GridCollector:
         elif execution.object is not None and execution.repetition + (execution.direction == "back") > 0:
             self.ask(f"Put {execution.object.name} back at the tray centre, then press Enter: ")
         bag_path = self.out_dir / "bags" / execution.id
-        recorder = BagRecorder(bag_path)
-        recorder.add_topic(self.audio_topic, "tray_transport_interfaces/msg/AudioChunk")
-        recorder.add_topic(self.joint_states_topic, "sensor_msgs/msg/JointState")
-        recorder.add_topic(self.trajectory_topic, "trajectory_msgs/msg/JointTrajectory")
+        self.recorder.start(bag_path)
         with self._lock:
             self._heard.clear()
             self._truth_onsets.clear()
-            self._recorder = recorder
             self._hearing = True
         msg = trajectory_to_msg(trajectory)
         if self._announce is not None:
@@ -330,15 +307,13 @@ class GridCollector:
         goal = self.client.last_goal
         if self._announce is not None:
             self._announce.publish(msg)
-        with self._lock:
-            recorder.write(self.trajectory_topic, self.node.get_clock().now().nanoseconds, serialize_message(msg))
+        self.recorder.write(TRAJECTORY_TOPIC, msg)
         end_ns = start_ns + int((trajectory.duration + self.grid.settle_time) * 1e9)
         wait_until(self.node, end_ns)
         self.client.wait_for_result(goal)  # ExecutionRefused unless it ran to its end
+        self.recorder.stop()
         with self._lock:
-            self._recorder = None
             onsets, truth = list(self._truth_onsets), self._truth
-        recorder.close()
         heard = self._events_heard(start_ns, end_ns, wait=self.mock and bool(onsets))
 
         def since_start(stamp) -> float:

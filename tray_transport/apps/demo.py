@@ -21,8 +21,8 @@ services only:
 5. the report (tray_transport.apps.demo_protocol.write_report): Markdown and PNG plots.
 
 The mock driver's friction check is off here: the baselines are meant to make objects slide.
-Everything goes to `out_dir`: node logs, the collection's bags, the trainer's log and models,
-results.json and the report.
+Everything goes to `out_dir`: node logs, the collection's bags, a bag of every transport
+(`transports/`, named in its record), the trainer's log and models, results.json and the report.
 """
 
 from __future__ import annotations
@@ -73,6 +73,7 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot, level_tray_pose
 from tray_transport.physics.tilt import measure_static_friction
 from tray_transport.resources import CONFIG_DIR, DEFAULT_COLLECTION_GRID
+from tray_transport.ros.cell_recorder import TRAJECTORY_TOPIC, CellRecorder
 from tray_transport.ros.conversions import time_to_nanoseconds, transport_object_to_msg
 from tray_transport.ros.driver_client import DriverClient, call_service, set_node_parameters, wait_until
 from tray_transport.ros.transport_client import FOLLOW_JOINT_TRAJECTORY
@@ -90,14 +91,16 @@ FAST_STEPS_PER_TICK = 10  # the mock driver's fast-mode rate between plans (conf
 
 
 class DemoSession:
-    """The demo's own node on the running suite: driver interface, the mock's truth, the services."""
+    """The demo's own node on the running suite: driver interface, the mock's truth, the services,
+    and a bag of every transport under `bags_dir` (its name in the transport's record)."""
 
-    def __init__(self, node: Node, robot: TrayRobot):
-        self.node, self.robot = node, robot
+    def __init__(self, node: Node, robot: TrayRobot, audio_topic: str, bags_dir: Path):
+        self.node, self.robot, self.bags_dir = node, robot, Path(bags_dir)
         # Motions through the controller's FollowJointTrajectory: a refused one is reported, not lost.
         self.client = DriverClient(
             node, keep_history=False, follow_joint_trajectory=FOLLOW_JOINT_TRAJECTORY, goal_attempts=GOAL_ATTEMPTS
         )
+        self.recorder = CellRecorder(node, self.client, audio_topic, mock=True)
         self._lock = threading.Lock()
         self._truth: ObjectTruth | None = None
         node.create_subscription(
@@ -307,15 +310,22 @@ def execute_plan(
     session.move_to(q_start)
     session.reset_objects()
     hearing.place(true_objects)
-    start_ns = session.client.send_goal_ahead(plan.trajectory, START_DELAY)
-    goal = session.client.last_goal
-    hearing.announce(plan.trajectory)
-    end_ns = start_ns + int(plan.duration * 1e9)
-    wait_until(session.node, end_ns + int(SETTLE * 1e9))
-    session.client.wait_for_result(goal)
-    truth = session.truth_at_rest(end_ns + int(SETTLE * 1e9))
-    wait_until(session.node, end_ns + int(HEARD_AFTER_END_S * 1e9))  # its hearing window, arm at rest
+    bag = session.bags_dir / transport_bag_name(record)
+    session.recorder.start(bag)
+    try:
+        start_ns = session.client.send_goal_ahead(plan.trajectory, START_DELAY)
+        goal = session.client.last_goal
+        hearing.announce(plan.trajectory)
+        session.recorder.write(TRAJECTORY_TOPIC, plan.trajectory)
+        end_ns = start_ns + int(plan.duration * 1e9)
+        wait_until(session.node, end_ns + int(SETTLE * 1e9))
+        session.client.wait_for_result(goal)
+        truth = session.truth_at_rest(end_ns + int(SETTLE * 1e9))
+        wait_until(session.node, end_ns + int(HEARD_AFTER_END_S * 1e9))  # its hearing window, arm at rest
+    finally:
+        session.recorder.stop()
     record.update(
+        bag=str(bag.relative_to(session.bags_dir.parent)),
         duration_s=plan.duration,
         planning_time_s=plan.planning_time,
         planning_machine=planning_machine,
@@ -326,6 +336,12 @@ def execute_plan(
     record["slid"] = transport_slid(record)
     hearing.record(record, start_ns, end_ns)
     return record
+
+
+def transport_bag_name(record: dict) -> str:
+    """The bag folder of one transport: '[round<N>_]<configuration>_<method>_<execution>'."""
+    prefix = f"round{record['round']}_" if "round" in record else ""
+    return f"{prefix}{record['configuration']}_{record['method']}_{record['execution']}"
 
 
 def run_online_rounds(
@@ -463,7 +479,8 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     executor, _ = spin_in_background(node)
     try:
         robot = TrayRobot()
-        session = DemoSession(node, robot)
+        session = DemoSession(node, robot, audio_topic, out_dir / "transports")
+        session.bags_dir.mkdir(exist_ok=True)
         session.client.wait_for_joint_state(timeout=30.0)
         # Every wall time has its machine_context() beside it: on a shared machine it says little alone.
         results: dict = {"quick": quick, "mu_s": {}, "models": {}, "phases": {}}
@@ -498,6 +515,7 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
             mock=True,
             progress=progress,
             client=session.client,
+            recorder=session.recorder,
         )
         collection_load = load_average()
         results["collection"] = collector.run()

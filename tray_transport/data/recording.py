@@ -44,13 +44,13 @@ PARTIAL_SUFFIX = ".partial"
 SEGMENT_PREFIX = "segment_"
 
 
-def _qos(reliability: QosReliability, depth: int) -> Qos:
+def _qos(reliability: QosReliability, depth: int, durability: QosDurability = QosDurability.VOLATILE) -> Qos:
     never = QosTime(sec=0, nsec=0)
     return Qos(
         QosHistory.KEEP_LAST,
         depth,
         reliability,
-        QosDurability.VOLATILE,
+        durability,
         never,
         never,
         QosLiveliness.AUTOMATIC,
@@ -62,6 +62,7 @@ def _qos(reliability: QosReliability, depth: int) -> Qos:
 # The publishers' offered QoS, stored per topic so that a playback offers the same.
 RELIABLE_QOS = _qos(QosReliability.RELIABLE, 10)
 SENSOR_DATA_QOS = _qos(QosReliability.BEST_EFFORT, 5)  # rclpy's qos_profile_sensor_data
+LATCHED_QOS = _qos(QosReliability.RELIABLE, 1, QosDurability.TRANSIENT_LOCAL)  # a playback latches them again
 
 
 def msg_defs_dir() -> Path:
