@@ -4,7 +4,8 @@ version. Served on 127.0.0.1 only (`host` to open it wider, as DDS stays on loop
 
 Updates arrive from any thread at their streams' rates and are kept; `refresh()` (the caller's timer,
 ~20 Hz) sends the latest of each to the browsers, so a 500 Hz joint state stream costs 20 scene
-updates a second. Positions in `base` (the page's world frame, z up), m.
+updates a second, and nothing is sent of what has not changed (an arm at rest costs nothing).
+Positions in `base` (the page's world frame, z up), m.
 """
 
 from __future__ import annotations
@@ -28,6 +29,16 @@ ARM_THICKNESS_M = 0.05
 OBJECT_RADIUS_M = 0.02
 MAX_ALPHA_VERSIONS = 6  # alpha(v) curves drawn: the newest versions
 SPECTROGRAM_EVERY = 10  # refreshes per spectrogram image (2 Hz at 20 Hz): its STFT and PNG are the costliest
+MARGIN_EVERY = 4  # refreshes per update of the margin's "executed so far" (5 Hz at 20 Hz): the whole plot is resent
+
+
+def _same_arm(sent: tuple[np.ndarray, list] | None, q: np.ndarray, objects: list) -> bool:
+    """Whether the browsers show the arm at `q` (rad) with `objects` already."""
+    if sent is None or not np.array_equal(sent[0], q) or len(sent[1]) != len(objects):
+        return False
+    return all(
+        a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2] for a, b in zip(sent[1], objects, strict=True)
+    )
 
 
 def wxyz(rotation: np.ndarray) -> tuple[float, float, float, float]:
@@ -54,6 +65,10 @@ class CellPage:
         self._margin: tuple[np.ndarray, np.ndarray, np.ndarray, str] | None = None
         self._margin_now = 0.0
         self._alphas: dict[str, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        # What the browsers have: the arm's joint positions and objects, the margin and its "now", the status.
+        self._sent_arm: tuple[np.ndarray, list] | None = None
+        self._sent_margin: tuple[object, float] | None = None
+        self._sent_status = ""
         self._build()
 
     def _build(self) -> None:
@@ -164,17 +179,24 @@ class CellPage:
                 self._audio_new = False
                 image = strip.image()
                 columns = [strip.column_of(i) for i in self._onset_samples]
+            margin_due = margin is not None and (
+                self._sent_margin is None
+                or self._sent_margin[0] is not margin
+                or (self._sent_margin[1] != now and self._refreshes % MARGIN_EVERY == 0)
+            )
             self._refreshes += 1
-        if q is not None:
+        if q is not None and not _same_arm(self._sent_arm, q, objects):
             self._draw_arm(q, objects)
+            self._sent_arm = (q, objects)
         if strip is not None:
             for column in columns:
                 if column is not None and 0 <= int(column) < image.shape[1]:
                     image[:, max(0, int(column) - 2) : int(column) + 3] = ONSET_COLOUR
             self._spectrogram.image = image
-        if margin is not None:
+        if margin_due:
             times, coulomb, model, _ = margin
             self._margin_plot.data = (times, coulomb, model, np.where(times <= now, model, np.nan))
+            self._sent_margin = (margin, now)
 
     def _draw_arm(self, q: np.ndarray, objects) -> None:
         origins = self.skeleton.origins(q)
@@ -193,7 +215,9 @@ class CellPage:
                 handle.position = tuple(tray[:3, :3] @ centroid + tray[:3, 3])
                 handle.color = colour
         names = ", ".join(name for name, _, _ in objects) or "no objects"
-        self.status.content = f"**cell live**: tray at {np.round(tray[:3, 3], 3).tolist()} m in `base`; {names}"
+        status = f"**cell live**: tray at {np.round(tray[:3, 3], 3).tolist()} m in `base`; {names}"
+        if status != self._sent_status:
+            self.status.content = self._sent_status = status
 
     def _draw_alphas(self) -> None:
         with self._lock:
