@@ -4,6 +4,7 @@ rest is mu_s g (level tray: the normal acceleration is g, no tangential one)."""
 
 import numpy as np
 import pytest
+from scipy.signal import stft
 
 from tray_transport.model.description import PAPER_START_POSITIONS
 from tray_transport.model.objects import TransportedObject
@@ -67,3 +68,35 @@ def test_the_margin_of_a_tray_at_rest_is_mu_s_g_and_the_model_scales_it(robot):
     np.testing.assert_allclose(scaled, 0.5 * 0.21 * 9.81, rtol=1e-6)
     _, none = margin_over_time(robot, at_rest, [], half)
     assert np.all(np.isnan(none))
+
+
+def test_the_strip_drawn_chunk_by_chunk_is_scipys_spectrogram_of_the_stream():
+    """Chunks of random sizes with a gap, one sent late, images taken in between: the strip's levels are
+    those scipy's STFT gives for what was sent (the rest silence) over the strip's aligned columns."""
+    strip = SpectrogramStrip(FS, seconds=1.0)
+    rng = np.random.default_rng(3)
+    total = int(2.2 * FS)
+    stream = (rng.standard_normal(total) * np.linspace(0.01, 1.0, total)).astype(np.float32)
+    sent = np.zeros(total, dtype=np.float32)
+    chunks, index = [], 0
+    while index < total:
+        size = int(rng.integers(300, 5000))
+        chunks.append((index, min(index + size, total)))
+        index += size
+    never = {i for i, (start, _) in enumerate(chunks) if 1.2 * FS <= start < 1.4 * FS}
+    late = next(i for i, (start, _) in enumerate(chunks) if start >= 1.6 * FS)
+    for i in [i for i in range(len(chunks)) if i not in never and i != late] + [late]:
+        start, stop = chunks[i]
+        strip.add(start, stream[start:stop])
+        sent[start:stop] = stream[start:stop]
+        if rng.random() < 0.2:
+            strip.image()  # the levels of unchanged columns are kept between images
+    end = strip.end_index
+    first = (end - 1) // strip.window - strip.columns + 1
+    segment = np.zeros(strip.columns * strip.window, dtype=np.float32)  # the strip's columns, silence after end
+    lo = max(0, first * strip.window)
+    segment[lo - first * strip.window : end - first * strip.window] = sent[lo:end]
+    _, _, spectrum = stft(segment, fs=FS, nperseg=strip.window, noverlap=0, boundary=None, padded=False)
+    power = np.abs(spectrum[: strip.bins]) ** 2
+    expected = 10.0 * np.log10(power.reshape(-1, ROW_BINS, power.shape[1]).mean(axis=1) + 1e-20)
+    np.testing.assert_allclose(strip.levels(), expected, atol=1e-3)

@@ -9,7 +9,6 @@ import numpy as np
 import pinocchio as pin
 from matplotlib import colormaps
 from numpy.typing import ArrayLike
-from scipy.signal import stft
 
 from tray_transport.model.description import UR_LINK_NAMES
 from tray_transport.model.objects import TransportedObject
@@ -42,47 +41,88 @@ class SpectrogramStrip:
 
     Samples are placed by their index in the stream (AudioChunk.first_sample_index), so that a gap
     shows as silence and the clock (real or simulated) does not matter. One column per `window`
-    samples (46 ms at 44.1 kHz), rows of ROW_BINS bins up to `max_hz` (the friction band reaches 12 kHz);
-    levels in dB, colour-mapped (viridis) from the strip's quietest 5 % (at most `floor_db` lower)
-    to its loudest 0.5 %, so that a motor tone's few bins do not set the scale.
+    samples (46 ms at 44.1 kHz, Hann-windowed, aligned to multiples of `window` in the stream), rows
+    of ROW_BINS bins up to `max_hz` (the friction band reaches 12 kHz); levels in dB, colour-mapped
+    (viridis) from the strip's quietest 5 % (at most `floor_db` lower) to its loudest 0.5 %, so
+    that a motor tone's few bins do not set the scale.
+
+    Cheap at any chunk rate: the samples go into a ring (nothing is shifted), and `image()` computes
+    only the columns written since the last image, keeping the others' levels.
     """
 
     def __init__(self, sample_rate: int, seconds: float = 10.0, window: int = 2048, max_hz: float = 12000.0):
         self.sample_rate, self.window = int(sample_rate), int(window)
         self.length = int(round(seconds * sample_rate))
-        self.samples = np.zeros(self.length, dtype=np.float32)
+        self.columns = -(-self.length // self.window)  # the image's width: every column the strip reaches
+        self._ring = np.zeros((self.columns + 1) * self.window, dtype=np.float32)  # one column spare: the oldest whole
         self.end_index = 0  # stream index one past the newest sample held
-        self.bins = int(np.searchsorted(np.fft.rfftfreq(self.window, 1.0 / sample_rate), max_hz))
+        bins = int(np.searchsorted(np.fft.rfftfreq(self.window, 1.0 / sample_rate), max_hz))
+        self.bins = bins - bins % ROW_BINS
+        self._taper = np.hanning(self.window + 1)[:-1].astype(np.float32)  # periodic Hann, as scipy's stft
+        self._taper_gain = float(self._taper.sum())
+        self._levels = np.zeros((self.bins // ROW_BINS, self.columns + 1))  # dB per row, by column mod (columns + 1)
+        self._level_of = np.full(self.columns + 1, -1, dtype=np.int64)  # the stream column each slot holds
+        self._dirty: set[int] = set()  # stream columns written since their levels were computed
         self.floor_db = 60.0
         self._colours = (colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
+
+    def _write(self, first: int, samples: np.ndarray) -> None:
+        """Samples of stream indices [first, first + len) into the ring (len at most the ring's)."""
+        if len(samples) == 0:
+            return
+        start = first % len(self._ring)
+        head = min(len(samples), len(self._ring) - start)
+        self._ring[start : start + head] = samples[:head]
+        self._ring[: len(samples) - head] = samples[head:]
+        self._dirty.update(range(first // self.window, (first + len(samples) - 1) // self.window + 1))
 
     def add(self, first_sample_index: int, samples: ArrayLike) -> None:
         """Samples of the stream from `first_sample_index` on (a later index than the newest leaves a gap)."""
         samples = np.asarray(samples, dtype=np.float32).ravel()
         end = first_sample_index + len(samples)
-        if end <= self.end_index - self.length:
+        oldest = self.end_index - self.length
+        if end <= oldest:
             return  # older than the strip
-        shift = max(0, end - self.end_index)
-        if shift:
-            self.samples = np.roll(self.samples, -min(shift, self.length))
-            self.samples[-min(shift, self.length) :] = 0.0
+        if end > self.end_index:  # the strip moves on: what it now covers and no chunk filled is silence,
+            # up to the end of the newest column (the ring holds older samples there)
+            silent_from = max(self.end_index, end - len(self._ring) + self.window)
+            silent_to = -(-end // self.window) * self.window
+            self._write(silent_from, np.zeros(silent_to - silent_from, dtype=np.float32))
             self.end_index = end
-        start = first_sample_index - (self.end_index - self.length)
-        keep = slice(max(0, -start), len(samples))
-        self.samples[max(0, start) : max(0, start) + len(samples[keep])] = samples[keep]
+        keep = max(0, self.end_index - len(self._ring) - first_sample_index)
+        self._write(first_sample_index + keep, samples[keep:])
+
+    @property
+    def _first_column(self) -> int:
+        return (self.end_index - 1) // self.window - self.columns + 1
 
     def column_of(self, sample_index: int) -> float | None:
         """The image column of a stream sample (None outside the strip)."""
-        offset = sample_index - (self.end_index - self.length)
-        if not 0 <= offset < self.length:
+        if not self.end_index - self.length <= sample_index < self.end_index:
             return None
-        return offset / self.window
+        return sample_index / self.window - self._first_column
+
+    def _column_levels(self, column: int) -> np.ndarray:
+        slot = column % (self.columns + 1)
+        if self._level_of[slot] != column or column in self._dirty:
+            start = (column * self.window) % len(self._ring)
+            spectrum = np.fft.rfft(self._ring[start : start + self.window] * self._taper)[: self.bins]
+            power = (np.abs(spectrum) / self._taper_gain) ** 2
+            self._levels[:, slot] = 10.0 * np.log10(power.reshape(-1, ROW_BINS).mean(axis=1) + 1e-20)
+            self._level_of[slot] = column
+            self._dirty.discard(column)
+        return self._levels[:, slot]
+
+    def levels(self) -> np.ndarray:
+        """(rows, columns) dB, the lowest frequency in row 0, the newest column last."""
+        first = self._first_column
+        level = np.stack([self._column_levels(c) for c in range(first, first + self.columns)], axis=1)
+        self._dirty = {c for c in self._dirty if c >= first}  # columns gone from the strip are forgotten
+        return level
 
     def image(self) -> np.ndarray:
         """(rows, columns, 3) uint8 RGB, lowest frequency at the bottom row."""
-        _, _, spectrum = stft(self.samples, nperseg=self.window, noverlap=0, boundary=None)
-        power = np.abs(spectrum[: self.bins - self.bins % ROW_BINS]) ** 2
-        level = 10.0 * np.log10(power.reshape(-1, ROW_BINS, power.shape[1]).mean(axis=1) + 1e-20)
+        level = self.levels()
         top = float(np.percentile(level, 99.5))  # a tone's few bins do not set the scale
         bottom = max(top - self.floor_db, float(np.percentile(level, 5)))
         scaled = np.clip((level - bottom) / max(top - bottom, 1e-6), 0.0, 1.0)
