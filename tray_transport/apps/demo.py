@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import shutil
 import threading
 import time
 from collections.abc import Callable
@@ -480,7 +481,8 @@ def run_demo(out_dir, quick: bool = False, progress: Callable[[str], None] = pri
     try:
         robot = TrayRobot()
         session = DemoSession(node, robot, audio_topic, out_dir / "transports")
-        session.bags_dir.mkdir(exist_ok=True)
+        shutil.rmtree(session.bags_dir, ignore_errors=True)  # a previous run's, in the same folder: made again
+        session.bags_dir.mkdir()
         session.client.wait_for_joint_state(timeout=30.0)
         # Every wall time has its machine_context() beside it: on a shared machine it says little alone.
         results: dict = {"quick": quick, "mu_s": {}, "models": {}, "phases": {}}
