@@ -22,7 +22,10 @@ time over the window is read from /proc. The machine's load average is recorded 
 for a loaded-machine figure.
 
 Run:  .venv/bin/python bench/bench_driver_rates.py [--seconds 15] [--steps 1 10 100] [--burners 0]
+          [--driver-param NAME:=VALUE ...]
 Writes bench/results/driver_rates.json (--burners N: driver_rates_burners<N>.json; or --output).
+What TF and the truth with its markers cost the driver: the same phases with --driver-param
+tf_publish_rate:=0.1 (TF as good as off), and with truth_rate:=0.1 too (bench/README).
 """
 
 from __future__ import annotations
@@ -121,7 +124,9 @@ class Recorder:
             self.clock.append((msg.clock.sec * 1_000_000_000 + msg.clock.nanosec, time.time_ns()))
 
 
-def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_up: float) -> dict:
+def run_phase(
+    recorder: Recorder, fast: bool, steps: int, seconds: float, warm_up: float, overrides: list[str] = ()
+) -> dict:
     recorder.states, recorder.clock = [], []
     log_path = Path(tempfile.mkstemp(prefix="driver_rates_", suffix=".log")[1])
     command = [
@@ -135,6 +140,7 @@ def run_phase(recorder: Recorder, fast: bool, steps: int, seconds: float, warm_u
         f"fast_mode:={str(fast).lower()}",
         "-p",
         f"fast_mode_steps_per_tick:={steps}",
+        *(arg for override in overrides for arg in ("-p", override)),
     ]
     with log_path.open("w") as log:
         driver = subprocess.Popen(
@@ -231,6 +237,13 @@ def main() -> int:
     )
     parser.add_argument("--burners", type=int, default=0, help="CPU-bound processes run meanwhile")
     parser.add_argument("--output", type=Path, help="results file (default: bench/results/driver_rates*.json)")
+    parser.add_argument(
+        "--driver-param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="a driver parameter for every phase (e.g. tf_publish_rate:=0.1: TF as good as off); repeatable",
+    )
     args = parser.parse_args()
     ros = isolated_ros_environment()  # loopback DDS and a domain of our own, inherited by the driver
 
@@ -254,7 +267,7 @@ def main() -> int:
     try:
         for fast, steps in [(False, 10)] + [(True, s) for s in args.steps]:
             print(f"{'fast mode, ' + str(steps) + ' steps per tick' if fast else 'real time'} ...", flush=True)
-            phases.append(run_phase(recorder, fast, steps, args.seconds, args.warm_up))
+            phases.append(run_phase(recorder, fast, steps, args.seconds, args.warm_up, args.driver_param))
             print(json.dumps(phases[-1]), flush=True)
     finally:
         executor.shutdown()
@@ -273,6 +286,7 @@ def main() -> int:
         "git_head": git_head,
         "ros": ros,
         "burners": args.burners,
+        "driver_parameters": args.driver_param,
         "summary": {
             "real_time_rate_hz": real_time.get("rate_hz"),
             "real_time_rate_hz_1s_windows_min_max": [
