@@ -221,7 +221,7 @@
             <topic>/parameter_events</topic>
           </topics>
           <topics subscribe="ALLOW">
-            <topic>/joint_states</topic>
+            <topic>/tf</topic>
             <topic>/markers</topic>
             <topic>/audio/contact_mic</topic>
             <topic>/slip_events</topic>

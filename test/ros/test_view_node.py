@@ -1,9 +1,12 @@
-"""view_node through its topics: bad messages are refused with a warning and the view keeps serving;
-`tray-transport view BAG` replays a recorded bag to the end and draws the arm where the bag's last
-joint state puts it (the page's status line against the kinematics)."""
+"""view_node through its topics: bad messages are refused with a warning and the view keeps serving,
+and the arm is drawn from the cell's /tf where the kinematics put it (not from a transform that is
+no rotation, nor from some of the links); `tray-transport view BAG` replays a recorded bag to the
+end and draws the arm where the bag's last joint state puts it (the page's status line against the
+kinematics)."""
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import time
@@ -11,8 +14,10 @@ import urllib.request
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tray_transport_interfaces.msg import FrictionModel, TrayObjects
 
@@ -21,7 +26,9 @@ from helpers.ros import NodeProcess
 from ros.test_mock_workcell_node import cube_msg
 from tray_transport.data.recording import BagRecorder
 from tray_transport.model.description import PAPER_START_POSITIONS, UR_JOINT_NAMES
+from tray_transport.model.link_transforms import LinkTransforms
 from tray_transport.model.robot import TrayRobot
+from tray_transport.ros.conversions import transform_msg
 from tray_transport.ros.qos import LATCHED
 
 PORT = 8794
@@ -48,18 +55,27 @@ def test_bad_messages_are_refused_and_the_view_keeps_serving(view, ros_node):
     objects.publish(TrayObjects(objects=[cube_msg(mu_s=-1.0)]))
     view.wait_for_line(r"friction model wild v3 not drawn: .*alpha", timeout=20)
     view.wait_for_line(r"tray_objects not drawn: .*mu_s", timeout=20)
-    states = ros_node.create_publisher(JointState, "/joint_states", 10)
+    arm = ros_node.create_publisher(TFMessage, "/tf", 10)
     trajectories = ros_node.create_publisher(
         JointTrajectory, "/scaled_joint_trajectory_controller/joint_trajectory", 10
     )
+    robot = TrayRobot()
+    good = [transform_msg(link, Time()) for link in LinkTransforms(robot.model).moving(PAPER_START_POSITIONS)]
+    not_a_rotation, zero = copy.deepcopy(good), copy.deepcopy(good)
+    not_a_rotation[1].transform.rotation.x = math.nan
+    zero[2].transform.rotation.w = zero[2].transform.rotation.x = 0.0
+    zero[2].transform.rotation.y = zero[2].transform.rotation.z = 0.0
     for _ in range(20):
-        states.publish(JointState(name=list(UR_JOINT_NAMES), position=[math.nan] * 6))
-        states.publish(JointState(name=list(UR_JOINT_NAMES), position=[0.0] * 3))
-        states.publish(JointState(name=["a", "b"], position=[0.0, 1.0]))
+        for transforms in (not_a_rotation, zero, good[:3]):
+            arm.publish(TFMessage(transforms=transforms))
         time.sleep(0.02)
+    text = page_text_with(f"http://127.0.0.1:{PORT}", "waiting for the cell")  # no arm drawn from any of them
+    assert "tray at [" not in text
     objects.publish(TrayObjects(objects=[cube_msg()]))
-    states.publish(JointState(name=list(UR_JOINT_NAMES), position=list(PAPER_START_POSITIONS)))
-    time.sleep(0.5)
+    arm.publish(TFMessage(transforms=good))
+    text = page_text_with(f"http://127.0.0.1:{PORT}", "tray at [")
+    shown = np.array([float(x) for x in re.search(r"tray at \[([^\]]+)\]", text).group(1).split(",")])
+    np.testing.assert_allclose(shown, robot.tray_pose(PAPER_START_POSITIONS)[:3, 3], atol=2e-3)
     point = JointTrajectoryPoint(positions=[0.0] * 5)
     point.time_from_start.sec = 1
     trajectories.publish(JointTrajectory(joint_names=list(UR_JOINT_NAMES), points=[point]))

@@ -154,7 +154,6 @@ def test_only_the_planner_may_publish_the_trajectory(keystore):
                 "/tray_transport/planner_node",
                 "/tray_transport/slip_detector_node",
                 "/tray_transport/transport_executor_node",
-                "/tray_transport/view_node",
                 "/tray_transport/operator",
             },
         ),

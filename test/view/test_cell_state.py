@@ -11,7 +11,7 @@ from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import TrayRobot
 from tray_transport.model.trajectory import JointTrajectoryData
 from tray_transport.physics.friction import FrictionModel, SampledFrictionScale
-from tray_transport.view.cell_state import ROW_BINS, ArmSkeleton, SpectrogramStrip, margin_over_time
+from tray_transport.view.cell_state import ROW_BINS, ArmSkeleton, JointsFromTf, SpectrogramStrip, margin_over_time
 
 FS = 44100
 
@@ -100,3 +100,17 @@ def test_the_strip_drawn_chunk_by_chunk_is_scipys_spectrogram_of_the_stream():
     power = np.abs(spectrum[: strip.bins]) ** 2
     expected = 10.0 * np.log10(power.reshape(-1, ROW_BINS, power.shape[1]).mean(axis=1) + 1e-20)
     np.testing.assert_allclose(strip.levels(), expected, atol=1e-3)
+
+
+def test_joint_positions_read_off_the_drivers_tf_are_the_joint_states(robot):
+    """The moving transforms the driver publishes on /tf (LinkTransforms.moving) give back the joint
+    positions they were made from, across each joint's whole range (the angle wraps to (-pi, pi])."""
+    from tray_transport.model.link_transforms import LinkTransforms
+
+    tree, reader = LinkTransforms(robot.model), JointsFromTf(robot)
+    rng = np.random.default_rng(8)
+    for q in rng.uniform(-np.pi, np.pi, (20, 6)):
+        rotations = {t.child: t.matrix[:3, :3] for t in tree.moving(q)}
+        np.testing.assert_allclose(reader.positions(rotations), q, atol=1e-9)
+    del rotations[reader.links[2]]
+    assert reader.positions(rotations) is None

@@ -1,7 +1,8 @@
 """view_node: the live web view of a cell (tray_transport.view.page), fed from its topics or a bag.
 
-Joins the cell by its relative names (`-r __ns:=/cell1` for a cell in a namespace): joint_states (the
-arm, the tray, the "now" of the executing motion), markers (the objects from the simulator's truth,
+Joins the cell by its relative names (`-r __ns:=/cell1` for a cell in a namespace): tf (the arm's joint
+positions read off its links' transforms, view.cell_state.JointsFromTf: the arm, the tray, the "now" of
+the executing motion), markers (the objects from the simulator's truth,
 the planned tray path, the heard onsets: tray_transport.ros.markers), the microphone's AudioChunk on
 `audio_topic` (the spectrogram), slip_events (the onsets on the spectrogram, and a line each),
 friction_model (alpha(v) of each version), tray_objects and the trajectories sent to the controller
@@ -13,9 +14,10 @@ Replay: `ViewNode(bag=path)` subscribes to nothing and feeds the same callbacks 
 (tray_transport.data.recording) at its log times' pace, on a thread of its own.
 
 What it costs the cell: its subscriptions only (the page's updates leave from this process at
-`refresh_rate`, whatever the streams' rates). It spins on rclpy's EventsExecutor and takes the joint
-states as bytes, deserializing the newest at each refresh: on the wait-set executor the 500 Hz
-stream alone took a third of a core (bench/bench_view_cost.py).
+`refresh_rate`, whatever the streams' rates). It spins on rclpy's EventsExecutor and follows the arm
+on tf (50 Hz) rather than joint_states (500 Hz, 2,850 in fast mode), as RViz does: taking every
+joint state was 40 % of its CPU in fast mode (bench/README). A bag without tf is replayed from its
+joint_states.
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
 from tray_transport_interfaces.msg import AudioChunk, SlipEvent, TrayObjects
 from tray_transport_interfaces.msg import FrictionModel as FrictionModelMsg
@@ -46,8 +50,9 @@ from tray_transport.ros.conversions import time_to_nanoseconds, trajectory_from_
 from tray_transport.ros.markers import MARKERS_TOPIC, OBJECTS_NS, SLIP_ONSETS_NS, TRAY_PATH_NS
 from tray_transport.ros.parameters import FIXED_AT_START, SettingsParameters, setting
 from tray_transport.ros.qos import DETECTOR_EXECUTIONS_TOPIC, LATCHED, LATCHED_MANY_PUBLISHERS, SLIP_EVENTS_TOPIC
+from tray_transport.ros.robot_state_broadcast import TF_QOS
 from tray_transport.ros.runner import events_executor, run_node
-from tray_transport.view.cell_state import margin_over_time
+from tray_transport.view.cell_state import JointsFromTf, margin_over_time
 from tray_transport.view.page import CellPage
 
 AT_START = FIXED_AT_START
@@ -95,7 +100,8 @@ class ViewNode(Node):
         self._lock = threading.Lock()
         self._q: np.ndarray | None = None
         self._state_ns = 0
-        self._joint_state_raw: bytes | None = None  # the newest /joint_states not yet drawn
+        self._joints_from_tf = JointsFromTf(self.robot)
+        self._arm_links = set(self._joints_from_tf.links)
         self._objects = []  # TransportedObjects of the latest tray_objects
         self._model = FrictionModel.coulomb()
         self._motion_start_ns: int | None = None  # the executing motion's start (its trajectory's stamp)
@@ -104,7 +110,8 @@ class ViewNode(Node):
         self.create_timer(1.0 / settings.refresh_rate, self._refresh)
         # Topic -> (message type, callback): what a replay feeds (the subscriptions: _subscribe).
         self._handlers = {
-            "joint_states": (JointState, self._on_joint_state),
+            "tf": (TFMessage, self._on_tf),
+            "joint_states": (JointState, self._on_joint_state),  # a bag without tf
             MARKERS_TOPIC: (MarkerArray, self._on_markers),
             settings.audio_topic: (AudioChunk, self._on_audio),
             SLIP_EVENTS_TOPIC: (SlipEvent, self._on_slip_event),
@@ -127,8 +134,7 @@ class ViewNode(Node):
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         versions = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=LATCHED.durability)
         audio = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability)
-        # 500 Hz (2,850 in fast mode): kept as bytes, the newest deserialized at each refresh.
-        self.create_subscription(JointState, "joint_states", self._keep_joint_state, reliable, raw=True)
+        self.create_subscription(TFMessage, "tf", self._on_tf, TF_QOS)
         self.create_subscription(MarkerArray, MARKERS_TOPIC, self._on_markers, LATCHED_MANY_PUBLISHERS)
         self.create_subscription(AudioChunk, settings.audio_topic, self._on_audio, audio)
         self.create_subscription(SlipEvent, SLIP_EVENTS_TOPIC, self._on_slip_event, reliable)
@@ -152,18 +158,32 @@ class ViewNode(Node):
         self.get_logger().info(f"replay of {bag} done")
 
     # Streams ------------------------------------------------------------------------------------
-    def _keep_joint_state(self, raw: bytes) -> None:
-        self._joint_state_raw = raw
+    def _on_tf(self, msg: TFMessage) -> None:
+        rotations, stamp_ns = {}, 0
+        for transform in msg.transforms:
+            if transform.child_frame_id in self._arm_links:
+                r = transform.transform.rotation
+                quaternion = np.array([r.x, r.y, r.z, r.w])
+                if not np.all(np.isfinite(quaternion)) or np.linalg.norm(quaternion) < 1e-6:
+                    return  # not a rotation
+                rotations[transform.child_frame_id] = Rotation.from_quat(quaternion).as_matrix()
+                stamp_ns = time_to_nanoseconds(transform.header.stamp)
+        q = self._joints_from_tf.positions(rotations)
+        if q is None:
+            return  # not the arm's links (another broadcaster), or not all of them
+        self._set_arm(q, stamp_ns)
 
     def _on_joint_state(self, msg: JointState) -> None:
         names = list(msg.name)
         if len(msg.position) != len(names) or not set(self.robot.joint_names) <= set(names):
             return  # not the arm's joints
         q = np.asarray(msg.position, dtype=float)[[names.index(name) for name in self.robot.joint_names]]
-        if not np.all(np.isfinite(q)):
-            return
+        if np.all(np.isfinite(q)):
+            self._set_arm(q, time_to_nanoseconds(msg.header.stamp))
+
+    def _set_arm(self, q: np.ndarray, stamp_ns: int) -> None:
         with self._lock:
-            self._q, self._state_ns = q, time_to_nanoseconds(msg.header.stamp)
+            self._q, self._state_ns = q, stamp_ns
         self.page.set_joint_positions(q)
 
     def _on_markers(self, msg: MarkerArray) -> None:
@@ -236,9 +256,6 @@ class ViewNode(Node):
         self.page.set_margin(times, coulomb, modelled, self._model.name)
 
     def _refresh(self) -> None:
-        raw, self._joint_state_raw = self._joint_state_raw, None
-        if raw is not None:
-            self._on_joint_state(deserialize_message(raw, JointState))
         if self._motion_start_ns is not None:
             self.page.set_margin_now((self._state_ns - self._motion_start_ns) * 1e-9)
         self.page.refresh()

@@ -11,6 +11,7 @@ from matplotlib import colormaps
 from numpy.typing import ArrayLike
 
 from tray_transport.model.description import UR_LINK_NAMES
+from tray_transport.model.link_transforms import LinkTransforms
 from tray_transport.model.objects import TransportedObject
 from tray_transport.model.robot import BASE_FROM_BASE_LINK, TrayRobot
 from tray_transport.model.trajectory import JointTrajectoryData, sample
@@ -34,6 +35,35 @@ class ArmSkeleton:
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         in_base_link = np.array([self.data.oMf[f].translation for f in self.frames])
         return in_base_link @ BASE_FROM_BASE_LINK.T
+
+
+class JointsFromTf:
+    """The arm's joint positions (rad, robot.joint_names order) read off its links' transforms on /tf,
+    so that a viewer follows the arm at the TF rate (50 Hz) instead of /joint_states' (500 Hz; 2,850 in
+    fast mode), as RViz does. Each arm link turns about its own z: its rotation in the parent frame TF
+    gives it is C_i Rz(q_i), C_i its rotation at q = 0 (from the same LinkTransforms the driver
+    publishes), so q_i = the angle of C_i^T R_i about z.
+    """
+
+    def __init__(self, robot: TrayRobot):
+        zero = np.zeros(robot.model.nq)
+        at_zero = {t.child: t.matrix[:3, :3].copy() for t in LinkTransforms(robot.model).moving(zero)}
+        # child link name -> (index in robot.joint_names, its rotation in its TF parent at q = 0)
+        self._links = {link.name: (index, at_zero[link.name]) for index, link in enumerate(robot.config.links)}
+
+    @property
+    def links(self) -> tuple[str, ...]:
+        return tuple(self._links)
+
+    def positions(self, rotations: dict[str, np.ndarray]) -> np.ndarray | None:
+        """q from {child frame: its 3x3 rotation in its parent frame}; None unless every arm link is there."""
+        if not all(name in rotations for name in self._links):
+            return None
+        q = np.empty(len(self._links))
+        for name, (index, origin) in self._links.items():
+            turn = origin.T @ rotations[name]
+            q[index] = np.arctan2(turn[1, 0], turn[0, 0])
+        return q
 
 
 class SpectrogramStrip:
