@@ -1,7 +1,9 @@
 """`run_node`'s shutdown: a callback still running when the context is shut down from another thread
 (rclpy's signal thread does so on SIGINT, while the executor's thread may be inside a callback) fails
 to publish; that error is the shutdown itself, and the node exits with status 0, saying so. An error
-raised while the context is up is not hidden: the process exits non-zero with its traceback. Both for
+raised while the context is up is not hidden: the process exits non-zero with its traceback; one a
+moment before the context goes down (an executor failing on an entity SIGINT is tearing down) is
+part of the shutdown. Both for
 rclpy's default executor and for the EventsExecutor (`events_executor`), whose own spin() runs no timer."""
 
 import sys
@@ -29,6 +31,9 @@ NODE = textwrap.dedent(
         def tick(self):
             if sys.argv[1] == "fail":
                 raise ValueError("a real error, context up")
+            if sys.argv[1] == "race":  # the executor fails a moment before the SIGINT's shutdown shows
+                threading.Timer(0.1, rclpy.try_shutdown).start()
+                raise RuntimeError("Unable to convert call argument '0' to Python object")
             print("in callback", flush=True)
             threading.Timer(0.1, rclpy.try_shutdown).start()  # what rclpy's signal thread does on SIGINT
             while rclpy.ok():  # a slow callback, still running when the context goes down
@@ -62,6 +67,13 @@ def test_a_callback_caught_by_the_shutdown_does_not_make_the_exit_unclean(tmp_pa
     node = run_to_exit(tmp_path, "shutdown", executor)
     assert node.stop() == 0
     node.wait_for_line("raised during shutdown.*RCLError", timeout=5)
+
+
+@EXECUTORS
+def test_an_error_just_before_the_shutdown_is_part_of_it(tmp_path, executor):
+    node = run_to_exit(tmp_path, "race", executor)
+    assert node.stop() == 0
+    node.wait_for_line("raised during shutdown.*Unable to convert", timeout=5)
 
 
 @EXECUTORS

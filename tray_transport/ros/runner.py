@@ -8,6 +8,7 @@ wake-up, which was half of the detector's Python time.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -19,6 +20,10 @@ from tray_transport.ros.parameters import BadParameters
 
 BAD_PARAMETERS_EXIT = 2  # the exit status of a node that cannot start with its parameters
 EVENTS_WAKE_UP_S = 0.2  # how often an EventsExecutor's loop looks at rclpy.ok() when nothing arrives
+# How long an error may precede the context's shutdown and still be part of it: on SIGINT the executor
+# can fail on an entity being torn down a moment before rclpy.ok() turns false (seen once, in CI, as
+# the EventsExecutor's "Unable to convert call argument '0' to Python object" at a node's stop).
+SHUTDOWN_RACE_S = 0.5
 
 
 def events_executor() -> Executor:
@@ -46,8 +51,8 @@ def run_node(
 
     A node that cannot start with its parameters (BadParameters) logs "bad parameters: <why>"
     as fatal and the process exits with status 2. An error a callback raises once the context is
-    shut down is part of the shutdown (logged, status 0); one raised while it is up ends the process
-    with its traceback.
+    shut down, or within SHUTDOWN_RACE_S before it is, is part of the shutdown (logged, status 0);
+    one raised while it stays up ends the process with its traceback.
     """
     rclpy.init(args=args)
     node = None
@@ -63,7 +68,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as error:
-        if rclpy.ok():
+        if not _shut_down_within(SHUTDOWN_RACE_S):
             raise
         # A callback still running when the shutdown (rclpy's SIGINT thread) invalidated the context
         # fails to publish or create: that is the shutdown, not a fault of the node.
@@ -74,6 +79,16 @@ def run_node(
         rclpy.try_shutdown()
     if bad is not None:
         raise SystemExit(BAD_PARAMETERS_EXIT)
+
+
+def _shut_down_within(seconds: float) -> bool:
+    """Whether the default context is, or within `seconds` goes, down."""
+    deadline = time.monotonic() + seconds
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def _logger(make_node: Callable[[], Node]):
