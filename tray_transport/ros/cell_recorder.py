@@ -80,6 +80,7 @@ class CellRecorder:
         self._declare(JOINT_STATES_TOPIC, "sensor_msgs/msg/JointState", RELIABLE_QOS)
         client.add_raw_listener(self._streamed(self._resolved(JOINT_STATES_TOPIC)))
         self._declare(audio_topic, ros_type_name(AudioChunk), SENSOR_DATA_QOS)
+        self._write_audio = self._streamed(self.audio_topic)
         create_draining_subscription(node, AudioChunk, self.audio_topic, self._on_audio, AUDIO_QOS, raw=True)
         self._stream(TFMessage, "tf", TF_QOS)
         self._stream(SlipEvent, SLIP_EVENTS_TOPIC, RELIABLE)
@@ -126,14 +127,7 @@ class CellRecorder:
 
     def _on_audio(self, cdr: bytes) -> None:
         self.audio_arrived.set()
-        with self._lock:
-            if self._bag is not None:
-                self._bag.write(self.audio_topic, time.time_ns(), cdr)
-
-    @property
-    def recording(self) -> bool:
-        with self._lock:
-            return self._bag is not None
+        self._write_audio(cdr)
 
     def start(self, path: Path) -> None:
         """Open the bag at `path` (complete under that name once stopped) with the latched topics' latest."""
