@@ -7,7 +7,7 @@ import pytest
 
 from hearing import synthetic
 from tray_transport.hearing.detector_settings import DetectorSettings, GainEstimate
-from tray_transport.hearing.onset_location import withstood
+from tray_transport.hearing.onset_location import full_demand_bins, withstood
 
 FS = 44100
 
@@ -191,6 +191,40 @@ def test_a_slide_where_the_object_held_at_more_demand_and_speed_is_not_heard(cal
     assert any(why.startswith("withstood") for _, why in detector.rejected)
     bare = heard_without(calibration, states, late, start, withstood_margin=100.0)
     assert bare is not None and abs(bare.onset_s - 0.75) < 0.02
+
+
+def test_the_latest_breakaway_is_the_first_bin_at_full_demand():
+    """alpha <= 1: an object slid by the first bin where its demand ratio reached 1; lifted (+inf) counts, an
+    object that never reached it before the onset gives -1."""
+    ratios = np.array([[0.5, 0.2, 0.1], [1.0, 0.4, 0.2], [1.3, np.inf, 0.3], [0.2, 0.1, 1.5]])
+    assert full_demand_bins(ratios, 0, 3).tolist() == [1, 2, -1]
+    assert full_demand_bins(ratios, 2, 4).tolist() == [2, 2, 3]
+    assert full_demand_bins(ratios, 0, 1).tolist() == [-1, -1, -1]
+
+
+def test_noise_long_after_the_demand_exceeded_mu_s_is_not_a_breakaway(calibration):
+    """The demand reaches mu_s at 0.5 s and rises on; friction-like noise from 0.75 s with nothing before
+    it cannot be the object's first slide (it would have slid by 0.5 s): rejected as late, while with the
+    check's tolerance past it the same audio is heard."""
+    states, audio, start = friction_noise_under(demand_through([0.0, 1.0], [0.5, 1.5]), 12, 0.75, 0.25)
+    detector = run(calibration, states, audio, start)
+    assert detector.event is None
+    assert any(why.startswith("late") for _, why in detector.rejected)
+    assert heard_without(calibration, states, audio, start, late_tolerance_s=0.5) is not None
+
+
+def test_a_slide_confirmed_after_full_demand_is_moved_back_to_it(calibration):
+    """A faint slide from 0.5 s, where the demand reaches mu_s, that grows loud at 0.62 s: the CUSUM confirms
+    it late, the evidence since 0.5 s says it sounded, so its onset is the latest breakaway the physics
+    allows (0.5 s, alpha 1), not the late rise."""
+    states = synthetic.states(1.0, 0.8, ratio=demand_through([0.0, 1.0], [0.5, 1.5]))
+    audio, start = synthetic.background(states, FS, seed=13)
+    audio = synthetic.add_slide(audio, start, FS, 0.5, 0.12, sbr_db=-6.0, seed=13, states_=states)
+    audio = synthetic.add_slide(audio, start, FS, 0.62, 0.3, sbr_db=3.0, seed=14, states_=states)
+    event = run(calibration, states, audio, start).event
+    assert event is not None and abs(event.onset_s - 0.5) <= 0.0021
+    assert event.alpha == pytest.approx(1.0, abs=0.01)
+    assert heard_without(calibration, states, audio, start, late_evidence=10.0) is None
 
 
 def test_a_gain_change_does_not_move_the_score(calibration):

@@ -35,6 +35,20 @@ class DetectorSettings:
         0.0,
         100.0,
     )
+    late_tolerance_s: float = _setting(
+        0.01,
+        "s an onset may lie after a bin where an object's demand ratio reached 1 (it slid there at the latest, "
+        "alpha <= 1) and still be moved back to it without asking for evidence in between",
+        0.0,
+        0.5,
+    )
+    late_evidence: float = _setting(
+        0.25,
+        "Mean capped evidence, in units of the CUSUM drift, asked between that bin and a later onset for the "
+        "slide to have sounded since (its onset is moved back there); less: it is not that object's breakaway",
+        0.0,
+        10.0,
+    )
     cusum_drift: float = _setting(1.0, "CUSUM drift k, in units of the normalised evidence", 0.0, 10.0)
     evidence_cap: float = _setting(3.0, "Most evidence one 2 ms bin adds to the CUSUM", 0.1, 100.0)
     threshold_margin: float = _setting(

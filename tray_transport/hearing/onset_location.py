@@ -101,6 +101,18 @@ def withstood(ratios: np.ndarray, speeds: np.ndarray, first: int, last: int, ons
     return held.any(axis=0) & np.isfinite(here_r)
 
 
+def full_demand_bins(ratios: np.ndarray, first: int, onset: int) -> np.ndarray:
+    """Per object (columns), the first bin in [first, onset) where its demand ratio reached 1, or -1.
+
+    alpha <= 1 (the friction in use never exceeds the static coefficient), so no object holds there:
+    its first slide began at that bin at the latest. +inf ratios (lifted) count too."""
+    if onset <= first:
+        return np.full(ratios.shape[1], -1)
+    before = ratios[first:onset] >= 1.0
+    reached = before.any(axis=0)
+    return np.where(reached, first + np.argmax(before, axis=0), -1)
+
+
 def slide_onset(record, first_listened: int, start: int, end: int, settings, bin_s: float) -> int:
     """The onset (a bin) of a confirmed excursion of the detector's `record` (BinRecord; CUSUM start `start`,
     decided at `end`; DetectorSettings `settings`; bins of `bin_s` s).

@@ -13,7 +13,7 @@ import numpy as np
 
 from tray_transport.hearing.detector_settings import BinRecord, DetectorSettings, HeardSlip
 from tray_transport.hearing.motion_state import MotionStates
-from tray_transport.hearing.onset_location import band_contrast, excess_decay
+from tray_transport.hearing.onset_location import band_contrast, excess_decay, full_demand_bins
 
 
 def evidence_rate(evidence, settings: DetectorSettings) -> float:
@@ -47,6 +47,49 @@ def knock_or_burst(record: BinRecord, impulsive: float, onset: int, end: int, se
             f"too ({sliding:.1f} in it), not friction noise (a burst)"
         )
     return None
+
+
+def latest_breakaway(
+    states: MotionStates,
+    evidence: np.ndarray,
+    first: int,
+    onset: int,
+    possible: np.ndarray,
+    late_sound_bin: int | None,
+    settings: DetectorSettings,
+) -> tuple[int, int | None, str | None]:
+    """(onset, sliding object (a column), None) once alpha <= 1 is applied, or (bin, None, why) rejected.
+
+    An object whose demand ratio reached 1 before `onset` slid there at the latest (`full_demand_bins`,
+    from bin `first`). The object is the `possible` one with the highest ratio at the onset among those
+    that had not reached it more than late_tolerance_s before; where it reached it within that, the onset moves
+    back there. Where every possible object reached it earlier, the sound is their slide heard late only
+    if the evidence from the earliest such bin to the onset (to `late_sound_bin`, the first sound rejected
+    so, whose own later excursions are no news) averages late_evidence x the drift (a slide at -10 dB
+    sounds before the CUSUM confirms it; a burst later in the motion does not): the onset moves back
+    there. A rejection returns the bin the sound was judged up to."""
+    full = full_demand_bins(states.demand_ratios, first, onset)
+    reached = full >= 0
+    lateness = states.times[onset] - states.times[np.where(reached, full, onset)]
+    late = possible & reached & (lateness > settings.late_tolerance_s + 1e-9)
+    on_time = possible & ~late
+    if on_time.any():
+        sliding = int(np.argmax(np.where(on_time, states.demand_ratios[onset], -np.inf)))
+        return (int(full[sliding]) if full[sliding] >= 0 else onset), sliding, None
+    earliest = int(full[late].min())
+    until = onset if late_sound_bin is None else min(onset, late_sound_bin)
+    sounded = evidence_rate(evidence[earliest:until], settings)
+    if sounded < settings.late_evidence:
+        return (
+            until,
+            None,
+            (
+                f"late: the demand reached mu_s at {states.times[earliest]:.3f} s (alpha <= 1: it slid there at the "
+                f"latest) and nothing sounded since (evidence {sounded:.2f} x the drift): not its breakaway"
+            ),
+        )
+    first_there = late & (full == earliest)
+    return earliest, int(np.argmax(np.where(first_there, states.demand_ratios[earliest], -np.inf))), None
 
 
 def heard_slip(

@@ -50,7 +50,11 @@ normalisation and threshold (`calibration.Calibration`). Per bin i, in time orde
      `max_reference_z`: a burst; friction noise is heard above the arm's band);
    - withstood: the sliding object is one that did not hold earlier in the motion at a demand ratio
      `withstood_margin` higher and as high a speed (alpha does not grow with speed), the one of
-     those with the highest ratio at the onset.
+     those with the highest ratio at the onset;
+   - latest breakaway: alpha <= 1, so an object whose demand ratio reached 1 slid there at the
+     latest. An onset more than `late_tolerance_s` after that is kept, moved back there, only if
+     the evidence since averages `late_evidence` x the drift (the slide sounded before the CUSUM
+     confirmed it); else, where no other object may be sliding, it is rejected as late.
 8. Persistence: a slide the motion drives goes on while the demand does (the tray physics' slip
    episodes last hundreds of ms), a burst not tied to the motion stops. So the event waits until
    `persist_s` after the alarm (sooner where the demand falls below `kinetic_fraction` of its
@@ -79,7 +83,13 @@ from tray_transport.hearing.evidence_scorer import ExecutionScorer
 from tray_transport.hearing.motion_background import BackgroundPrediction
 from tray_transport.hearing.motion_state import MotionStates
 from tray_transport.hearing.onset_location import expected_band_energy, slide_onset, withstood
-from tray_transport.hearing.slide_checks import evidence_rate, heard_slip, impulsiveness, knock_or_burst
+from tray_transport.hearing.slide_checks import (
+    evidence_rate,
+    heard_slip,
+    impulsiveness,
+    knock_or_burst,
+    latest_breakaway,
+)
 
 
 @dataclasses.dataclass
@@ -132,6 +142,7 @@ class StreamingSlipDetector:
         self._first_listened, self._last_listened = int(listened[0]), int(listened[-1])
         self._persist_bins = int(round(settings.persist_s / layout.bin_s))
         self._persist_window_bins = max(1, int(round(settings.persist_window_s / layout.bin_s)))
+        self._late_sound_bin: int | None = None  # onset of the first sound rejected as late
 
     @property
     def done(self) -> bool:
@@ -230,17 +241,24 @@ class StreamingSlipDetector:
             onset,
             settings.withstood_margin,
         )
-        ratios = states.demand_ratios[onset]
-        possible = (ratios >= settings.gate_ratio) & ~held
+        possible = (states.demand_ratios[onset] >= settings.gate_ratio) & ~held
         if not possible.any():
             self._reject(onset, "withstood: every object held earlier in this motion at a higher demand and speed")
             return
+        breakaway, sliding, why = latest_breakaway(
+            states, scorer.record.evidence, self._first_listened, onset, possible, self._late_sound_bin, settings
+        )
+        if sliding is None:
+            self._late_sound_bin = breakaway
+            self._reject(onset, why)
+            return
+        onset = breakaway
         heard = heard_slip(
             states,
             scorer.record,
             onset,
             i,
-            int(np.argmax(np.where(possible, ratios, -np.inf))),
+            sliding,
             scorer.cusum / scorer.normalisation.threshold,
             candidate.impulsiveness,
             sustain,
