@@ -1,7 +1,7 @@
 """Benchmark: hearing slides on motions the detector was not calibrated on, with two microphones.
 
-Motions (bench/motions.py, cached): calibration = the collection grid's 32 lines + 16 random
-Ruckig lines + 32 planner transports (object-free, seed 1); test = 24 other random lines + 48
+Motions (bench/hearing/motions.py, cached): calibration = the collection grid's lines (10) + 16
+random Ruckig lines + 32 planner transports (object-free, seed 1); test = 24 other random lines + 48
 other planner transports (seed 2), none of them in the calibration. Objects on the test motions
 and their tray physics: bench/scenarios.py (vibration alpha_true falling with speed; slides as
 the tray physics computes them).
