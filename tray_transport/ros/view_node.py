@@ -31,7 +31,6 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
@@ -41,7 +40,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tray_transport.data.recording import read_bag_cdr
 from tray_transport.model.description import RobotConfig
-from tray_transport.model.robot import TrayRobot
+from tray_transport.model.robot import TrayRobot, pose_matrix
 from tray_transport.model.trajectory import TrajectoryRejected
 from tray_transport.physics.friction import FrictionModel, SampledFrictionScale
 from tray_transport.planning.request import RequestError, check_objects
@@ -164,9 +163,10 @@ class ViewNode(Node):
             if transform.child_frame_id in self._arm_links:
                 r = transform.transform.rotation
                 quaternion = np.array([r.x, r.y, r.z, r.w])
-                if not np.all(np.isfinite(quaternion)) or np.linalg.norm(quaternion) < 1e-6:
+                norm = np.linalg.norm(quaternion)
+                if not np.isfinite(norm) or norm < 1e-6:
                     return  # not a rotation
-                rotations[transform.child_frame_id] = Rotation.from_quat(quaternion).as_matrix()
+                rotations[transform.child_frame_id] = pose_matrix(np.zeros(3), quaternion / norm)[:3, :3]
                 stamp_ns = time_to_nanoseconds(transform.header.stamp)
         q = self._joints_from_tf.positions(rotations)
         if q is None:
